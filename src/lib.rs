@@ -1,0 +1,5 @@
+//! relmo: relational motion retrieval for 3D motion capture.
+#![warn(missing_docs)]
+
+pub mod features;
+pub mod mocap;
