@@ -3,3 +3,4 @@
 
 pub mod features;
 pub mod mocap;
+pub mod cli;

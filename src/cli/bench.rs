@@ -1,0 +1,121 @@
+//! `relmo bench …`: throughput measurements on a corpus (single thread, so
+//! the figures are per core).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::mocap::load::{load_amc, load_skeleton, Source};
+use crate::mocap::{bvh, io, Motion};
+
+/// Benchmarks.
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// Parse + forward kinematics throughput, AMC and BVH separately (frames/s per core).
+    Parse(CorpusArgs),
+}
+
+/// Where the corpus is.
+#[derive(Debug, clap::Args)]
+pub struct CorpusArgs {
+    /// Corpus folder with a `labels.csv` (path,format,skeleton,…), e.g. ../shared/data.
+    #[arg(long, default_value = "../shared/data", env = "RELMO_DATA_DIR")]
+    pub data: PathBuf,
+    /// Repetitions over the whole corpus (the best pass is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+}
+
+/// Runs a benchmark.
+pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchCommand::Parse(a) => bench_parse(a),
+    }
+}
+
+/// One corpus file: (motion path, skeleton path, format).
+pub(crate) fn corpus_files(data: &Path) -> anyhow::Result<Vec<(PathBuf, Option<PathBuf>, String)>> {
+    let labels = data.join("labels.csv");
+    let text = std::fs::read_to_string(&labels).map_err(|e| anyhow::anyhow!("{}: {e}", labels.display()))?;
+    let mut out = Vec::new();
+    for line in text.lines().skip(1) {
+        let cols: Vec<&str> = line.split(',').collect();
+        if cols.len() < 3 {
+            continue;
+        }
+        let fmt = cols[1].to_string();
+        if fmt == "amc" {
+            out.push((data.join(cols[0]), Some(data.join(cols[2])), fmt));
+        } else if fmt == "bvh" {
+            out.push((data.join(cols[0]), None, fmt));
+        }
+    }
+    Ok(out)
+}
+
+struct Loaded {
+    bytes: Vec<u8>,
+    name: String,
+    skel: Option<(Vec<u8>, String)>,
+}
+
+fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
+    let files = corpus_files(&a.data)?;
+    for fmt in ["amc", "bvh"] {
+        let inputs: Vec<Loaded> = files
+            .iter()
+            .filter(|f| f.2 == fmt)
+            .map(|(m, s, _)| -> anyhow::Result<Loaded> {
+                Ok(Loaded {
+                    bytes: io::read_file(m)?,
+                    name: m.display().to_string(),
+                    skel: match s {
+                        Some(s) => Some((io::read_file(s)?, s.display().to_string())),
+                        None => None,
+                    },
+                })
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let bytes: usize = inputs.iter().map(|l| l.bytes.len()).sum();
+        let (mut best_parse, mut best_fk) = (f64::INFINITY, f64::INFINITY);
+        let mut frames = 0usize;
+        for _ in 0..a.repeat.max(1) {
+            let t0 = Instant::now();
+            let motions: Vec<Motion> = inputs
+                .iter()
+                .map(|l| -> anyhow::Result<Motion> {
+                    let src = Source { name: &l.name, bytes: &l.bytes };
+                    Ok(match &l.skel {
+                        Some((sb, sn)) => {
+                            let skel = load_skeleton(Source { name: sn, bytes: sb })?;
+                            load_amc(src, skel.value, Vec::new())?.value
+                        }
+                        None => bvh::parse_bvh(&l.bytes, &l.name, None)?.value,
+                    })
+                })
+                .collect::<anyhow::Result<_>>()?;
+            let parse = t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let mut check = 0.0f32;
+            for m in &motions {
+                let tr = m.trajectories();
+                check += tr.get(tr.n_frames() - 1, 0)[1];
+            }
+            let fk = t1.elapsed().as_secs_f64();
+            std::hint::black_box(check);
+            frames = motions.iter().map(|m| m.n_frames()).sum();
+            best_parse = best_parse.min(parse);
+            best_fk = best_fk.min(fk);
+        }
+        let f = frames as f64;
+        println!(
+            "{fmt}: {} files, {frames} frames, {:.1} MB | parse {:.0} frames/s ({:.0} MB/s) | FK {:.0} frames/s | parse+FK {:.0} frames/s per core",
+            inputs.len(),
+            bytes as f64 / 1e6,
+            f / best_parse,
+            bytes as f64 / 1e6 / best_parse,
+            f / best_fk,
+            f / (best_parse + best_fk)
+        );
+    }
+    Ok(())
+}

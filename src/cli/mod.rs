@@ -1,0 +1,96 @@
+//! The `relmo` command line: one module per subcommand.
+//!
+//! `anyhow` lives here and in `main.rs` only; the library layers return typed errors.
+
+mod bench;
+mod positions;
+
+use clap::{Parser, Subcommand};
+
+/// relmo: relational motion retrieval for 3D motion capture.
+#[derive(Debug, Parser)]
+#[command(name = "relmo", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the joint positions of a motion as JSON (forward kinematics).
+    Positions(positions::PositionsArgs),
+    /// Measure throughput on a corpus.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// Runs the command line and maps errors to exit codes (1: the work failed, 2: usage).
+pub fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Positions(a) => positions::run(a),
+        Command::Bench(b) => bench::run(b),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            if let Some(io) = e.downcast_ref::<std::io::Error>() {
+                if io.kind() == std::io::ErrorKind::BrokenPipe {
+                    return std::process::ExitCode::SUCCESS;
+                }
+            }
+            eprintln!("relmo: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// Options shared by every command that reads one motion.
+#[derive(Debug, Clone, clap::Args)]
+pub struct MotionInput {
+    /// The motion file (.amc with --skeleton, or .bvh).
+    pub motion: std::path::PathBuf,
+    /// The ASF skeleton of an AMC motion.
+    #[arg(long, short = 's')]
+    pub skeleton: Option<std::path::PathBuf>,
+    /// A joint map (TOML or JSON) naming the standard joints of a BVH skeleton.
+    #[arg(long)]
+    pub joint_map: Option<std::path::PathBuf>,
+    /// Frame rate to use instead of the file's (AMC files carry none; default 120).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// BVH length unit: m, cm, mm, in, ft or metres per unit (default: guessed from the skeleton).
+    #[arg(long)]
+    pub unit: Option<String>,
+}
+
+impl MotionInput {
+    /// Load options from the flags.
+    pub fn options(&self) -> anyhow::Result<relmo_mocap::LoadOptions> {
+        let joint_map = self.joint_map.as_deref().map(relmo_mocap::io::read_joint_map).transpose()?;
+        let metres_per_unit = match &self.unit {
+            None => None,
+            Some(u) => Some(match relmo_mocap::unit_factor(u) {
+                Some(f) => f,
+                None => u
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|f| f.is_finite() && *f > 0.0)
+                    .ok_or_else(|| anyhow::anyhow!("--unit {u}: expected m, cm, mm, in, ft or a positive number"))?,
+            }),
+        };
+        Ok(relmo_mocap::LoadOptions { fps: self.fps, metres_per_unit, joint_map })
+    }
+
+    /// Reads the motion, printing the parser's warnings to stderr.
+    pub fn load(&self) -> anyhow::Result<(relmo_mocap::Motion, relmo_mocap::LoadOptions)> {
+        let opts = self.options()?;
+        let parsed = relmo_mocap::io::load_files(&self.motion, self.skeleton.as_deref(), &opts)?;
+        for w in &parsed.warnings {
+            eprintln!("{w}");
+        }
+        Ok((parsed.value, opts))
+    }
+}
+
+use crate::mocap as relmo_mocap;

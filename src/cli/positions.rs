@@ -1,0 +1,32 @@
+//! `relmo positions`: joint positions as JSON.
+
+use std::io::Write;
+
+use super::MotionInput;
+use crate::mocap::load::{all_trajectories, standard_trajectories};
+
+/// Arguments of `relmo positions`.
+#[derive(Debug, clap::Args)]
+pub struct PositionsArgs {
+    #[command(flatten)]
+    input: MotionInput,
+    /// Also print every ASF bone end point / BVH joint under its own name.
+    #[arg(long)]
+    all: bool,
+}
+
+/// Prints `{"fps": f, "joints": [names], "positions": [[[x, y, z] per joint] per frame]}` (metres).
+pub fn run(args: &PositionsArgs) -> anyhow::Result<()> {
+    let (motion, opts) = args.input.load()?;
+    let tr = if args.all {
+        all_trajectories(&motion, opts.joint_map.as_ref())?
+    } else {
+        standard_trajectories(&motion, opts.joint_map.as_ref())?.into_trajectories()
+    };
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout.lock());
+    serde_json::to_writer(&mut out, &tr)?;
+    out.write_all(b"\n")?;
+    out.flush()?;
+    Ok(())
+}

@@ -1,0 +1,347 @@
+//! Biovision BVH motions (algorithms.md §9.3, corrections 1–2).
+//!
+//! Any channel layout per joint (`Xposition … Zrotation` in any order and
+//! subset), per-joint rotation order (the order the rotation channels are
+//! listed in: `Zrotation Xrotation Yrotation` gives Rz·Rx·Ry), position
+//! channels on any joint (they *replace* the OFFSET), End Sites (named
+//! `<parent>_end`; zero offsets are fine), `Frame Time`. Braces may share a
+//! line with other tokens. Frame values may wrap across lines.
+//!
+//! BVH files carry no length unit. Unless the caller gives one, it is guessed
+//! from the size of the rest pose (diagonal of its bounding box D in file
+//! units): D < 10 → metres, D < 1000 → centimetres, else millimetres. Inches
+//! cannot be told apart from centimetres this way; give the unit explicitly
+//! (joint map `unit`, or `--unit`) for such files.
+
+use std::sync::Arc;
+
+use glam::DVec3;
+
+use super::error::{Ctx, ErrorKind, ParseError, Warning};
+use super::skeleton::{AngleUnit, Axis, Channel, Joint, Skeleton, SkeletonFormat};
+use super::text::{name, number, show, Lines, Tokens};
+use super::{Motion, Parsed};
+
+/// Most joints (End Sites included) a BVH skeleton may have.
+pub const MAX_JOINTS: usize = 4096;
+/// Most channels one joint may declare.
+pub const MAX_CHANNELS_PER_JOINT: usize = 16;
+
+/// Splits a line into tokens, with `{` and `}` always tokens of their own.
+fn bvh_tokens(line: &[u8]) -> Vec<&[u8]> {
+    let mut out = Vec::new();
+    for tok in Tokens::new(line) {
+        let mut start = 0;
+        for (i, &b) in tok.iter().enumerate() {
+            if b == b'{' || b == b'}' {
+                if i > start {
+                    out.push(&tok[start..i]);
+                }
+                out.push(&tok[i..i + 1]);
+                start = i + 1;
+            }
+        }
+        if start < tok.len() {
+            out.push(&tok[start..]);
+        }
+    }
+    out
+}
+
+fn channel(tok: &[u8]) -> Option<Channel> {
+    let t = tok.to_ascii_lowercase();
+    Some(match t.as_slice() {
+        b"xposition" => Channel::Translation(Axis::X),
+        b"yposition" => Channel::Translation(Axis::Y),
+        b"zposition" => Channel::Translation(Axis::Z),
+        b"xrotation" => Channel::Rotation(Axis::X),
+        b"yrotation" => Channel::Rotation(Axis::Y),
+        b"zrotation" => Channel::Rotation(Axis::Z),
+        _ => return None,
+    })
+}
+
+/// Guesses metres per file unit from the rest pose (see the module docs).
+pub fn guess_metres_per_unit(skel: &Skeleton) -> f64 {
+    let pts = skel.rest_points();
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for p in &pts {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let d = (hi - lo).length();
+    if d < 10.0 {
+        1.0
+    } else if d < 1000.0 {
+        0.01
+    } else {
+        0.001
+    }
+}
+
+/// Parses a BVH file: its skeleton and motion. `metres_per_unit`: the length
+/// unit, or `None` to guess it (module docs).
+pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Result<Parsed<Motion>, ParseError> {
+    let ctx = Ctx { file };
+    let mut warnings: Vec<Warning> = Vec::new();
+    let mut lines = Lines::new(bytes);
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut stack: Vec<usize> = Vec::new();
+    // A joint declared but whose `{` has not been read yet.
+    let mut pending: Option<usize> = None;
+    let mut saw_hierarchy = false;
+    let mut saw_root = false;
+    let mut motion_line = 0;
+    let mut names_seen = std::collections::HashSet::new();
+
+    'hier: for (ln, line) in lines.by_ref() {
+        let toks = bvh_tokens(line);
+        let mut i = 0;
+        while i < toks.len() {
+            let tok = toks[i];
+            let kw = tok.to_ascii_uppercase();
+            match kw.as_slice() {
+                b"HIERARCHY" => saw_hierarchy = true,
+                b"ROOT" | b"JOINT" | b"END" => {
+                    if pending.is_some() {
+                        return Err(ctx.expected(ln, "\"{\"", format!("\"{}\"", show(tok))));
+                    }
+                    let is_root = kw == b"ROOT";
+                    let is_end = kw == b"END";
+                    if is_root {
+                        if saw_root {
+                            return Err(ctx.invalid(ln, "a second ROOT: only one skeleton per file is supported"));
+                        }
+                        saw_root = true;
+                    } else if stack.is_empty() {
+                        return Err(ctx.expected(ln, "\"ROOT\" before any joint", format!("\"{}\"", show(tok))));
+                    }
+                    if joints.len() >= MAX_JOINTS {
+                        return Err(ctx.err(ln, ErrorKind::TooLarge { what: "the number of joints", value: joints.len() as u64 + 1, limit: MAX_JOINTS as u64 }));
+                    }
+                    // The name: the remaining tokens up to `{`.
+                    let mut parts = Vec::new();
+                    let mut k = i + 1;
+                    while k < toks.len() && toks[k] != b"{" {
+                        parts.push(name(toks[k]));
+                        k += 1;
+                    }
+                    i = k;
+                    let parent = stack.last().copied();
+                    let mut jname = if is_end {
+                        if parts.first().map(|p| p.eq_ignore_ascii_case("site")) != Some(true) {
+                            return Err(ctx.expected(ln, "\"End Site\"", format!("\"End {}\"", parts.join(" "))));
+                        }
+                        format!("{}_end", joints[parent.expect("checked above")].name)
+                    } else {
+                        if parts.is_empty() {
+                            return Err(ctx.eof(ln, "a joint name"));
+                        }
+                        parts.join(" ")
+                    };
+                    if !names_seen.insert(jname.to_ascii_lowercase()) {
+                        let base = jname.clone();
+                        let mut n = 2;
+                        while !names_seen.insert(format!("{base}{n}").to_ascii_lowercase()) {
+                            n += 1;
+                        }
+                        jname = format!("{base}{n}");
+                        if !is_end {
+                            warnings.push(ctx.warning(ln, format!("joint name \"{base}\" repeats; this one is called \"{jname}\"")));
+                        }
+                    }
+                    let mut j = Joint::rigid(jname, parent, DVec3::ZERO);
+                    j.end_site = is_end;
+                    joints.push(j);
+                    pending = Some(joints.len() - 1);
+                    continue;
+                }
+                b"{" => {
+                    let Some(p) = pending.take() else {
+                        return Err(ctx.expected(ln, "a ROOT, JOINT or End Site before \"{\"", "\"{\""));
+                    };
+                    stack.push(p);
+                }
+                b"}" => {
+                    if pending.is_some() {
+                        return Err(ctx.expected(ln, "\"{\"", "\"}\""));
+                    }
+                    if stack.pop().is_none() {
+                        return Err(ctx.expected(ln, "a joint to close", "\"}\""));
+                    }
+                }
+                b"OFFSET" => {
+                    let &j = stack.last().ok_or_else(|| ctx.expected(ln, "OFFSET inside a joint", "OFFSET"))?;
+                    let mut v = [0.0; 3];
+                    for (a, slot) in v.iter_mut().enumerate() {
+                        let t = toks.get(i + 1 + a).ok_or_else(|| ctx.expected(ln, "3 numbers after \"OFFSET\"", format!("{a}")))?;
+                        *slot = number(&ctx, ln, t, "an OFFSET coordinate")?;
+                    }
+                    joints[j].offset = DVec3::from_array(v);
+                    i += 4;
+                    continue;
+                }
+                b"CHANNELS" => {
+                    let &j = stack.last().ok_or_else(|| ctx.expected(ln, "CHANNELS inside a joint", "CHANNELS"))?;
+                    if joints[j].end_site {
+                        return Err(ctx.invalid(ln, "an End Site cannot have CHANNELS"));
+                    }
+                    let nt = toks.get(i + 1).ok_or_else(|| ctx.eof(ln, "a channel count after \"CHANNELS\""))?;
+                    let n: usize = std::str::from_utf8(nt).ok().and_then(|s| s.parse().ok()).ok_or_else(|| {
+                        ctx.err(ln, ErrorKind::InvalidNumber { token: show(nt), expected: "a channel count" })
+                    })?;
+                    if n > MAX_CHANNELS_PER_JOINT {
+                        return Err(ctx.err(ln, ErrorKind::TooLarge { what: "the channel count", value: n as u64, limit: MAX_CHANNELS_PER_JOINT as u64 }));
+                    }
+                    let mut chans = Vec::with_capacity(n);
+                    for k in 0..n {
+                        let t = toks.get(i + 2 + k).ok_or_else(|| ctx.expected(ln, format!("{n} channel names"), format!("{k}")))?;
+                        let c = channel(t).ok_or_else(|| ctx.expected(ln, "a channel such as Xposition or Zrotation", format!("\"{}\"", show(t))))?;
+                        if chans.contains(&c) {
+                            return Err(ctx.invalid(ln, format!("channel \"{}\" appears twice", show(t))));
+                        }
+                        chans.push(c);
+                    }
+                    if !joints[j].channels.is_empty() {
+                        return Err(ctx.invalid(ln, format!("joint \"{}\" has a second CHANNELS line", joints[j].name)));
+                    }
+                    // Rotations compose in the order listed (first listed outermost).
+                    joints[j].rotations = chans
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(k, c)| match c {
+                            Channel::Rotation(a) => Some((*a, k)),
+                            _ => None,
+                        })
+                        .collect();
+                    joints[j].channels = chans;
+                    i += 2 + n;
+                    continue;
+                }
+                b"MOTION" => {
+                    if pending.is_some() || !stack.is_empty() {
+                        return Err(ctx.expected(ln, "\"}\" closing every joint before MOTION", "MOTION"));
+                    }
+                    motion_line = ln;
+                    break 'hier;
+                }
+                _ => {
+                    return Err(ctx.expected(
+                        ln,
+                        "HIERARCHY, ROOT, JOINT, End Site, OFFSET, CHANNELS, braces or MOTION",
+                        format!("\"{}\"", show(tok)),
+                    ))
+                }
+            }
+            i += 1;
+        }
+    }
+    if !saw_hierarchy && joints.is_empty() {
+        return Err(ctx.eof(lines.line(), "a BVH HIERARCHY"));
+    }
+    if motion_line == 0 {
+        return Err(ctx.eof(lines.line(), "MOTION after the hierarchy"));
+    }
+    if joints.is_empty() {
+        return Err(ctx.eof(motion_line, "a ROOT joint before MOTION"));
+    }
+
+    // `Frames: N` and `Frame Time: dt`, then the values.
+    let mut declared: Option<(usize, u64)> = None;
+    let mut frame_time: Option<f64> = None;
+    let mut data_start_line = 0;
+    let mut header_rest: Vec<(usize, Vec<u8>)> = Vec::new();
+    for (ln, line) in lines.by_ref() {
+        let mut toks = Tokens::new(line);
+        let Some(first) = toks.next() else { continue };
+        let f = first.to_ascii_lowercase();
+        if f == b"frames:" || f == b"frames" {
+            let mut t = toks.next().ok_or_else(|| ctx.eof(ln, "a frame count after \"Frames:\""))?;
+            if t == b":" {
+                t = toks.next().ok_or_else(|| ctx.eof(ln, "a frame count after \"Frames:\""))?;
+            }
+            let n: u64 = std::str::from_utf8(t).ok().and_then(|s| s.parse().ok()).ok_or_else(|| {
+                ctx.err(ln, ErrorKind::InvalidNumber { token: show(t), expected: "a frame count" })
+            })?;
+            declared = Some((ln, n));
+        } else if f == b"frame" {
+            let t1 = toks.next().unwrap_or(b"");
+            let mut t = if t1.eq_ignore_ascii_case(b"time:") {
+                toks.next()
+            } else if t1.eq_ignore_ascii_case(b"time") {
+                let n = toks.next();
+                if n == Some(b":") {
+                    toks.next()
+                } else {
+                    n
+                }
+            } else {
+                return Err(ctx.expected(ln, "\"Frame Time:\"", format!("\"{}\"", show(line))));
+            };
+            let tok = t.take().ok_or_else(|| ctx.eof(ln, "a frame time after \"Frame Time:\""))?;
+            let dt = number(&ctx, ln, tok, "a frame time in seconds")?;
+            if dt <= 0.0 {
+                return Err(ctx.expected(ln, "a positive frame time", format!("{dt}")));
+            }
+            frame_time = Some(dt);
+            data_start_line = ln;
+            if declared.is_some() {
+                break;
+            }
+        } else {
+            header_rest.push((ln, line.to_vec()));
+            break;
+        }
+    }
+    let Some((frames_line, n_declared)) = declared else {
+        return Err(ctx.eof(lines.line(), "\"Frames:\" after MOTION"));
+    };
+    let Some(dt) = frame_time else {
+        return Err(ctx.eof(frames_line, "\"Frame Time:\" after \"Frames:\""));
+    };
+    if let Some((ln, _)) = header_rest.first() {
+        return Err(ctx.expected(*ln, "\"Frames:\" and \"Frame Time:\" before the values", "values"));
+    }
+
+    let skel = Skeleton::new(name_of(file), SkeletonFormat::Bvh, joints, 1.0, AngleUnit::Degrees)
+        .map_err(|m| ctx.err(0, ErrorKind::Hierarchy { message: m }))?;
+    let nc = skel.n_channels();
+    let reserve = (n_declared as usize).saturating_mul(nc).min(lines.remaining() / 2 + nc);
+    let mut values: Vec<f64> = Vec::with_capacity(reserve);
+    let mut last_line = data_start_line;
+    for (ln, line) in lines.by_ref() {
+        for tok in Tokens::new(line) {
+            values.push(number(&ctx, ln, tok, "a channel value")?);
+        }
+        last_line = ln;
+    }
+    let n_frames = values.len().checked_div(nc).unwrap_or(0);
+    if nc > 0 && values.len() % nc != 0 {
+        warnings.push(ctx.warning(
+            last_line,
+            format!("the last frame is truncated ({} of {nc} values); it was dropped", values.len() % nc),
+        ));
+        values.truncate(n_frames * nc);
+    }
+    if n_frames as u64 != n_declared {
+        warnings.push(ctx.warning(frames_line, format!("\"Frames:\" says {n_declared}, the file holds {n_frames} complete frames")));
+    }
+    if n_frames == 0 && nc > 0 {
+        return Err(ctx.eof(last_line, "at least one frame of channel values"));
+    }
+    let mut skel = skel;
+    skel.metres_per_unit = match metres_per_unit {
+        Some(m) => m,
+        None => guess_metres_per_unit(&skel),
+    };
+    let motion = Motion::new(Arc::new(skel), 1.0 / dt, AngleUnit::Degrees, values).map_err(|m| ctx.invalid(0, m))?;
+    Ok(Parsed { value: motion, warnings })
+}
+
+fn name_of(file: &str) -> String {
+    std::path::Path::new(file)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| file.to_string())
+}

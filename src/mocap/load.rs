@@ -1,0 +1,166 @@
+//! Reading a motion from bytes: format detection, skeleton pairing, options,
+//! and the standard-joint view the features use.
+
+use std::sync::Arc;
+
+use super::error::Error;
+use super::jointmap::{resolve_standard, JointMap};
+use super::skeleton::{Skeleton, SkeletonFormat};
+use super::{amc, asf, bvh, standard_names, Motion, Parsed, StandardJoint, StandardTrajectories, Trajectories};
+
+/// A mocap file format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// Acclaim skeleton.
+    Asf,
+    /// Acclaim motion (needs its ASF).
+    Amc,
+    /// Biovision hierarchy + motion.
+    Bvh,
+}
+
+impl Format {
+    /// Detects the format from the file extension (case-insensitive), or,
+    /// without a known extension, from the first bytes.
+    pub fn detect(name: &str, bytes: &[u8]) -> Option<Format> {
+        let ext = std::path::Path::new(name)
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("asf") => return Some(Format::Asf),
+            Some("amc") => return Some(Format::Amc),
+            Some("bvh") => return Some(Format::Bvh),
+            _ => {}
+        }
+        let head = &bytes[..bytes.len().min(4096)];
+        let head = String::from_utf8_lossy(head).to_ascii_lowercase();
+        if head.trim_start().starts_with("hierarchy") {
+            Some(Format::Bvh)
+        } else if head.contains(":bonedata") || head.contains(":hierarchy") {
+            Some(Format::Asf)
+        } else if head.contains(":fully-specified") || head.contains(":degrees") || head.contains(":radians") {
+            Some(Format::Amc)
+        } else {
+            None
+        }
+    }
+}
+
+/// One input file: a display name (for messages and format detection) and its bytes.
+#[derive(Debug, Clone, Copy)]
+pub struct Source<'a> {
+    /// File name or other display name.
+    pub name: &'a str,
+    /// The raw bytes.
+    pub bytes: &'a [u8],
+}
+
+/// Options for reading a motion.
+#[derive(Debug, Clone, Default)]
+pub struct LoadOptions {
+    /// Frame rate to use instead of the file's (AMC files carry none; the
+    /// default is 120 Hz unless `:SAMPLES-PER-SECOND` says otherwise).
+    pub fps: Option<f64>,
+    /// Metres per file length unit for BVH (overrides the joint map's `unit`
+    /// and the guess).
+    pub metres_per_unit: Option<f64>,
+    /// A user joint map (BVH); `None` = the built-in maps.
+    pub joint_map: Option<JointMap>,
+}
+
+/// Parses an ASF skeleton.
+pub fn load_skeleton(src: Source<'_>) -> Result<Parsed<Arc<Skeleton>>, Error> {
+    match Format::detect(src.name, src.bytes) {
+        Some(Format::Asf) | None => {
+            let p = asf::parse_asf(src.bytes, src.name)?;
+            Ok(Parsed { value: Arc::new(p.value), warnings: p.warnings })
+        }
+        Some(f) => Err(Error::Format {
+            file: src.name.to_string(),
+            message: format!("a skeleton must be an ASF file, this is {f:?}"),
+        }),
+    }
+}
+
+/// Parses a motion file. AMC needs `skeleton` (its ASF); BVH carries its own.
+pub fn load_motion(motion: Source<'_>, skeleton: Option<Source<'_>>, opts: &LoadOptions) -> Result<Parsed<Motion>, Error> {
+    let format = Format::detect(motion.name, motion.bytes).ok_or_else(|| Error::Format {
+        file: motion.name.to_string(),
+        message: "not a motion file relmo can read (expected .amc with its .asf, or .bvh)".into(),
+    })?;
+    let mut parsed = match format {
+        Format::Asf => {
+            return Err(Error::Format {
+                file: motion.name.to_string(),
+                message: "an ASF file holds a skeleton only; give the AMC motion with --skeleton FILE.asf".into(),
+            })
+        }
+        Format::Amc => {
+            let skel = skeleton.ok_or_else(|| Error::MissingSkeleton { file: motion.name.to_string() })?;
+            let s = load_skeleton(skel)?;
+            load_amc(motion, s.value, s.warnings)?
+        }
+        Format::Bvh => {
+            let unit = opts
+                .metres_per_unit
+                .or_else(|| opts.joint_map.as_ref().and_then(|m| m.metres_per_unit));
+            bvh::parse_bvh(motion.bytes, motion.name, unit)?
+        }
+    };
+    if let Some(fps) = opts.fps {
+        parsed.value.set_fps(fps);
+    }
+    Ok(parsed)
+}
+
+/// Parses an AMC motion for an already parsed skeleton (`warnings` are the
+/// skeleton's, carried along).
+pub fn load_amc(motion: Source<'_>, skeleton: Arc<Skeleton>, mut warnings: Vec<super::Warning>) -> Result<Parsed<Motion>, Error> {
+    let p = amc::parse_amc(motion.bytes, motion.name, skeleton)?;
+    warnings.extend(p.warnings);
+    Ok(Parsed { value: p.value, warnings })
+}
+
+/// The standard joints' trajectories of a motion (forward kinematics, then
+/// the joint map). Missing joints give an error that names them.
+pub fn standard_trajectories(motion: &Motion, map: Option<&JointMap>) -> Result<StandardTrajectories, Error> {
+    let (idx, _) = resolve_standard(motion.skeleton(), map)?;
+    let all = motion.trajectories();
+    Ok(StandardTrajectories::new(all.select(&idx, standard_names())).expect("standard names in order"))
+}
+
+/// The standard joints followed by every point of the skeleton under its own
+/// name (`relmo positions --all`). A point whose name is exactly the standard name it
+/// already stands for is not repeated (ASF `ltoes`, `lwrist`, …, and the
+/// root); other names that equal a standard name (or `lclavicle` /
+/// `rclavicle`, which algorithms.md §1.1 lists as aliases of `neck`) get a
+/// suffix: `_bone` for ASF (`head_bone`), `_joint` for BVH. BVH End Sites
+/// come after the joints.
+pub fn all_trajectories(motion: &Motion, map: Option<&JointMap>) -> Result<Trajectories, Error> {
+    let (idx, _) = resolve_standard(motion.skeleton(), map)?;
+    let all = motion.trajectories();
+    let skel = motion.skeleton();
+    let mut sel: Vec<usize> = idx.to_vec();
+    let mut names = standard_names();
+    let suffix = match skel.format {
+        SkeletonFormat::Asf => "_bone",
+        SkeletonFormat::Bvh => "_joint",
+    };
+    let mut extra: Vec<usize> = (0..skel.n_joints()).collect();
+    extra.sort_by_key(|&i| skel.joints[i].end_site);
+    for i in extra {
+        let n = &skel.joints[i].name;
+        let std = StandardJoint::ALL.iter().find(|j| j.name() == n.as_str());
+        if let Some(j) = std {
+            if idx[j.index()] == i {
+                continue;
+            }
+        }
+        let alias = n == "lclavicle" || n == "rclavicle";
+        let n = if std.is_some() || alias { format!("{n}{suffix}") } else { n.clone() };
+        sel.push(i);
+        names.push(n);
+    }
+    Ok(all.select(&sel, names))
+}

@@ -1,0 +1,328 @@
+//! Byte-level text reading shared by the parsers.
+//!
+//! Mocap files are read as bytes, never as UTF-8 (HDM05 AMC headers hold a
+//! Latin-1 byte, algorithms.md correction 9). Lines end in LF or CRLF, mixed
+//! freely. Numbers are read by [`parse_f64`], which gives exactly the value
+//! `str::parse::<f64>` gives, on a fast path for the plain decimals that
+//! mocap files are made of.
+
+use super::error::{Ctx, ErrorKind, ParseError};
+
+/// Lines of a byte buffer with their 1-based numbers; a trailing CR is cut off.
+pub(crate) struct Lines<'a> {
+    rest: &'a [u8],
+    line: usize,
+}
+
+impl<'a> Lines<'a> {
+    pub fn new(bytes: &'a [u8]) -> Self {
+        Lines {
+            rest: bytes,
+            line: 0,
+        }
+    }
+
+    /// The number of the line returned last (0 before the first).
+    pub fn line(&self) -> usize {
+        self.line
+    }
+
+    /// Bytes not read yet.
+    pub fn remaining(&self) -> usize {
+        self.rest.len()
+    }
+}
+
+impl<'a> Iterator for Lines<'a> {
+    type Item = (usize, &'a [u8]);
+
+    #[inline]
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.rest.is_empty() {
+            return None;
+        }
+        let (mut line, rest) = match memchr::memchr(b'\n', self.rest) {
+            Some(i) => (&self.rest[..i], &self.rest[i + 1..]),
+            None => (self.rest, &self.rest[self.rest.len()..]),
+        };
+        if let [head @ .., b'\r'] = line {
+            line = head;
+        }
+        self.rest = rest;
+        self.line += 1;
+        Some((self.line, line))
+    }
+}
+
+#[inline]
+pub(crate) fn is_space(b: u8) -> bool {
+    matches!(b, b' ' | b'\t' | b'\r' | b'\n' | 0x0b | 0x0c)
+}
+
+/// Whitespace-separated tokens of one line.
+#[derive(Clone)]
+pub(crate) struct Tokens<'a> {
+    rest: &'a [u8],
+}
+
+impl<'a> Tokens<'a> {
+    #[inline]
+    pub fn new(line: &'a [u8]) -> Self {
+        Tokens { rest: line }
+    }
+}
+
+impl<'a> Iterator for Tokens<'a> {
+    type Item = &'a [u8];
+
+    #[inline]
+    fn next(&mut self) -> Option<&'a [u8]> {
+        let mut i = 0;
+        let r = self.rest;
+        while i < r.len() && is_space(r[i]) {
+            i += 1;
+        }
+        if i == r.len() {
+            self.rest = &r[r.len()..];
+            return None;
+        }
+        let start = i;
+        while i < r.len() && !is_space(r[i]) {
+            i += 1;
+        }
+        self.rest = &r[i..];
+        Some(&r[start..i])
+    }
+}
+
+/// The line without leading and trailing whitespace.
+#[inline]
+pub(crate) fn trim(line: &[u8]) -> &[u8] {
+    let mut s = 0;
+    let mut e = line.len();
+    while s < e && is_space(line[s]) {
+        s += 1;
+    }
+    while e > s && is_space(line[e - 1]) {
+        e -= 1;
+    }
+    &line[s..e]
+}
+
+/// A token for an error message: lossy UTF-8, shortened to 40 characters.
+pub(crate) fn show(tok: &[u8]) -> String {
+    let s = String::from_utf8_lossy(tok);
+    if s.chars().count() > 40 {
+        let mut t: String = s.chars().take(40).collect();
+        t.push('…');
+        t
+    } else {
+        s.into_owned()
+    }
+}
+
+/// Lossy UTF-8 name (names in mocap files are ASCII in practice).
+pub(crate) fn name(tok: &[u8]) -> String {
+    String::from_utf8_lossy(tok).into_owned()
+}
+
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// Parses a decimal number exactly as `str::parse::<f64>` does.
+///
+/// Fast path (Clinger): when the decimal mantissa fits in 53 bits and the
+/// power of ten in ±22, one IEEE multiplication or division of two exact
+/// doubles is correctly rounded, so the result equals the full algorithm's.
+/// Everything else goes to the standard library. Returns `None` for anything
+/// that is not a number; NaN and infinities are returned as such (callers
+/// reject them with [`number`]).
+#[inline]
+pub(crate) fn parse_f64(tok: &[u8]) -> Option<f64> {
+    let mut i = 0;
+    let n = tok.len();
+    let neg = match tok.first() {
+        Some(b'-') => {
+            i = 1;
+            true
+        }
+        Some(b'+') => {
+            i = 1;
+            false
+        }
+        _ => false,
+    };
+    let mut mant: u64 = 0;
+    let mut n_digits = 0u32;
+    let mut exp10: i32 = 0;
+    let mut any = false;
+    while i < n && tok[i].is_ascii_digit() {
+        any = true;
+        if n_digits < 19 {
+            mant = mant * 10 + (tok[i] - b'0') as u64;
+            if mant != 0 {
+                n_digits += 1;
+            }
+        } else {
+            return slow(tok);
+        }
+        i += 1;
+    }
+    if i < n && tok[i] == b'.' {
+        i += 1;
+        while i < n && tok[i].is_ascii_digit() {
+            any = true;
+            if n_digits < 19 {
+                mant = mant * 10 + (tok[i] - b'0') as u64;
+                if mant != 0 {
+                    n_digits += 1;
+                }
+                exp10 -= 1;
+            } else {
+                return slow(tok);
+            }
+            i += 1;
+        }
+    }
+    if !any {
+        return slow(tok);
+    }
+    if i < n && (tok[i] == b'e' || tok[i] == b'E') {
+        i += 1;
+        let eneg = match tok.get(i) {
+            Some(b'-') => {
+                i += 1;
+                true
+            }
+            Some(b'+') => {
+                i += 1;
+                false
+            }
+            _ => false,
+        };
+        let mut e: i32 = 0;
+        let start = i;
+        while i < n && tok[i].is_ascii_digit() {
+            if e < 10_000 {
+                e = e * 10 + (tok[i] - b'0') as i32;
+            }
+            i += 1;
+        }
+        if i == start {
+            return None;
+        }
+        exp10 += if eneg { -e } else { e };
+    }
+    if i != n {
+        return None;
+    }
+    if mant > (1u64 << 53) || !(-22..=22).contains(&exp10) {
+        return slow(tok);
+    }
+    let m = mant as f64;
+    let v = if exp10 >= 0 {
+        m * POW10[exp10 as usize]
+    } else {
+        m / POW10[(-exp10) as usize]
+    };
+    Some(if neg { -v } else { v })
+}
+
+#[cold]
+fn slow(tok: &[u8]) -> Option<f64> {
+    std::str::from_utf8(tok).ok()?.parse::<f64>().ok()
+}
+
+/// Parses a finite number or says what was expected.
+#[inline]
+pub(crate) fn number(ctx: &Ctx<'_>, line: usize, tok: &[u8], expected: &'static str) -> Result<f64, ParseError> {
+    match parse_f64(tok) {
+        Some(v) if v.is_finite() => Ok(v),
+        Some(_) => Err(ctx.err(line, ErrorKind::NonFinite { token: show(tok) })),
+        None => Err(ctx.err(
+            line,
+            ErrorKind::InvalidNumber {
+                token: show(tok),
+                expected,
+            },
+        )),
+    }
+}
+
+/// Reads exactly `N` finite numbers from `toks`.
+pub(crate) fn numbers<const N: usize>(
+    ctx: &Ctx<'_>,
+    line: usize,
+    toks: &mut Tokens<'_>,
+    what: &str,
+) -> Result<[f64; N], ParseError> {
+    let mut out = [0.0; N];
+    for (k, slot) in out.iter_mut().enumerate() {
+        let tok = toks.next().ok_or_else(|| {
+            ctx.expected(line, format!("{N} numbers after \"{what}\""), format!("{k}"))
+        })?;
+        *slot = number(ctx, line, tok, "a number")?;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lines_handle_mixed_endings() {
+        let v: Vec<_> = Lines::new(b"a\r\nb\nc\r\n\nd").collect();
+        assert_eq!(
+            v,
+            vec![
+                (1, &b"a"[..]),
+                (2, &b"b"[..]),
+                (3, &b"c"[..]),
+                (4, &b""[..]),
+                (5, &b"d"[..])
+            ]
+        );
+    }
+
+    #[test]
+    fn tokens_split_on_any_whitespace() {
+        let v: Vec<_> = Tokens::new(b"  root\t1.5 -2 \r").collect();
+        assert_eq!(v, vec![&b"root"[..], b"1.5", b"-2"]);
+    }
+
+    #[test]
+    fn fast_float_equals_std_on_tricky_inputs() {
+        let cases = [
+            "0", "-0", "1", "-12.3456", "168.3", "7.62852e-016", "1.5367e-011", "-1.27222e-014",
+            "0.1", "0.2", "0.3", "123456789012345678", "1234567890123456789012", "9007199254740993",
+            "1e22", "1e23", "4.9e-324", "1.7976931348623157e308", ".5", "5.", "+3.25", "1E5",
+            "0.000000000000000000000000001", "99999999999999999999.5",
+        ];
+        for c in cases {
+            let expect: f64 = c.parse().unwrap();
+            let got = parse_f64(c.as_bytes()).unwrap();
+            assert_eq!(got.to_bits(), expect.to_bits(), "{c}");
+        }
+        for bad in ["", "-", "abc", "1.2.3", "1e", "--1", "1x"] {
+            assert_eq!(parse_f64(bad.as_bytes()), None, "{bad}");
+        }
+        assert!(parse_f64(b"nan").unwrap().is_nan());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn fast_float_matches_std(mant in -10_000_000_000i64..10_000_000_000, scale in 0u32..12, exp in -30i32..30, with_exp: bool) {
+            let s = if with_exp {
+                format!("{}e{}", mant as f64 / 10f64.powi(scale as i32), exp)
+            } else {
+                let d = 10i64.pow(scale);
+                format!("{}{}.{:0width$}", if mant < 0 { "-" } else { "" }, mant.abs() / d, mant.abs() % d, width = scale as usize)
+            };
+            let expect: f64 = s.parse().unwrap();
+            proptest::prop_assert_eq!(parse_f64(s.as_bytes()).unwrap().to_bits(), expect.to_bits(), "{}", s);
+        }
+    }
+}
