@@ -1,0 +1,317 @@
+//! [`FeatureMatrix`]: the boolean features of a motion, one bit-packed `u64`
+//! per frame (bit i − 1 = feature Fi, algorithms.md §5.3), plus the frame
+//! rate; its decimation to 30 Hz (§5.2), sub-index masks (§3, §6.1) and the
+//! left/right mirror permutation (§3).
+
+/// A sub-index of the feature set (algorithms.md §3, §6.1; [BONN-spec]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SubIndex {
+    /// AK_upper, F1–F14 in Table 1.
+    Upper,
+    /// AK_lower, F15–F26.
+    Lower,
+    /// AK_mix, F27–F39.
+    Mix,
+}
+
+impl SubIndex {
+    /// All sub-indices, in Table 1 order.
+    pub const ALL: [SubIndex; 3] = [SubIndex::Upper, SubIndex::Lower, SubIndex::Mix];
+
+    /// The name used in feature-set files: `"upper"`, `"lower"`, `"mix"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SubIndex::Upper => "upper",
+            SubIndex::Lower => "lower",
+            SubIndex::Mix => "mix",
+        }
+    }
+
+    /// Parses [`SubIndex::name`].
+    pub fn from_name(name: &str) -> Option<SubIndex> {
+        SubIndex::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// The bits of this sub-index in the standard 39-feature set:
+    /// upper = F1–F14, lower = F15–F26, mix = F27–F39.
+    pub fn standard_mask(self) -> u64 {
+        match self {
+            SubIndex::Upper => bits(1..=14),
+            SubIndex::Lower => bits(15..=26),
+            SubIndex::Mix => bits(27..=39),
+        }
+    }
+}
+
+fn bits(ids: std::ops::RangeInclusive<u32>) -> u64 {
+    ids.fold(0, |m, i| m | 1 << (i - 1))
+}
+
+/// The standard set's left/right pairs (algorithms.md §3): 1↔2, 3↔4, 5↔6, 7↔8,
+/// 11↔12, 13↔14, 15↔16, 17↔18, 20↔21, 25↔26, 27↔28, 29↔30, 33↔34, 35↔36.
+/// The other features map to themselves.
+pub const STANDARD_MIRROR_PAIRS: [(u8, u8); 14] = [
+    (1, 2),
+    (3, 4),
+    (5, 6),
+    (7, 8),
+    (11, 12),
+    (13, 14),
+    (15, 16),
+    (17, 18),
+    (20, 21),
+    (25, 26),
+    (27, 28),
+    (29, 30),
+    (33, 34),
+    (35, 36),
+];
+
+/// A permutation of the 64 feature bits that maps each feature to its
+/// left/right mirror partner (an involution for a valid feature set).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MirrorPermutation {
+    /// `target[i]` is the bit that bit `i` moves to.
+    target: [u8; 64],
+}
+
+impl MirrorPermutation {
+    /// The identity (every feature its own mirror).
+    pub fn identity() -> MirrorPermutation {
+        let mut target = [0u8; 64];
+        for (i, t) in target.iter_mut().enumerate() {
+            *t = i as u8;
+        }
+        MirrorPermutation { target }
+    }
+
+    /// The permutation swapping the given pairs of feature ids (1-based, ≤ 64).
+    /// Pairs with an id out of range are ignored.
+    pub fn from_pairs(pairs: &[(u8, u8)]) -> MirrorPermutation {
+        let mut p = MirrorPermutation::identity();
+        for &(a, b) in pairs {
+            if (1..=64).contains(&a) && (1..=64).contains(&b) {
+                p.target[a as usize - 1] = b - 1;
+                p.target[b as usize - 1] = a - 1;
+            }
+        }
+        p
+    }
+
+    /// The standard set's permutation ([`STANDARD_MIRROR_PAIRS`]).
+    pub fn standard() -> MirrorPermutation {
+        MirrorPermutation::from_pairs(&STANDARD_MIRROR_PAIRS)
+    }
+
+    /// The mirror partner of feature `id` (1-based).
+    pub fn partner(&self, id: u8) -> u8 {
+        if (1..=64).contains(&id) {
+            self.target[id as usize - 1] + 1
+        } else {
+            id
+        }
+    }
+
+    /// Applies the permutation to one frame's bits.
+    #[inline]
+    pub fn apply(&self, row: u64) -> u64 {
+        let mut out = 0u64;
+        let mut rest = row;
+        while rest != 0 {
+            let i = rest.trailing_zeros() as usize;
+            out |= 1 << self.target[i];
+            rest &= rest - 1;
+        }
+        out
+    }
+
+    /// Applies the permutation to every row of `rows`.
+    pub fn apply_all(&self, rows: &[u64]) -> Vec<u64> {
+        rows.iter().map(|&r| self.apply(r)).collect()
+    }
+}
+
+/// The standard set's mirror permutation applied to one frame's bits.
+pub fn mirror_standard(row: u64) -> u64 {
+    MirrorPermutation::standard().apply(row)
+}
+
+/// Boolean features of a motion after hysteresis: one `u64` per frame with
+/// bit i − 1 = feature Fi (algorithms.md §5.3), at the rate [`FeatureMatrix::fps`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureMatrix {
+    fps: f64,
+    rows: Vec<u64>,
+    mask: u64,
+    mirror: MirrorPermutation,
+}
+
+impl FeatureMatrix {
+    /// A matrix from per-frame rows. `mask` has one bit per defined feature;
+    /// `mirror` is the set's left/right permutation.
+    pub fn from_rows(
+        fps: f64,
+        rows: Vec<u64>,
+        mask: u64,
+        mirror: MirrorPermutation,
+    ) -> FeatureMatrix {
+        FeatureMatrix {
+            fps,
+            rows,
+            mask,
+            mirror,
+        }
+    }
+
+    /// Number of frames.
+    pub fn n_frames(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Frame rate of the rows.
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    /// The bits of every defined feature (bit i − 1 for Fi).
+    pub fn feature_mask(&self) -> u64 {
+        self.mask
+    }
+
+    /// The feature ids (1-based) of the set, ascending.
+    pub fn feature_ids(&self) -> impl Iterator<Item = u8> + '_ {
+        (1..=64u8).filter(|i| self.mask & (1 << (i - 1)) != 0)
+    }
+
+    /// Frame `t`'s bits.
+    ///
+    /// # Panics
+    /// When `t ≥ n_frames()`.
+    #[inline]
+    pub fn row(&self, t: usize) -> u64 {
+        self.rows[t]
+    }
+
+    /// All rows.
+    pub fn rows(&self) -> &[u64] {
+        &self.rows
+    }
+
+    /// Feature `feature_id` (1-based, Table 1 numbering) at frame `t`;
+    /// `false` for an id outside 1..=64.
+    ///
+    /// # Panics
+    /// When `t ≥ n_frames()`.
+    #[inline]
+    pub fn get(&self, t: usize, feature_id: u8) -> bool {
+        (1..=64).contains(&feature_id) && self.rows[t] & (1 << (feature_id - 1)) != 0
+    }
+
+    /// Iterates over the rows.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = u64> + '_ {
+        self.rows.iter().copied()
+    }
+
+    /// Plain decimation to about `target_fps` (algorithms.md §5.2): keeps
+    /// rows 0, k, 2k, … with k = max(1, round(fps / target_fps)); the new rate
+    /// is fps / k. 120 Hz → 30 Hz keeps rows 0, 4, 8, …; 60 Hz uses k = 2;
+    /// 30 Hz (and anything slower) is returned unchanged.
+    pub fn decimate_to(&self, target_fps: f64) -> FeatureMatrix {
+        let k = (self.fps / target_fps).round();
+        let k = if k.is_finite() && k >= 1.0 {
+            k as usize
+        } else {
+            1
+        };
+        FeatureMatrix {
+            fps: self.fps / k as f64,
+            rows: self.rows.iter().step_by(k).copied().collect(),
+            mask: self.mask,
+            mirror: self.mirror,
+        }
+    }
+
+    /// The features of the left/right mirrored motion: every row permuted by
+    /// the set's mirror permutation (algorithms.md §3).
+    pub fn mirrored(&self) -> FeatureMatrix {
+        FeatureMatrix {
+            fps: self.fps,
+            rows: self.mirror.apply_all(&self.rows),
+            mask: self.mask,
+            mirror: self.mirror,
+        }
+    }
+
+    /// The rows restricted to the bits of `mask` (e.g. a sub-index).
+    pub fn masked(&self, mask: u64) -> Vec<u64> {
+        self.rows.iter().map(|r| r & mask).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn standard_masks_partition_39_features() {
+        let [u, l, m] = SubIndex::ALL.map(SubIndex::standard_mask);
+        assert_eq!(
+            (u.count_ones(), l.count_ones(), m.count_ones()),
+            (14, 12, 13)
+        );
+        assert_eq!(u & l, 0);
+        assert_eq!(l & m, 0);
+        assert_eq!(u | l | m, (1u64 << 39) - 1);
+        assert_eq!(u, 0x3fff);
+        assert_eq!(SubIndex::from_name("mix"), Some(SubIndex::Mix));
+        assert_eq!(SubIndex::from_name("Mix"), None);
+    }
+
+    #[test]
+    fn mirror_permutation_is_an_involution_with_the_section_3_pairs() {
+        let p = MirrorPermutation::standard();
+        for id in 1..=64u8 {
+            assert_eq!(p.partner(p.partner(id)), id);
+        }
+        for (a, b) in STANDARD_MIRROR_PAIRS {
+            assert_eq!(p.partner(a), b);
+            assert_eq!(mirror_standard(1 << (a - 1)), 1 << (b - 1));
+        }
+        for id in [9u8, 10, 19, 22, 23, 24, 31, 32, 37, 38, 39] {
+            assert_eq!(p.partner(id), id);
+        }
+        let mut x = 0x1234_5678_9abc_u64 & ((1 << 39) - 1);
+        for _ in 0..100 {
+            assert_eq!(p.apply(p.apply(x)), x);
+            assert_eq!(p.apply(x).count_ones(), x.count_ones());
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407)
+                & ((1 << 39) - 1);
+        }
+    }
+
+    #[test]
+    fn decimation_keeps_every_kth_row() {
+        let rows: Vec<u64> = (0..10).collect();
+        let m = FeatureMatrix::from_rows(120.0, rows.clone(), 1, MirrorPermutation::identity());
+        let d = m.decimate_to(30.0);
+        assert_eq!(d.rows(), &[0, 4, 8]);
+        assert_eq!(d.fps(), 30.0);
+        let m60 = FeatureMatrix::from_rows(60.0, rows.clone(), 1, MirrorPermutation::identity());
+        assert_eq!(m60.decimate_to(30.0).rows(), &[0, 2, 4, 6, 8]);
+        let m30 =
+            FeatureMatrix::from_rows(30.00003, rows.clone(), 1, MirrorPermutation::identity());
+        assert_eq!(m30.decimate_to(30.0).rows(), rows.as_slice());
+        let m24 = FeatureMatrix::from_rows(24.0, rows.clone(), 1, MirrorPermutation::identity());
+        assert_eq!(m24.decimate_to(30.0).n_frames(), 10);
+    }
+
+    #[test]
+    fn get_reads_table_1_numbering() {
+        let m = FeatureMatrix::from_rows(30.0, vec![0b101], 0b111, MirrorPermutation::identity());
+        assert!(m.get(0, 1) && !m.get(0, 2) && m.get(0, 3));
+        assert!(!m.get(0, 0) && !m.get(0, 65));
+        assert_eq!(m.feature_ids().collect::<Vec<_>>(), vec![1, 2, 3]);
+    }
+}
