@@ -254,3 +254,122 @@ fn raw_values_match_the_golden_raw_csv() {
         &worst[..worst.len().min(20)]
     );
 }
+
+/// One labelled motion of `labels.csv`: (path, format, skeleton, fps).
+fn labels(data: &Path) -> Vec<(String, String, String, Option<f64>)> {
+    let text = std::fs::read_to_string(data.join("labels.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c.len() >= 4).then(|| {
+                (
+                    c[0].to_string(),
+                    c[1].to_string(),
+                    c[2].to_string(),
+                    c[3].parse().ok(),
+                )
+            })
+        })
+        .collect()
+}
+
+fn golden_feature_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_dir() {
+            golden_feature_files(&p, out);
+        } else if p.extension().is_some_and(|e| e == "csv") {
+            out.push(p);
+        }
+    }
+}
+
+/// Loads a corpus motion the way `relmo features` does; AMC at the rate of
+/// `labels.csv` (120 Hz, the backflip 60 Hz), BVH at its own `Frame Time`.
+fn load_corpus_motion(data: &Path, rel: &str) -> StandardTrajectories {
+    let entry = labels(data)
+        .into_iter()
+        .find(|l| l.0 == rel)
+        .unwrap_or_else(|| panic!("{rel} not in labels.csv"));
+    let mut opts = relmo::mocap::LoadOptions::default();
+    let skeleton = if entry.1 == "amc" {
+        opts.fps = entry.3;
+        Some(data.join(&entry.2))
+    } else {
+        None
+    };
+    relmo::mocap::io::load_standard_with(&data.join(rel), skeleton.as_deref(), &opts)
+        .unwrap_or_else(|e| panic!("{rel}: {e}"))
+}
+
+/// The one corpus file whose last frame is truncated (algorithms.md correction 11).
+const TRUNCATED: &str = "cmu/golf/golf_01.amc";
+
+#[test]
+fn every_golden_feature_file_is_reproduced() {
+    let Some(golden) = golden_dir() else { return };
+    let data = data_dir().unwrap();
+    let mut files = Vec::new();
+    golden_feature_files(&golden.join("features"), &mut files);
+    files.sort();
+    assert!(
+        files.len() >= 100,
+        "only {} golden feature files",
+        files.len()
+    );
+    let set = FeatureSet::standard();
+    let mut bad = Vec::new();
+    let mut exact = 0;
+    for csv in &files {
+        let rel = csv
+            .strip_prefix(golden.join("features"))
+            .unwrap()
+            .to_string_lossy()
+            .to_string();
+        let rel = rel.strip_suffix(".csv").unwrap().to_string();
+        let motion = load_corpus_motion(&data, &rel);
+        let want = load_bits_csv(csv);
+        let got = set.compute(&motion);
+        let (got, raw, want) = if got.n_frames() + 1 == want.len() && rel == TRUNCATED {
+            // Correction 11: the loader drops the truncated last frame; the
+            // golden file has a row for it. Compare the complete frames, but
+            // not the last velocity window, whose end padding differs.
+            let keep = got.n_frames() - 16;
+            eprintln!("{rel}: truncated last frame dropped; comparing frames 0..{keep} of the full computation");
+            let rows = got.rows()[..keep].to_vec();
+            let m = FeatureMatrix::from_rows(
+                got.fps(),
+                rows,
+                got.feature_mask(),
+                set.mirror_permutation(),
+            );
+            (m, set.compute_raw(&motion), want[..keep].to_vec())
+        } else if got.n_frames() != want.len() {
+            bad.push(format!(
+                "{rel}: {} frames, golden {}",
+                got.n_frames(),
+                want.len()
+            ));
+            continue;
+        } else {
+            let raw = set.compute_raw(&motion);
+            (got, raw, want)
+        };
+        let b = compare(&rel, &got, &want, &raw, 1e-5, 2);
+        if b.is_empty() && got.rows() == want.as_slice() {
+            exact += 1;
+        }
+        bad.extend(b);
+    }
+    eprintln!(
+        "{exact} of {} golden feature files reproduced exactly",
+        files.len()
+    );
+    assert!(
+        bad.is_empty(),
+        "{} intolerable mismatches:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}
