@@ -126,3 +126,143 @@ impl FeatureSet {
         Some((def.on.scaled(s), def.stay.scaled(s)))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::generic::plane_normal;
+    use crate::features::SubIndex;
+    use crate::mocap::StandardJoint::{self, *};
+
+    /// A hand-built standing pose (correction 5): facing +Z, left = +X, Y up,
+    /// arms hanging, feet together, limbs straight; metres.
+    fn standing() -> [[f32; 3]; 22] {
+        let mut f = [[0.0f32; 3]; 22];
+        let mut put = |j: StandardJoint, p: [f32; 3]| f[j.index()] = p;
+        put(Root, [0.0, 1.0, 0.0]);
+        put(LHip, [0.1, 0.95, 0.0]);
+        put(RHip, [-0.1, 0.95, 0.0]);
+        put(LKnee, [0.1, 0.5, 0.0]);
+        put(RKnee, [-0.1, 0.5, 0.0]);
+        put(LAnkle, [0.1, 0.08, 0.0]);
+        put(RAnkle, [-0.1, 0.08, 0.0]);
+        put(LToes, [0.1, 0.0, 0.15]);
+        put(RToes, [-0.1, 0.0, 0.15]);
+        put(Belly, [0.0, 1.15, 0.0]);
+        put(Chest, [0.0, 1.35, 0.0]);
+        put(Neck, [0.0, 1.5, 0.0]);
+        put(Head, [0.0, 1.6, 0.0]);
+        put(HeadTop, [0.0, 1.75, 0.0]);
+        put(LShoulder, [0.2, 1.45, 0.0]);
+        put(RShoulder, [-0.2, 1.45, 0.0]);
+        put(LElbow, [0.2, 1.15, 0.0]);
+        put(RElbow, [-0.2, 1.15, 0.0]);
+        put(LWrist, [0.2, 0.88, 0.0]);
+        put(RWrist, [-0.2, 0.88, 0.0]);
+        put(LFingers, [0.2, 0.78, 0.0]);
+        put(RFingers, [-0.2, 0.78, 0.0]);
+        f
+    }
+
+    #[test]
+    fn the_standard_set_is_table_1() {
+        let set = FeatureSet::standard();
+        assert_eq!(set.len(), 39);
+        assert_eq!(set.mask(), (1u64 << 39) - 1);
+        for s in SubIndex::ALL {
+            assert_eq!(set.sub_index_mask(s), s.standard_mask(), "{s:?}");
+        }
+        assert_eq!(
+            set.mirror_permutation(),
+            crate::features::MirrorPermutation::standard()
+        );
+        assert_eq!(
+            set.features().iter().map(|f| f.id).collect::<Vec<_>>(),
+            (1..=39).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn plane_orientations_on_the_standing_pose() {
+        let f = standing();
+        let p = |j: StandardJoint| f[j.index()].map(|v| v as f64);
+        let z = |n: [f64; 3]| {
+            assert!(n[0].abs() < 1e-9 && n[1].abs() < 1e-9, "{n:?}");
+            n[2].signum()
+        };
+        assert_eq!(
+            z(plane_normal(p(Neck), p(RHip), p(LHip))),
+            1.0,
+            "F1 forward"
+        );
+        assert_eq!(
+            z(plane_normal(p(Root), p(LHip), p(LAnkle))),
+            -1.0,
+            "F15 backward"
+        );
+        assert_eq!(
+            z(plane_normal(p(Root), p(RAnkle), p(RHip))),
+            -1.0,
+            "F16 backward"
+        );
+        assert_eq!(
+            z(plane_normal(p(LAnkle), p(Neck), p(RAnkle))),
+            1.0,
+            "F31 forward"
+        );
+        assert_eq!(
+            z(plane_normal(p(RHip), p(LHip), p(Neck))),
+            1.0,
+            "F35 forward"
+        );
+    }
+
+    #[test]
+    fn all_quiet_on_a_still_standing_clip() {
+        let clip = StandardTrajectories::from_frames(120.0, &vec![standing(); 60]);
+        let m = FeatureSet::standard().compute(&clip);
+        assert_eq!(m.n_frames(), 60);
+        for t in 0..60 {
+            assert_eq!(m.row(t), 0, "frame {t}: {:039b}", m.row(t));
+        }
+        let raw = FeatureSet::standard().compute_raw(&clip);
+        assert_eq!(raw.get(0, 20), Some(180.0));
+        assert_eq!(raw.get(0, 27), Some(180.0));
+        assert_eq!(raw.get(30, 39), Some(0.0));
+    }
+
+    #[test]
+    fn raising_the_right_wrist_above_the_neck_switches_f3() {
+        // cl = ‖neck − chest‖ = 0.15: on at d ≥ 0.03, off only when d < 0.
+        let ys = [
+            0.88, 1.2, 1.45, 1.52, 1.54, 1.6, 1.52, 1.5, 1.49, 1.52, 1.54,
+        ];
+        let want = [0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 1];
+        let frames: Vec<_> = ys
+            .iter()
+            .map(|&y| {
+                let mut f = standing();
+                f[RWrist.index()] = [-0.2, y, 0.0];
+                f
+            })
+            .collect();
+        let m = FeatureSet::standard().compute(&StandardTrajectories::from_frames(120.0, &frames));
+        let got: Vec<u8> = (0..ys.len()).map(|t| m.get(t, 3) as u8).collect();
+        assert_eq!(got, want);
+        assert!(
+            (0..ys.len()).all(|t| !m.get(t, 4)),
+            "F4 (left hand) stays off"
+        );
+    }
+
+    #[test]
+    fn shared_quantities_and_raw_columns() {
+        let clip = StandardTrajectories::from_frames(120.0, &vec![standing(); 3]);
+        let raw = FeatureSet::standard().compute_raw(&clip);
+        assert_eq!(raw.column(35), raw.column(36));
+        assert_eq!(raw.ids().len(), 39);
+        assert_eq!(raw.column(40), None);
+        let empty = StandardTrajectories::from_frames(120.0, &[]);
+        assert_eq!(FeatureSet::standard().compute(&empty).n_frames(), 0);
+    }
+}

@@ -846,7 +846,10 @@ mod tests {
     #[test]
     fn each_validation_error() {
         use FeatureSetError as E;
-        type Case = (Result<FeatureSet, FeatureSetError>, fn(&FeatureSetError) -> bool);
+        type Case = (
+            Result<FeatureSet, FeatureSetError>,
+            fn(&FeatureSetError) -> bool,
+        );
         let cases: Vec<Case> = vec![
             (
                 with("\"rwrist\"", "\"rwirst\""),
