@@ -35,7 +35,8 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
 /// One corpus file: (motion path, skeleton path, format).
 pub(crate) fn corpus_files(data: &Path) -> anyhow::Result<Vec<(PathBuf, Option<PathBuf>, String)>> {
     let labels = data.join("labels.csv");
-    let text = std::fs::read_to_string(&labels).map_err(|e| anyhow::anyhow!("{}: {e}", labels.display()))?;
+    let text = std::fs::read_to_string(&labels)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", labels.display()))?;
     let mut out = Vec::new();
     for line in text.lines().skip(1) {
         let cols: Vec<&str> = line.split(',').collect();
@@ -83,10 +84,16 @@ fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
             let motions: Vec<Motion> = inputs
                 .iter()
                 .map(|l| -> anyhow::Result<Motion> {
-                    let src = Source { name: &l.name, bytes: &l.bytes };
+                    let src = Source {
+                        name: &l.name,
+                        bytes: &l.bytes,
+                    };
                     Ok(match &l.skel {
                         Some((sb, sn)) => {
-                            let skel = load_skeleton(Source { name: sn, bytes: sb })?;
+                            let skel = load_skeleton(Source {
+                                name: sn,
+                                bytes: sb,
+                            })?;
                             load_amc(src, skel.value, Vec::new())?.value
                         }
                         None => bvh::parse_bvh(&l.bytes, &l.name, None)?.value,

@@ -67,7 +67,11 @@ pub struct MotionInput {
 impl MotionInput {
     /// Load options from the flags.
     pub fn options(&self) -> anyhow::Result<relmo_mocap::LoadOptions> {
-        let joint_map = self.joint_map.as_deref().map(relmo_mocap::io::read_joint_map).transpose()?;
+        let joint_map = self
+            .joint_map
+            .as_deref()
+            .map(relmo_mocap::io::read_joint_map)
+            .transpose()?;
         let metres_per_unit = match &self.unit {
             None => None,
             Some(u) => Some(match relmo_mocap::unit_factor(u) {
@@ -76,10 +80,18 @@ impl MotionInput {
                     .parse::<f64>()
                     .ok()
                     .filter(|f| f.is_finite() && *f > 0.0)
-                    .ok_or_else(|| anyhow::anyhow!("--unit {u}: expected m, cm, mm, in, ft or a positive number"))?,
+                    .ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "--unit {u}: expected m, cm, mm, in, ft or a positive number"
+                        )
+                    })?,
             }),
         };
-        Ok(relmo_mocap::LoadOptions { fps: self.fps, metres_per_unit, joint_map })
+        Ok(relmo_mocap::LoadOptions {
+            fps: self.fps,
+            metres_per_unit,
+            joint_map,
+        })
     }
 
     /// Reads the motion, printing the parser's warnings to stderr.

@@ -26,7 +26,11 @@ use super::{Motion, Parsed};
 pub const DEFAULT_FPS: f64 = 120.0;
 
 /// Parses an AMC motion for `skeleton`. `file` names the input in messages.
-pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Parsed<Motion>, ParseError> {
+pub fn parse_amc(
+    bytes: &[u8],
+    file: &str,
+    skeleton: Arc<Skeleton>,
+) -> Result<Parsed<Motion>, ParseError> {
     let ctx = Ctx { file };
     let skel = &*skeleton;
     let nc = skel.n_channels();
@@ -35,7 +39,9 @@ pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Pa
     for (i, j) in skel.joints.iter().enumerate() {
         by_name.insert(j.name.to_ascii_lowercase().into_bytes(), i);
     }
-    let animated: Vec<usize> = (0..skel.joints.len()).filter(|&i| !skel.joints[i].channels.is_empty()).collect();
+    let animated: Vec<usize> = (0..skel.joints.len())
+        .filter(|&i| !skel.joints[i].channels.is_empty())
+        .collect();
 
     let mut fps = DEFAULT_FPS;
     let mut angle_unit = skel.angle_unit;
@@ -70,14 +76,20 @@ pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Pa
         Some(s)
     };
 
-    for (ln, raw) in Lines::new(bytes) {
+    let mut lines = Lines::new(bytes);
+    let mut cut_mid_line = false;
+    while let Some((ln, raw)) = lines.next() {
         let line = trim(raw);
         if line.is_empty() || line[0] == b'#' {
             continue;
         }
         if line[0] == b':' {
             if frame_no > 0 {
-                return Err(ctx.expected(ln, "a frame number or a bone line", format!("header keyword \"{}\"", show(line))));
+                return Err(ctx.expected(
+                    ln,
+                    "a frame number or a bone line",
+                    format!("header keyword \"{}\"", show(line)),
+                ));
             }
             let mut toks = Tokens::new(&line[1..]);
             let kw = toks.next().unwrap_or(b"").to_ascii_uppercase();
@@ -86,14 +98,19 @@ pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Pa
                 b"DEGREES" => angle_unit = AngleUnit::Degrees,
                 b"RADIANS" => angle_unit = AngleUnit::Radians,
                 b"SAMPLES-PER-SECOND" => {
-                    let tok = toks.next().ok_or_else(|| ctx.eof(ln, "a rate after :SAMPLES-PER-SECOND"))?;
+                    let tok = toks
+                        .next()
+                        .ok_or_else(|| ctx.eof(ln, "a rate after :SAMPLES-PER-SECOND"))?;
                     let v = number(&ctx, ln, tok, "a frame rate")?;
                     if v <= 0.0 {
                         return Err(ctx.expected(ln, "a positive frame rate", format!("{v}")));
                     }
                     fps = v;
                 }
-                _ => warnings.push(ctx.warning(ln, format!("unknown header keyword \"{}\" skipped", show(line)))),
+                _ => warnings.push(ctx.warning(
+                    ln,
+                    format!("unknown header keyword \"{}\" skipped", show(line)),
+                )),
             }
             continue;
         }
@@ -101,22 +118,47 @@ pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Pa
         let first = toks.next().expect("line is not empty");
         if first.iter().all(|b| b.is_ascii_digit()) {
             if toks.next().is_some() {
-                return Err(ctx.expected(ln, "a frame number alone on its line", format!("\"{}\"", show(line))));
+                return Err(ctx.expected(
+                    ln,
+                    "a frame number alone on its line",
+                    format!("\"{}\"", show(line)),
+                ));
             }
             // Close the previous frame.
             if frame_no > 0 {
                 if let Some(missing) = finish(n_seen, &stamp, frame_no) {
-                    return Err(ctx.err(frame_line, ErrorKind::IncompleteFrame { frame: frame_label, missing }));
+                    return Err(ctx.err(
+                        frame_line,
+                        ErrorKind::IncompleteFrame {
+                            frame: frame_label,
+                            missing,
+                        },
+                    ));
                 }
                 values.extend_from_slice(&frame_buf);
             }
-            let label: i64 = std::str::from_utf8(first).ok().and_then(|s| s.parse().ok()).unwrap_or(i64::MAX);
+            let label: i64 = std::str::from_utf8(first)
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(i64::MAX);
             if frame_no > 0 && label != frame_label.saturating_add(1) && !warned_numbering {
-                warnings.push(ctx.warning(ln, format!("frame {label} follows frame {frame_label}; frames are read in file order")));
+                warnings.push(ctx.warning(
+                    ln,
+                    format!(
+                        "frame {label} follows frame {frame_label}; frames are read in file order"
+                    ),
+                ));
                 warned_numbering = true;
             }
             frame_no = frame_no.checked_add(1).ok_or_else(|| {
-                ctx.err(ln, ErrorKind::TooLarge { what: "the number of frames", value: u32::MAX as u64, limit: u32::MAX as u64 - 1 })
+                ctx.err(
+                    ln,
+                    ErrorKind::TooLarge {
+                        what: "the number of frames",
+                        value: u32::MAX as u64,
+                        limit: u32::MAX as u64 - 1,
+                    },
+                )
             })?;
             frame_label = label;
             frame_line = ln;
@@ -125,7 +167,11 @@ pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Pa
             continue;
         }
         if frame_no == 0 {
-            return Err(ctx.expected(ln, "a frame number before the first bone line", format!("\"{}\"", show(first))));
+            return Err(ctx.expected(
+                ln,
+                "a frame number before the first bone line",
+                format!("\"{}\"", show(first)),
+            ));
         }
         // Which bone? Try the order of the first frame, then the name table.
         let ji = match order.get(pred) {
@@ -144,27 +190,59 @@ pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Pa
             order.push(ji);
         }
         if stamp[ji] == frame_no {
-            return Err(ctx.err(ln, ErrorKind::DuplicateBone { name: skel.joints[ji].name.clone() }));
+            return Err(ctx.err(
+                ln,
+                ErrorKind::DuplicateBone {
+                    name: skel.joints[ji].name.clone(),
+                },
+            ));
         }
         stamp[ji] = frame_no;
         let j = &skel.joints[ji];
         let k = j.channels.len();
         let dst = &mut frame_buf[j.first_channel..j.first_channel + k];
         let mut found = 0;
+        let mut bad: Option<ParseError> = None;
         for tok in toks.by_ref() {
             if found < k {
-                dst[found] = number(&ctx, ln, tok, "a number")?;
+                match number(&ctx, ln, tok, "a number") {
+                    Ok(v) => dst[found] = v,
+                    Err(e) => {
+                        bad = Some(e);
+                        break;
+                    }
+                }
             }
             found += 1;
         }
-        if found != k {
-            return Err(ctx.err(ln, ErrorKind::WrongValueCount { bone: j.name.clone(), expected: k, found }));
+        if bad.is_none() && found != k {
+            bad = Some(ctx.err(
+                ln,
+                ErrorKind::WrongValueCount {
+                    bone: j.name.clone(),
+                    expected: k,
+                    found,
+                },
+            ));
+        }
+        if let Some(e) = bad {
+            // A file cut in the middle of its last line: treat as a truncated last frame.
+            if lines.remaining() == 0 && !bytes.ends_with(b"\n") {
+                cut_mid_line = true;
+                break;
+            }
+            return Err(e);
         }
         if k > 0 {
             n_seen += 1;
         }
     }
-    if frame_no > 0 {
+    if cut_mid_line {
+        warnings.push(ctx.warning(
+            frame_line,
+            format!("the file ends inside the last frame ({frame_label}); that frame was dropped"),
+        ));
+    } else if frame_no > 0 {
         match finish(n_seen, &stamp, frame_no) {
             None => values.extend_from_slice(&frame_buf),
             Some(missing) => warnings.push(ctx.warning(
@@ -176,6 +254,10 @@ pub fn parse_amc(bytes: &[u8], file: &str, skeleton: Arc<Skeleton>) -> Result<Pa
     if values.is_empty() || nc == 0 {
         return Err(ctx.eof(0, "at least one complete frame"));
     }
-    let motion = Motion::new(skeleton.clone(), fps, angle_unit, values).map_err(|m| ctx.invalid(0, m))?;
-    Ok(Parsed { value: motion, warnings })
+    let motion =
+        Motion::new(skeleton.clone(), fps, angle_unit, values).map_err(|m| ctx.invalid(0, m))?;
+    Ok(Parsed {
+        value: motion,
+        warnings,
+    })
 }

@@ -55,7 +55,11 @@ fn axis_order(ctx: &Ctx<'_>, line: usize, tok: &[u8]) -> Result<Vec<Axis>, Parse
     let order: Option<Vec<Axis>> = tok.iter().map(|&b| axis_letter(b)).collect();
     match order {
         Some(o) if o.len() == 3 && o[0] != o[1] && o[1] != o[2] && o[0] != o[2] => Ok(o),
-        _ => Err(ctx.expected(line, "an axis order such as XYZ", format!("\"{}\"", show(tok)))),
+        _ => Err(ctx.expected(
+            line,
+            "an axis order such as XYZ",
+            format!("\"{}\"", show(tok)),
+        )),
     }
 }
 
@@ -91,16 +95,21 @@ fn push_limits(
     pending: &mut Option<f64>,
 ) -> Result<(), ParseError> {
     for tok in toks {
-        for part in tok.split(|&b| b == b'(' || b == b')').filter(|p| !p.is_empty()) {
-            let v = super::text::parse_f64(part).filter(|v| !v.is_nan()).ok_or_else(|| {
-                ctx.err(
-                    line,
-                    ErrorKind::InvalidNumber {
-                        token: show(part),
-                        expected: "a limit such as (-160.0 20.0)",
-                    },
-                )
-            })?;
+        for part in tok
+            .split(|&b| b == b'(' || b == b')')
+            .filter(|p| !p.is_empty())
+        {
+            let v = super::text::parse_f64(part)
+                .filter(|v| !v.is_nan())
+                .ok_or_else(|| {
+                    ctx.err(
+                        line,
+                        ErrorKind::InvalidNumber {
+                            token: show(part),
+                            expected: "a limit such as (-160.0 20.0)",
+                        },
+                    )
+                })?;
             match pending.take() {
                 None => *pending = Some(v),
                 Some(lo) => out.push((lo, v)),
@@ -138,7 +147,11 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
         }
         if line[0] == b':' {
             if let Some(b) = current.take() {
-                return Err(ctx.expected(b.line, "\"end\" closing the bone", format!("section \"{}\"", show(line))));
+                return Err(ctx.expected(
+                    b.line,
+                    "\"end\" closing the bone",
+                    format!("section \"{}\"", show(line)),
+                ));
             }
             let mut toks = Tokens::new(&line[1..]);
             let kw = toks.next().unwrap_or(b"").to_ascii_lowercase();
@@ -182,7 +195,13 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                     angle_unit = match u.as_slice() {
                         b"deg" | b"degree" | b"degrees" => AngleUnit::Degrees,
                         b"rad" | b"radian" | b"radians" => AngleUnit::Radians,
-                        _ => return Err(ctx.expected(ln, "\"deg\" or \"rad\" after \"angle\"", format!("\"{}\"", show(&u)))),
+                        _ => {
+                            return Err(ctx.expected(
+                                ln,
+                                "\"deg\" or \"rad\" after \"angle\"",
+                                format!("\"{}\"", show(&u)),
+                            ))
+                        }
                     };
                 }
                 _ => {}
@@ -193,39 +212,79 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                     for tok in toks {
                         let c = dof_channel(tok)
                             .filter(|c| !matches!(c, Channel::Length))
-                            .ok_or_else(|| ctx.expected(ln, "root channels TX TY TZ RX RY RZ", format!("\"{}\"", show(tok))))?;
+                            .ok_or_else(|| {
+                                ctx.expected(
+                                    ln,
+                                    "root channels TX TY TZ RX RY RZ",
+                                    format!("\"{}\"", show(tok)),
+                                )
+                            })?;
                         if order.contains(&c) {
-                            return Err(ctx.invalid(ln, format!("root channel \"{}\" appears twice", show(tok))));
+                            return Err(ctx.invalid(
+                                ln,
+                                format!("root channel \"{}\" appears twice", show(tok)),
+                            ));
                         }
                         order.push(c);
                     }
                     root_order = Some(order);
                 }
                 b"axis" => {
-                    let tok = toks.next().ok_or_else(|| ctx.eof(ln, "an axis order after \"axis\""))?;
+                    let tok = toks
+                        .next()
+                        .ok_or_else(|| ctx.eof(ln, "an axis order after \"axis\""))?;
                     root_axis = axis_order(&ctx, ln, tok)?;
                 }
                 b"position" => root_position = numbers::<3>(&ctx, ln, &mut toks, "position")?,
-                b"orientation" => root_orientation = numbers::<3>(&ctx, ln, &mut toks, "orientation")?,
-                _ => warnings.push(ctx.warning(ln, format!("unknown root keyword \"{}\" skipped", show(first)))),
+                b"orientation" => {
+                    root_orientation = numbers::<3>(&ctx, ln, &mut toks, "orientation")?
+                }
+                _ => warnings.push(ctx.warning(
+                    ln,
+                    format!("unknown root keyword \"{}\" skipped", show(first)),
+                )),
             },
             Section::Bonedata => {
                 if key == b"begin" {
                     if current.is_some() {
-                        return Err(ctx.expected(ln, "\"end\" before the next \"begin\"", "\"begin\""));
+                        return Err(ctx.expected(
+                            ln,
+                            "\"end\" before the next \"begin\"",
+                            "\"begin\"",
+                        ));
                     }
                     if bones.len() >= MAX_BONES {
-                        return Err(ctx.err(ln, ErrorKind::TooLarge { what: "the number of bones", value: bones.len() as u64 + 1, limit: MAX_BONES as u64 }));
+                        return Err(ctx.err(
+                            ln,
+                            ErrorKind::TooLarge {
+                                what: "the number of bones",
+                                value: bones.len() as u64 + 1,
+                                limit: MAX_BONES as u64,
+                            },
+                        ));
                     }
-                    current = Some(BoneDef { line: ln, ..Default::default() });
+                    current = Some(BoneDef {
+                        line: ln,
+                        ..Default::default()
+                    });
                     in_limits = false;
                     continue;
                 }
                 let Some(bone) = current.as_mut() else {
-                    return Err(ctx.expected(ln, "\"begin\" opening a bone", format!("\"{}\"", show(first))));
+                    return Err(ctx.expected(
+                        ln,
+                        "\"begin\" opening a bone",
+                        format!("\"{}\"", show(first)),
+                    ));
                 };
                 if first[0] == b'(' && in_limits {
-                    push_limits(&ctx, ln, Tokens::new(line), &mut bone.limits, &mut pending_limit)?;
+                    push_limits(
+                        &ctx,
+                        ln,
+                        Tokens::new(line),
+                        &mut bone.limits,
+                        &mut pending_limit,
+                    )?;
                     continue;
                 }
                 in_limits = false;
@@ -233,13 +292,19 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                     b"end" => {
                         let b = current.take().expect("checked above");
                         if pending_limit.take().is_some() {
-                            return Err(ctx.expected(ln, "limits as (min max) pairs", "an odd number of values"));
+                            return Err(ctx.expected(
+                                ln,
+                                "limits as (min max) pairs",
+                                "an odd number of values",
+                            ));
                         }
                         bones.push(b);
                     }
                     b"id" => {}
                     b"name" => {
-                        let n = toks.next().ok_or_else(|| ctx.eof(ln, "a bone name after \"name\""))?;
+                        let n = toks
+                            .next()
+                            .ok_or_else(|| ctx.eof(ln, "a bone name after \"name\""))?;
                         bone.name = Some(name(n));
                     }
                     b"direction" => {
@@ -263,9 +328,17 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                     }
                     b"dof" => {
                         for tok in toks {
-                            let c = dof_channel(tok).ok_or_else(|| ctx.expected(ln, "dof channels among rx ry rz tx ty tz l", format!("\"{}\"", show(tok))))?;
+                            let c = dof_channel(tok).ok_or_else(|| {
+                                ctx.expected(
+                                    ln,
+                                    "dof channels among rx ry rz tx ty tz l",
+                                    format!("\"{}\"", show(tok)),
+                                )
+                            })?;
                             if bone.dof.contains(&c) {
-                                return Err(ctx.invalid(ln, format!("dof \"{}\" appears twice", show(tok))));
+                                return Err(
+                                    ctx.invalid(ln, format!("dof \"{}\" appears twice", show(tok)))
+                                );
                             }
                             bone.dof.push(c);
                         }
@@ -275,7 +348,10 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                         push_limits(&ctx, ln, toks, &mut bone.limits, &mut pending_limit)?;
                     }
                     b"bodymass" | b"cofmass" => {}
-                    _ => warnings.push(ctx.warning(ln, format!("unknown bone keyword \"{}\" skipped", show(first)))),
+                    _ => warnings.push(ctx.warning(
+                        ln,
+                        format!("unknown bone keyword \"{}\" skipped", show(first)),
+                    )),
                 }
             }
             Section::Hierarchy => match key.as_slice() {
@@ -283,7 +359,11 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                 b"end" => hierarchy_open = false,
                 _ => {
                     if !hierarchy_open {
-                        return Err(ctx.expected(ln, "\"begin\" opening the hierarchy", format!("\"{}\"", show(first))));
+                        return Err(ctx.expected(
+                            ln,
+                            "\"begin\" opening the hierarchy",
+                            format!("\"{}\"", show(first)),
+                        ));
                     }
                     let children: Vec<Vec<u8>> = toks.map(|t| t.to_ascii_lowercase()).collect();
                     edges.push((ln, first.to_ascii_lowercase(), children));
@@ -321,17 +401,32 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
     let mut by_name: std::collections::HashMap<Vec<u8>, usize> = std::collections::HashMap::new();
     by_name.insert(b"root".to_vec(), 0);
     for b in bones {
-        let bname = b.name.ok_or_else(|| ctx.eof(b.line, "a \"name\" for the bone"))?;
-        let dir = b.direction.ok_or_else(|| ctx.eof(b.line, format!("a \"direction\" for bone \"{bname}\"")))?;
-        let len = b.length.ok_or_else(|| ctx.eof(b.line, format!("a \"length\" for bone \"{bname}\"")))?;
-        if by_name.insert(bname.to_ascii_lowercase().into_bytes(), joints.len()).is_some() {
+        let bname = b
+            .name
+            .ok_or_else(|| ctx.eof(b.line, "a \"name\" for the bone"))?;
+        let dir = b
+            .direction
+            .ok_or_else(|| ctx.eof(b.line, format!("a \"direction\" for bone \"{bname}\"")))?;
+        let len = b
+            .length
+            .ok_or_else(|| ctx.eof(b.line, format!("a \"length\" for bone \"{bname}\"")))?;
+        if by_name
+            .insert(bname.to_ascii_lowercase().into_bytes(), joints.len())
+            .is_some()
+        {
             return Err(ctx.err(b.line, ErrorKind::DuplicateBone { name: bname }));
         }
-        let (angles, order) = b.axis.unwrap_or(([0.0; 3], vec![Axis::X, Axis::Y, Axis::Z]));
+        let (angles, order) = b
+            .axis
+            .unwrap_or(([0.0; 3], vec![Axis::X, Axis::Y, Axis::Z]));
         if !b.limits.is_empty() && b.limits.len() != b.dof.len() {
             warnings.push(ctx.warning(
                 b.line,
-                format!("bone \"{bname}\" has {} limits for {} dof", b.limits.len(), b.dof.len()),
+                format!(
+                    "bone \"{bname}\" has {} limits for {} dof",
+                    b.limits.len(),
+                    b.dof.len()
+                ),
             ));
         }
         let mut j = Joint::rigid(bname, None, dir * len);
@@ -343,20 +438,42 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
     }
 
     for (ln, parent, children) in edges {
-        let &p = by_name.get(&parent).ok_or_else(|| ctx.err(ln, ErrorKind::UnknownBone { name: name(&parent) }))?;
+        let &p = by_name.get(&parent).ok_or_else(|| {
+            ctx.err(
+                ln,
+                ErrorKind::UnknownBone {
+                    name: name(&parent),
+                },
+            )
+        })?;
         for c in children {
-            let &ci = by_name.get(&c).ok_or_else(|| ctx.err(ln, ErrorKind::UnknownBone { name: name(&c) }))?;
+            let &ci = by_name
+                .get(&c)
+                .ok_or_else(|| ctx.err(ln, ErrorKind::UnknownBone { name: name(&c) }))?;
             if ci == 0 {
-                return Err(ctx.err(ln, ErrorKind::Hierarchy { message: "the root cannot be a child".into() }));
+                return Err(ctx.err(
+                    ln,
+                    ErrorKind::Hierarchy {
+                        message: "the root cannot be a child".into(),
+                    },
+                ));
             }
             if ci == p {
-                return Err(ctx.err(ln, ErrorKind::Hierarchy { message: format!("\"{}\" is its own parent", joints[ci].name) }));
+                return Err(ctx.err(
+                    ln,
+                    ErrorKind::Hierarchy {
+                        message: format!("\"{}\" is its own parent", joints[ci].name),
+                    },
+                ));
             }
             if let Some(old) = joints[ci].parent {
                 return Err(ctx.err(
                     ln,
                     ErrorKind::Hierarchy {
-                        message: format!("\"{}\" has two parents, \"{}\" and \"{}\"", joints[ci].name, joints[old].name, joints[p].name),
+                        message: format!(
+                            "\"{}\" has two parents, \"{}\" and \"{}\"",
+                            joints[ci].name, joints[old].name, joints[p].name
+                        ),
                     },
                 ));
             }
@@ -364,9 +481,18 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
         }
     }
     let metres = 0.0254 / length_scale;
-    let skel = Skeleton::new(skel_name.unwrap_or_else(|| file.to_string()), SkeletonFormat::Asf, joints, metres, angle_unit)
-        .map_err(|m| ctx.err(0, ErrorKind::Hierarchy { message: m }))?;
-    Ok(Parsed { value: skel, warnings })
+    let skel = Skeleton::new(
+        skel_name.unwrap_or_else(|| file.to_string()),
+        SkeletonFormat::Asf,
+        joints,
+        metres,
+        angle_unit,
+    )
+    .map_err(|m| ctx.err(0, ErrorKind::Hierarchy { message: m }))?;
+    Ok(Parsed {
+        value: skel,
+        warnings,
+    })
 }
 
 /// Rotation channels in matrix-product order: for application order XYZ the
@@ -375,7 +501,10 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
 fn rotations_in_product_order(channels: &[Channel], order: Option<&[Axis]>) -> Vec<(Axis, usize)> {
     let find = |axis: Axis| channels.iter().position(|c| *c == Channel::Rotation(axis));
     let applied: Vec<(Axis, usize)> = match order {
-        Some(order) => order.iter().filter_map(|&a| find(a).map(|k| (a, k))).collect(),
+        Some(order) => order
+            .iter()
+            .filter_map(|&a| find(a).map(|k| (a, k)))
+            .collect(),
         None => channels
             .iter()
             .enumerate()
@@ -462,17 +591,29 @@ mod tests {
     #[test]
     fn errors_name_file_line_and_expectation() {
         let e = err(&TINY.replace("direction 1 0 0", "direction 1 0"));
-        assert_eq!(e.line, 26);
-        assert!(e.to_string().starts_with("bad.asf:26: expected 3 numbers after \"direction\""), "{e}");
+        assert_eq!(e.line, 28);
+        assert!(
+            e.to_string()
+                .starts_with("bad.asf:28: expected 3 numbers after \"direction\""),
+            "{e}"
+        );
 
         let e = err(&TINY.replace("UPPER lower", "upper nosuch"));
-        assert_eq!(e.kind, ErrorKind::UnknownBone { name: "nosuch".into() });
+        assert_eq!(
+            e.kind,
+            ErrorKind::UnknownBone {
+                name: "nosuch".into()
+            }
+        );
 
         let e = err(&TINY.replace("root upper\n", "root upper\n    lower upper\n"));
         assert!(matches!(e.kind, ErrorKind::Hierarchy { .. }), "{e}");
 
         // A cycle: upper ↔ lower, neither reachable from the root.
-        let e = err(&TINY.replace("root upper\n    UPPER lower", "upper lower\n    lower upper"));
+        let e = err(&TINY.replace(
+            "root upper\n    UPPER lower",
+            "upper lower\n    lower upper",
+        ));
         assert!(e.to_string().contains("not connected to the root"), "{e}");
 
         let e = err(&TINY.replace("length 3", "length nan"));

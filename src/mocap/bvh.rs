@@ -82,7 +82,11 @@ pub fn guess_metres_per_unit(skel: &Skeleton) -> f64 {
 
 /// Parses a BVH file: its skeleton and motion. `metres_per_unit`: the length
 /// unit, or `None` to guess it (module docs).
-pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Result<Parsed<Motion>, ParseError> {
+pub fn parse_bvh(
+    bytes: &[u8],
+    file: &str,
+    metres_per_unit: Option<f64>,
+) -> Result<Parsed<Motion>, ParseError> {
     let ctx = Ctx { file };
     let mut warnings: Vec<Warning> = Vec::new();
     let mut lines = Lines::new(bytes);
@@ -111,14 +115,28 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
                     let is_end = kw == b"END";
                     if is_root {
                         if saw_root {
-                            return Err(ctx.invalid(ln, "a second ROOT: only one skeleton per file is supported"));
+                            return Err(ctx.invalid(
+                                ln,
+                                "a second ROOT: only one skeleton per file is supported",
+                            ));
                         }
                         saw_root = true;
                     } else if stack.is_empty() {
-                        return Err(ctx.expected(ln, "\"ROOT\" before any joint", format!("\"{}\"", show(tok))));
+                        return Err(ctx.expected(
+                            ln,
+                            "\"ROOT\" before any joint",
+                            format!("\"{}\"", show(tok)),
+                        ));
                     }
                     if joints.len() >= MAX_JOINTS {
-                        return Err(ctx.err(ln, ErrorKind::TooLarge { what: "the number of joints", value: joints.len() as u64 + 1, limit: MAX_JOINTS as u64 }));
+                        return Err(ctx.err(
+                            ln,
+                            ErrorKind::TooLarge {
+                                what: "the number of joints",
+                                value: joints.len() as u64 + 1,
+                                limit: MAX_JOINTS as u64,
+                            },
+                        ));
                     }
                     // The name: the remaining tokens up to `{`.
                     let mut parts = Vec::new();
@@ -131,7 +149,11 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
                     let parent = stack.last().copied();
                     let mut jname = if is_end {
                         if parts.first().map(|p| p.eq_ignore_ascii_case("site")) != Some(true) {
-                            return Err(ctx.expected(ln, "\"End Site\"", format!("\"End {}\"", parts.join(" "))));
+                            return Err(ctx.expected(
+                                ln,
+                                "\"End Site\"",
+                                format!("\"End {}\"", parts.join(" ")),
+                            ));
                         }
                         format!("{}_end", joints[parent.expect("checked above")].name)
                     } else {
@@ -148,7 +170,12 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
                         }
                         jname = format!("{base}{n}");
                         if !is_end {
-                            warnings.push(ctx.warning(ln, format!("joint name \"{base}\" repeats; this one is called \"{jname}\"")));
+                            warnings.push(ctx.warning(
+                                ln,
+                                format!(
+                                    "joint name \"{base}\" repeats; this one is called \"{jname}\""
+                                ),
+                            ));
                         }
                     }
                     let mut j = Joint::rigid(jname, parent, DVec3::ZERO);
@@ -159,7 +186,11 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
                 }
                 b"{" => {
                     let Some(p) = pending.take() else {
-                        return Err(ctx.expected(ln, "a ROOT, JOINT or End Site before \"{\"", "\"{\""));
+                        return Err(ctx.expected(
+                            ln,
+                            "a ROOT, JOINT or End Site before \"{\"",
+                            "\"{\"",
+                        ));
                     };
                     stack.push(p);
                 }
@@ -172,10 +203,14 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
                     }
                 }
                 b"OFFSET" => {
-                    let &j = stack.last().ok_or_else(|| ctx.expected(ln, "OFFSET inside a joint", "OFFSET"))?;
+                    let &j = stack
+                        .last()
+                        .ok_or_else(|| ctx.expected(ln, "OFFSET inside a joint", "OFFSET"))?;
                     let mut v = [0.0; 3];
                     for (a, slot) in v.iter_mut().enumerate() {
-                        let t = toks.get(i + 1 + a).ok_or_else(|| ctx.expected(ln, "3 numbers after \"OFFSET\"", format!("{a}")))?;
+                        let t = toks.get(i + 1 + a).ok_or_else(|| {
+                            ctx.expected(ln, "3 numbers after \"OFFSET\"", format!("{a}"))
+                        })?;
                         *slot = number(&ctx, ln, t, "an OFFSET coordinate")?;
                     }
                     joints[j].offset = DVec3::from_array(v);
@@ -183,28 +218,61 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
                     continue;
                 }
                 b"CHANNELS" => {
-                    let &j = stack.last().ok_or_else(|| ctx.expected(ln, "CHANNELS inside a joint", "CHANNELS"))?;
+                    let &j = stack
+                        .last()
+                        .ok_or_else(|| ctx.expected(ln, "CHANNELS inside a joint", "CHANNELS"))?;
                     if joints[j].end_site {
                         return Err(ctx.invalid(ln, "an End Site cannot have CHANNELS"));
                     }
-                    let nt = toks.get(i + 1).ok_or_else(|| ctx.eof(ln, "a channel count after \"CHANNELS\""))?;
-                    let n: usize = std::str::from_utf8(nt).ok().and_then(|s| s.parse().ok()).ok_or_else(|| {
-                        ctx.err(ln, ErrorKind::InvalidNumber { token: show(nt), expected: "a channel count" })
-                    })?;
+                    let nt = toks
+                        .get(i + 1)
+                        .ok_or_else(|| ctx.eof(ln, "a channel count after \"CHANNELS\""))?;
+                    let n: usize = std::str::from_utf8(nt)
+                        .ok()
+                        .and_then(|s| s.parse().ok())
+                        .ok_or_else(|| {
+                            ctx.err(
+                                ln,
+                                ErrorKind::InvalidNumber {
+                                    token: show(nt),
+                                    expected: "a channel count",
+                                },
+                            )
+                        })?;
                     if n > MAX_CHANNELS_PER_JOINT {
-                        return Err(ctx.err(ln, ErrorKind::TooLarge { what: "the channel count", value: n as u64, limit: MAX_CHANNELS_PER_JOINT as u64 }));
+                        return Err(ctx.err(
+                            ln,
+                            ErrorKind::TooLarge {
+                                what: "the channel count",
+                                value: n as u64,
+                                limit: MAX_CHANNELS_PER_JOINT as u64,
+                            },
+                        ));
                     }
                     let mut chans = Vec::with_capacity(n);
                     for k in 0..n {
-                        let t = toks.get(i + 2 + k).ok_or_else(|| ctx.expected(ln, format!("{n} channel names"), format!("{k}")))?;
-                        let c = channel(t).ok_or_else(|| ctx.expected(ln, "a channel such as Xposition or Zrotation", format!("\"{}\"", show(t))))?;
+                        let t = toks.get(i + 2 + k).ok_or_else(|| {
+                            ctx.expected(ln, format!("{n} channel names"), format!("{k}"))
+                        })?;
+                        let c = channel(t).ok_or_else(|| {
+                            ctx.expected(
+                                ln,
+                                "a channel such as Xposition or Zrotation",
+                                format!("\"{}\"", show(t)),
+                            )
+                        })?;
                         if chans.contains(&c) {
-                            return Err(ctx.invalid(ln, format!("channel \"{}\" appears twice", show(t))));
+                            return Err(
+                                ctx.invalid(ln, format!("channel \"{}\" appears twice", show(t)))
+                            );
                         }
                         chans.push(c);
                     }
                     if !joints[j].channels.is_empty() {
-                        return Err(ctx.invalid(ln, format!("joint \"{}\" has a second CHANNELS line", joints[j].name)));
+                        return Err(ctx.invalid(
+                            ln,
+                            format!("joint \"{}\" has a second CHANNELS line", joints[j].name),
+                        ));
                     }
                     // Rotations compose in the order listed (first listed outermost).
                     joints[j].rotations = chans
@@ -221,7 +289,11 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
                 }
                 b"MOTION" => {
                     if pending.is_some() || !stack.is_empty() {
-                        return Err(ctx.expected(ln, "\"}\" closing every joint before MOTION", "MOTION"));
+                        return Err(ctx.expected(
+                            ln,
+                            "\"}\" closing every joint before MOTION",
+                            "MOTION",
+                        ));
                     }
                     motion_line = ln;
                     break 'hier;
@@ -257,13 +329,26 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
         let Some(first) = toks.next() else { continue };
         let f = first.to_ascii_lowercase();
         if f == b"frames:" || f == b"frames" {
-            let mut t = toks.next().ok_or_else(|| ctx.eof(ln, "a frame count after \"Frames:\""))?;
+            let mut t = toks
+                .next()
+                .ok_or_else(|| ctx.eof(ln, "a frame count after \"Frames:\""))?;
             if t == b":" {
-                t = toks.next().ok_or_else(|| ctx.eof(ln, "a frame count after \"Frames:\""))?;
+                t = toks
+                    .next()
+                    .ok_or_else(|| ctx.eof(ln, "a frame count after \"Frames:\""))?;
             }
-            let n: u64 = std::str::from_utf8(t).ok().and_then(|s| s.parse().ok()).ok_or_else(|| {
-                ctx.err(ln, ErrorKind::InvalidNumber { token: show(t), expected: "a frame count" })
-            })?;
+            let n: u64 = std::str::from_utf8(t)
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| {
+                    ctx.err(
+                        ln,
+                        ErrorKind::InvalidNumber {
+                            token: show(t),
+                            expected: "a frame count",
+                        },
+                    )
+                })?;
             declared = Some((ln, n));
         } else if f == b"frame" {
             let t1 = toks.next().unwrap_or(b"");
@@ -279,7 +364,9 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
             } else {
                 return Err(ctx.expected(ln, "\"Frame Time:\"", format!("\"{}\"", show(line))));
             };
-            let tok = t.take().ok_or_else(|| ctx.eof(ln, "a frame time after \"Frame Time:\""))?;
+            let tok = t
+                .take()
+                .ok_or_else(|| ctx.eof(ln, "a frame time after \"Frame Time:\""))?;
             let dt = number(&ctx, ln, tok, "a frame time in seconds")?;
             if dt <= 0.0 {
                 return Err(ctx.expected(ln, "a positive frame time", format!("{dt}")));
@@ -301,13 +388,25 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
         return Err(ctx.eof(frames_line, "\"Frame Time:\" after \"Frames:\""));
     };
     if let Some((ln, _)) = header_rest.first() {
-        return Err(ctx.expected(*ln, "\"Frames:\" and \"Frame Time:\" before the values", "values"));
+        return Err(ctx.expected(
+            *ln,
+            "\"Frames:\" and \"Frame Time:\" before the values",
+            "values",
+        ));
     }
 
-    let skel = Skeleton::new(name_of(file), SkeletonFormat::Bvh, joints, 1.0, AngleUnit::Degrees)
-        .map_err(|m| ctx.err(0, ErrorKind::Hierarchy { message: m }))?;
+    let skel = Skeleton::new(
+        name_of(file),
+        SkeletonFormat::Bvh,
+        joints,
+        1.0,
+        AngleUnit::Degrees,
+    )
+    .map_err(|m| ctx.err(0, ErrorKind::Hierarchy { message: m }))?;
     let nc = skel.n_channels();
-    let reserve = (n_declared as usize).saturating_mul(nc).min(lines.remaining() / 2 + nc);
+    let reserve = (n_declared as usize)
+        .saturating_mul(nc)
+        .min(lines.remaining() / 2 + nc);
     let mut values: Vec<f64> = Vec::with_capacity(reserve);
     let mut last_line = data_start_line;
     for (ln, line) in lines.by_ref() {
@@ -320,12 +419,18 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
     if nc > 0 && values.len() % nc != 0 {
         warnings.push(ctx.warning(
             last_line,
-            format!("the last frame is truncated ({} of {nc} values); it was dropped", values.len() % nc),
+            format!(
+                "the last frame is truncated ({} of {nc} values); it was dropped",
+                values.len() % nc
+            ),
         ));
         values.truncate(n_frames * nc);
     }
     if n_frames as u64 != n_declared {
-        warnings.push(ctx.warning(frames_line, format!("\"Frames:\" says {n_declared}, the file holds {n_frames} complete frames")));
+        warnings.push(ctx.warning(
+            frames_line,
+            format!("\"Frames:\" says {n_declared}, the file holds {n_frames} complete frames"),
+        ));
     }
     if n_frames == 0 && nc > 0 {
         return Err(ctx.eof(last_line, "at least one frame of channel values"));
@@ -335,8 +440,118 @@ pub fn parse_bvh(bytes: &[u8], file: &str, metres_per_unit: Option<f64>) -> Resu
         Some(m) => m,
         None => guess_metres_per_unit(&skel),
     };
-    let motion = Motion::new(Arc::new(skel), 1.0 / dt, AngleUnit::Degrees, values).map_err(|m| ctx.invalid(0, m))?;
-    Ok(Parsed { value: motion, warnings })
+    let motion = Motion::new(Arc::new(skel), 1.0 / dt, AngleUnit::Degrees, values)
+        .map_err(|m| ctx.invalid(0, m))?;
+    Ok(Parsed {
+        value: motion,
+        warnings,
+    })
+}
+
+/// Writes an ASF/AMC motion as BVH text (centimetres, Zrotation Xrotation
+/// Yrotation channels): one BVH joint per ASF bone, placed at the bone's
+/// start, so that every ASF bone end point is a BVH joint (or the End Site
+/// `<bone>_end` of a leaf bone) with the same position on every frame.
+/// The root keeps its name and carries the six channels.
+pub fn write_bvh(motion: &Motion) -> Result<String, String> {
+    use std::fmt::Write;
+    let skel = motion.skeleton();
+    if skel.format != SkeletonFormat::Asf {
+        return Err("only ASF/AMC motions can be written as BVH".into());
+    }
+    let cm = skel.metres_per_unit * 100.0;
+    let n = skel.joints.len();
+    let mut children = vec![Vec::new(); n];
+    for (i, j) in skel.joints.iter().enumerate() {
+        if let Some(p) = j.parent {
+            children[p].push(i);
+        }
+    }
+    let mut out = String::from("HIERARCHY\n");
+    // Depth-first, writing joints in the order their values follow.
+    let mut order = Vec::with_capacity(n);
+    fn emit(
+        i: usize,
+        depth: usize,
+        skel: &Skeleton,
+        children: &[Vec<usize>],
+        cm: f64,
+        out: &mut String,
+        order: &mut Vec<usize>,
+    ) {
+        let pad = "  ".repeat(depth);
+        let j = &skel.joints[i];
+        // A BVH joint sits at the start of its ASF bone: the end of the parent bone.
+        let off = match j.parent {
+            Some(p) if skel.joints[p].parent.is_some() => skel.joints[p].offset * cm,
+            _ => DVec3::ZERO,
+        };
+        order.push(i);
+        let kw = if j.parent.is_none() { "ROOT" } else { "JOINT" };
+        let _ = writeln!(
+            out,
+            "{pad}{kw} {}\n{pad}{{\n{pad}  OFFSET {} {} {}",
+            j.name, off.x, off.y, off.z
+        );
+        if j.parent.is_none() {
+            let _ = writeln!(
+                out,
+                "{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+            );
+        } else {
+            let _ = writeln!(out, "{pad}  CHANNELS 3 Zrotation Xrotation Yrotation");
+        }
+        for &c in &children[i] {
+            emit(c, depth + 1, skel, children, cm, out, order);
+        }
+        if children[i].is_empty() && j.parent.is_some() {
+            let e = j.offset * cm;
+            let _ = writeln!(
+                out,
+                "{pad}  End Site\n{pad}  {{\n{pad}    OFFSET {} {} {}\n{pad}  }}",
+                e.x, e.y, e.z
+            );
+        }
+        let _ = writeln!(out, "{pad}}}");
+    }
+    emit(0, 0, skel, &children, cm, &mut out, &mut order);
+    let _ = writeln!(
+        out,
+        "MOTION\nFrames: {}\nFrame Time: {}",
+        motion.n_frames(),
+        1.0 / motion.fps()
+    );
+    let to_rad = motion.angle_unit().to_radians();
+    let mut pts = vec![DVec3::ZERO; n];
+    let mut line = String::new();
+    for t in 0..motion.n_frames() {
+        let values = motion.frame(t);
+        let rots = super::kinematics::pose_rotations(skel, values, to_rad);
+        super::kinematics::pose_points(skel, values, to_rad, &mut pts);
+        line.clear();
+        for &i in &order {
+            let j = &skel.joints[i];
+            let local = match j.parent {
+                Some(p) => rots[p].conjugate() * rots[i],
+                None => {
+                    let p = pts[0] * cm;
+                    let _ = write!(line, "{} {} {} ", p.x, p.y, p.z);
+                    rots[i]
+                }
+            };
+            let (z, x, y) = local.normalize().to_euler(glam::EulerRot::ZXY);
+            let _ = write!(
+                line,
+                "{} {} {} ",
+                z.to_degrees(),
+                x.to_degrees(),
+                y.to_degrees()
+            );
+        }
+        out.push_str(line.trim_end());
+        out.push('\n');
+    }
+    Ok(out)
 }
 
 fn name_of(file: &str) -> String {
@@ -344,4 +559,61 @@ fn name_of(file: &str) -> String {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| file.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn braces_may_share_lines_and_values_may_wrap() {
+        let src = "HIERARCHY\nROOT Hips {\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n End Site { OFFSET 0 1 0 }\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1 2\n3\n4 5 6\n";
+        let p = parse_bvh(src.as_bytes(), "w.bvh", Some(1.0)).unwrap();
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        let m = p.value;
+        assert_eq!(m.n_frames(), 2);
+        assert_eq!(m.skeleton().joints[1].name, "Hips_end");
+        assert!((m.fps() - 10.0).abs() < 1e-12);
+        assert_eq!(m.trajectories().get(1, 1), [4.0, 6.0, 6.0]);
+    }
+
+    fn err(src: &str) -> ParseError {
+        parse_bvh(src.as_bytes(), "bad.bvh", None).unwrap_err()
+    }
+
+    #[test]
+    fn malformed_files_give_located_errors() {
+        let good = "HIERARCHY\nROOT a\n{\n OFFSET 0 0 0\n CHANNELS 3 Xrotation Yrotation Zrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n1 2 3\n";
+        assert!(parse_bvh(good.as_bytes(), "g.bvh", None).is_ok());
+        let e = err(&good.replace("Yrotation", "Wrotation"));
+        assert_eq!(e.line, 5);
+        assert!(e.to_string().contains("\"Wrotation\""), "{e}");
+        let e = err(&good.replace("1 2 3", "1 nan 3"));
+        assert_eq!(
+            (e.line, matches!(e.kind, ErrorKind::NonFinite { .. })),
+            (10, true),
+            "{e}"
+        );
+        let e = err(&good.replace("}\nMOTION", "MOTION"));
+        assert!(e.to_string().contains("closing every joint"), "{e}");
+        let e = err(&good.replace("CHANNELS 3", "CHANNELS 99999999"));
+        assert!(matches!(e.kind, ErrorKind::TooLarge { .. }), "{e}");
+        let e = err(&good.replace("Frame Time: 0.1", "Frame Time: 0"));
+        assert!(e.to_string().contains("positive frame time"), "{e}");
+        let e = err(&good.replace("1 2 3\n", ""));
+        assert!(e.to_string().contains("at least one frame"), "{e}");
+        let e = err(&good.replace("ROOT a\n{", "ROOT a\n{\n}\n}"));
+        assert!(e.line > 0, "{e}");
+        // Truncated data: complete frames are kept, with a warning.
+        let p = parse_bvh(
+            good.replace("Frames: 1", "Frames: 3")
+                .replace("1 2 3\n", "1 2 3\n4 5 6\n7 8\n")
+                .as_bytes(),
+            "t.bvh",
+            None,
+        )
+        .unwrap();
+        assert_eq!(p.value.n_frames(), 2);
+        assert_eq!(p.warnings.len(), 2, "{:?}", p.warnings);
+    }
 }

@@ -201,7 +201,12 @@ impl Ctx<'_> {
         self.err(line, ErrorKind::Invalid(message.into()))
     }
 
-    pub fn expected(&self, line: usize, expected: impl Into<String>, found: impl Into<String>) -> ParseError {
+    pub fn expected(
+        &self,
+        line: usize,
+        expected: impl Into<String>,
+        found: impl Into<String>,
+    ) -> ParseError {
         self.err(
             line,
             ErrorKind::Expected {

@@ -11,12 +11,18 @@ pub const MAX_FILE_BYTES: u64 = 2 << 30;
 
 /// Reads a whole file, refusing files over [`MAX_FILE_BYTES`].
 pub fn read_file(path: &Path) -> Result<Vec<u8>, Error> {
-    let io = |source| Error::Io { path: path.display().to_string(), source };
+    let io = |source| Error::Io {
+        path: path.display().to_string(),
+        source,
+    };
     let meta = std::fs::metadata(path).map_err(io)?;
     if meta.len() > MAX_FILE_BYTES {
         return Err(Error::Format {
             file: path.display().to_string(),
-            message: format!("file is {} bytes, more than the limit of {MAX_FILE_BYTES}", meta.len()),
+            message: format!(
+                "file is {} bytes, more than the limit of {MAX_FILE_BYTES}",
+                meta.len()
+            ),
         });
     }
     std::fs::read(path).map_err(io)
@@ -30,7 +36,11 @@ pub fn read_joint_map(path: &Path) -> Result<JointMap, Error> {
 }
 
 /// Reads a motion file (and its ASF skeleton for AMC).
-pub fn load_files(motion: &Path, skeleton: Option<&Path>, opts: &LoadOptions) -> Result<Parsed<Motion>, Error> {
+pub fn load_files(
+    motion: &Path,
+    skeleton: Option<&Path>,
+    opts: &LoadOptions,
+) -> Result<Parsed<Motion>, Error> {
     let m_bytes = read_file(motion)?;
     let m_name = motion.display().to_string();
     let s = match skeleton {
@@ -38,14 +48,21 @@ pub fn load_files(motion: &Path, skeleton: Option<&Path>, opts: &LoadOptions) ->
         None => None,
     };
     load_motion(
-        Source { name: &m_name, bytes: &m_bytes },
+        Source {
+            name: &m_name,
+            bytes: &m_bytes,
+        },
         s.as_ref().map(|(b, n)| Source { name: n, bytes: b }),
         opts,
     )
 }
 
 /// Reads a motion and returns its standard-joint trajectories.
-pub fn load_standard(motion: &Path, skeleton: Option<&Path>, joint_map: Option<&Path>) -> Result<StandardTrajectories, Error> {
+pub fn load_standard(
+    motion: &Path,
+    skeleton: Option<&Path>,
+    joint_map: Option<&Path>,
+) -> Result<StandardTrajectories, Error> {
     let opts = LoadOptions {
         joint_map: joint_map.map(read_joint_map).transpose()?,
         ..LoadOptions::default()
@@ -54,7 +71,11 @@ pub fn load_standard(motion: &Path, skeleton: Option<&Path>, joint_map: Option<&
 }
 
 /// [`load_standard`] with full [`LoadOptions`] (e.g. a frame-rate override).
-pub fn load_standard_with(motion: &Path, skeleton: Option<&Path>, opts: &LoadOptions) -> Result<StandardTrajectories, Error> {
+pub fn load_standard_with(
+    motion: &Path,
+    skeleton: Option<&Path>,
+    opts: &LoadOptions,
+) -> Result<StandardTrajectories, Error> {
     let m = load_files(motion, skeleton, opts)?;
     standard_trajectories(&m.value, opts.joint_map.as_ref())
 }

@@ -187,8 +187,14 @@ impl JointMap {
                     (RElbow, &["RightForeArm"]),
                     (LWrist, &["LeftFingerBase"]),
                     (RWrist, &["RightFingerBase"]),
-                    (LFingers, &["LeftHandIndex1_end", "LFingers_end", "LeftHandIndex1"]),
-                    (RFingers, &["RightHandIndex1_end", "RFingers_end", "RightHandIndex1"]),
+                    (
+                        LFingers,
+                        &["LeftHandIndex1_end", "LFingers_end", "LeftHandIndex1"],
+                    ),
+                    (
+                        RFingers,
+                        &["RightHandIndex1_end", "RFingers_end", "RightHandIndex1"],
+                    ),
                 ],
             ),
             JointMap::from_table(
@@ -214,8 +220,14 @@ impl JointMap {
                     (RElbow, &["RightForeArm"]),
                     (LWrist, &["LeftHand"]),
                     (RWrist, &["RightHand"]),
-                    (LFingers, &["LeftHandMiddle1", "LeftHandIndex1", "LeftHand_end"]),
-                    (RFingers, &["RightHandMiddle1", "RightHandIndex1", "RightHand_end"]),
+                    (
+                        LFingers,
+                        &["LeftHandMiddle1", "LeftHandIndex1", "LeftHand_end"],
+                    ),
+                    (
+                        RFingers,
+                        &["RightHandMiddle1", "RightHandIndex1", "RightHand_end"],
+                    ),
                 ],
             ),
         ]
@@ -235,10 +247,14 @@ impl JointMap {
         let metres_per_unit = match raw.unit {
             None => None,
             Some(UnitSpec::Factor(f)) if f.is_finite() && f > 0.0 => Some(f),
-            Some(UnitSpec::Factor(f)) => return Err(err(format!("unit factor {f} is not a positive number"))),
-            Some(UnitSpec::Name(n)) => Some(
-                unit_factor(&n).ok_or_else(|| err(format!("unknown unit \"{n}\" (expected m, cm, mm, in, ft or a number)")))?,
-            ),
+            Some(UnitSpec::Factor(f)) => {
+                return Err(err(format!("unit factor {f} is not a positive number")))
+            }
+            Some(UnitSpec::Name(n)) => Some(unit_factor(&n).ok_or_else(|| {
+                err(format!(
+                    "unknown unit \"{n}\" (expected m, cm, mm, in, ft or a number)"
+                ))
+            })?),
         };
         let mut candidates = vec![Vec::new(); StandardJoint::COUNT];
         for (k, v) in raw.joints {
@@ -265,7 +281,10 @@ impl JointMap {
     }
 
     /// Point index of each standard joint in `skel`, or the names that are missing.
-    pub fn resolve(&self, skel: &Skeleton) -> Result<[usize; StandardJoint::COUNT], Vec<StandardJoint>> {
+    pub fn resolve(
+        &self,
+        skel: &Skeleton,
+    ) -> Result<[usize; StandardJoint::COUNT], Vec<StandardJoint>> {
         let mut out = [0usize; StandardJoint::COUNT];
         let mut missing = Vec::new();
         for j in StandardJoint::ALL {
@@ -291,7 +310,10 @@ impl JointMap {
 /// Resolves the standard joints of `skel`: with `user` if given, else the
 /// ASF map or the first built-in BVH map that covers every joint. The error
 /// names the missing joints of the closest map.
-pub fn resolve_standard(skel: &Skeleton, user: Option<&JointMap>) -> Result<([usize; StandardJoint::COUNT], String), Error> {
+pub fn resolve_standard(
+    skel: &Skeleton,
+    user: Option<&JointMap>,
+) -> Result<([usize; StandardJoint::COUNT], String), Error> {
     let maps = match (user, skel.format) {
         (Some(m), _) => vec![m.clone()],
         (None, SkeletonFormat::Asf) => vec![JointMap::asf()],
@@ -312,7 +334,11 @@ pub fn resolve_standard(skel: &Skeleton, user: Option<&JointMap>) -> Result<([us
     Err(Error::MissingJoints {
         file: skel.name.clone(),
         map,
-        missing: missing.iter().map(|j| j.name()).collect::<Vec<_>>().join(", "),
+        missing: missing
+            .iter()
+            .map(|j| j.name())
+            .collect::<Vec<_>>()
+            .join(", "),
     })
 }
 
@@ -338,7 +364,10 @@ mod tests {
     #[test]
     fn rejects_unknown_joints_and_units() {
         let e = JointMap::parse("[joints]\nknee = \"K\"\n", "m.toml").unwrap_err();
-        assert!(e.to_string().contains("unknown standard joint \"knee\""), "{e}");
+        assert!(
+            e.to_string().contains("unknown standard joint \"knee\""),
+            "{e}"
+        );
         let e = JointMap::parse("unit = \"furlong\"\n[joints]\n", "m.toml").unwrap_err();
         assert!(e.to_string().contains("unknown unit \"furlong\""), "{e}");
         let e = JointMap::parse("[joints]\nroot = []\n", "m.toml").unwrap_err();

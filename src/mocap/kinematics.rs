@@ -71,7 +71,11 @@ impl FkPlan {
                     Channel::Rotation(_) => {}
                 }
             }
-            let rot = j.rotations.iter().map(|&(a, k)| (a, j.first_channel + k)).collect();
+            let rot = j
+                .rotations
+                .iter()
+                .map(|&(a, k)| (a, j.first_channel + k))
+                .collect();
             let plan = match (skel.format, j.parent) {
                 (SkeletonFormat::Asf, None) => JointPlan {
                     joint: i,
@@ -170,6 +174,23 @@ impl FkPlan {
     }
 }
 
+/// World rotations R of every joint for one pose (ASF: R_bone, the
+/// rotation that moves the bone's own end; BVH: R_world). Indexed by joint.
+pub fn pose_rotations(skel: &Skeleton, values: &[f64], to_rad: f64) -> Vec<DQuat> {
+    let plan = FkPlan::new(skel);
+    let mut q = vec![DQuat::IDENTITY; skel.joints.len()];
+    let mut pts = vec![DVec3::ZERO; skel.joints.len()];
+    plan.pose(values, to_rad, &mut q, &mut pts);
+    if skel.format == SkeletonFormat::Asf {
+        for (i, j) in skel.joints.iter().enumerate() {
+            if j.parent.is_some() {
+                q[i] = (q[i] * quat_of(j.axis).conjugate()).normalize();
+            }
+        }
+    }
+    q
+}
+
 /// Points of one pose (channel values `values`, angles × `to_rad` = radians)
 /// in file units.
 pub(crate) fn pose_points(skel: &Skeleton, values: &[f64], to_rad: f64, out: &mut [DVec3]) {
@@ -199,9 +220,79 @@ pub fn forward(motion: &Motion) -> Trajectories {
             tr.set(
                 t,
                 j,
-                [(p.x * scale) as f32, (p.y * scale) as f32, (p.z * scale) as f32],
+                [
+                    (p.x * scale) as f32,
+                    (p.y * scale) as f32,
+                    (p.z * scale) as f32,
+                ],
             );
         }
     }
     tr
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::mocap::{amc, asf, bvh};
+
+    fn close(a: [f32; 3], b: [f64; 3], tol: f64) -> bool {
+        a.iter().zip(b).all(|(x, y)| (*x as f64 - y).abs() < tol)
+    }
+
+    /// 90° about each axis, and Z·X·Y channel order (first listed outermost).
+    #[test]
+    fn bvh_hand_built_pose_matches_analytic_positions() {
+        let src = "HIERARCHY\nROOT a\n{\n OFFSET 5 5 5\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n JOINT b\n {\n  OFFSET 0 1 0\n  CHANNELS 3 Xrotation Yrotation Zrotation\n  End Site\n  {\n   OFFSET 1 0 0\n  }\n }\n}\nMOTION\nFrames: 4\nFrame Time: 0.5\n\
+0 0 0 90 0 0 0 0 0\n\
+1 2 3 0 90 0 0 0 0\n\
+0 0 0 0 0 90 0 0 90\n\
+0 0 0 90 90 0 0 0 0\n";
+        let m = bvh::parse_bvh(src.as_bytes(), "t.bvh", Some(1.0))
+            .unwrap()
+            .value;
+        assert_eq!(m.fps(), 2.0);
+        let tr = m.trajectories();
+        let (a, b, e) = (0, 1, 2);
+        // Rz 90: (0,1,0) → (−1,0,0), (1,0,0) → (0,1,0). Position channels replace the OFFSET.
+        assert!(close(tr.get(0, a), [0.0, 0.0, 0.0], 1e-6));
+        assert!(close(tr.get(0, b), [-1.0, 0.0, 0.0], 1e-6));
+        assert!(close(tr.get(0, e), [-1.0, 1.0, 0.0], 1e-6));
+        // Rx 90: (0,1,0) → (0,0,1).
+        assert!(close(tr.get(1, b), [1.0, 2.0, 4.0], 1e-6));
+        assert!(close(tr.get(1, e), [2.0, 2.0, 4.0], 1e-6));
+        // Ry 90 at the root, Rz 90 at b: end = b + Ry·Rz·(1,0,0) = (0,1,0) + (0,1,0).
+        assert!(close(tr.get(2, b), [0.0, 1.0, 0.0], 1e-6));
+        assert!(close(tr.get(2, e), [0.0, 2.0, 0.0], 1e-6));
+        // Rz·Rx (Z listed first): (0,1,0) → (0,0,1); (1,0,0) → (0,1,0). Rx·Rz would give (−1,0,0).
+        assert!(close(tr.get(3, b), [0.0, 0.0, 1.0], 1e-6));
+        assert!(close(tr.get(3, e), [0.0, 1.0, 1.0], 1e-6));
+    }
+
+    const TINY_ASF: &str = ":units\n length 1\n angle deg\n:root\n order TX TY TZ RX RY RZ\n axis XYZ\n position 0 0 0\n orientation 0 0 0\n:bonedata\n begin\n  name upper\n  direction 0 1 0\n  length 2\n  axis 0 0 90 XYZ\n  dof rx ry rz\n end\n begin\n  name lower\n  direction 1 0 0\n  length 3\n  axis 0 0 0 XYZ\n  dof rx\n end\n:hierarchy\n begin\n  root upper\n  upper lower\n end\n";
+
+    /// L = C·M·C⁻¹ with C = Rz(90°): a dof rx of `upper` turns about world Y.
+    #[test]
+    fn asf_local_rotation_is_conjugated_by_the_axis_frame() {
+        let skel = Arc::new(asf::parse_asf(TINY_ASF.as_bytes(), "t.asf").unwrap().value);
+        let amc = "1\nroot 1 0 0 0 0 0\nupper 90 0 0\nlower 0\n2\nroot 0 0 0 0 0 0\nupper 0 0 90\nlower 0\n3\nroot 0 0 0 0 0 0\nupper 0 0 0\nlower 90\n";
+        let m = amc::parse_amc(amc.as_bytes(), "t.amc", skel).unwrap().value;
+        let tr = m.trajectories();
+        let s = 0.0254; // length 1 → inches
+        let p = |t, j| {
+            let v = tr.get(t, j);
+            [v[0] as f64 / s, v[1] as f64 / s, v[2] as f64 / s]
+        };
+        let near = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
+        // Frame 1: Ry(90) about the world: upper end stays (1,2,0); lower = (1,2,0) + Ry90·(3,0,0).
+        assert!(near(p(0, 1), [1.0, 2.0, 0.0]), "{:?}", p(0, 1));
+        assert!(near(p(0, 2), [1.0, 2.0, -3.0]), "{:?}", p(0, 2));
+        // Frame 2: rz commutes with C = Rz: upper end = Rz90·(0,2,0) = (−2,0,0); lower adds Rz90·(3,0,0).
+        assert!(near(p(1, 1), [-2.0, 0.0, 0.0]), "{:?}", p(1, 1));
+        assert!(near(p(1, 2), [-2.0, 3.0, 0.0]), "{:?}", p(1, 2));
+        // Frame 3: lower's own rx spins it about its own direction: its end does not move.
+        assert!(near(p(2, 2), [3.0, 2.0, 0.0]), "{:?}", p(2, 2));
+    }
 }

@@ -6,7 +6,10 @@ use std::sync::Arc;
 use super::error::Error;
 use super::jointmap::{resolve_standard, JointMap};
 use super::skeleton::{Skeleton, SkeletonFormat};
-use super::{amc, asf, bvh, standard_names, Motion, Parsed, StandardJoint, StandardTrajectories, Trajectories};
+use super::{
+    amc, asf, bvh, standard_names, Motion, Parsed, StandardJoint, StandardTrajectories,
+    Trajectories,
+};
 
 /// A mocap file format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -39,7 +42,10 @@ impl Format {
             Some(Format::Bvh)
         } else if head.contains(":bonedata") || head.contains(":hierarchy") {
             Some(Format::Asf)
-        } else if head.contains(":fully-specified") || head.contains(":degrees") || head.contains(":radians") {
+        } else if head.contains(":fully-specified")
+            || head.contains(":degrees")
+            || head.contains(":radians")
+        {
             Some(Format::Amc)
         } else {
             None
@@ -74,7 +80,10 @@ pub fn load_skeleton(src: Source<'_>) -> Result<Parsed<Arc<Skeleton>>, Error> {
     match Format::detect(src.name, src.bytes) {
         Some(Format::Asf) | None => {
             let p = asf::parse_asf(src.bytes, src.name)?;
-            Ok(Parsed { value: Arc::new(p.value), warnings: p.warnings })
+            Ok(Parsed {
+                value: Arc::new(p.value),
+                warnings: p.warnings,
+            })
         }
         Some(f) => Err(Error::Format {
             file: src.name.to_string(),
@@ -84,20 +93,26 @@ pub fn load_skeleton(src: Source<'_>) -> Result<Parsed<Arc<Skeleton>>, Error> {
 }
 
 /// Parses a motion file. AMC needs `skeleton` (its ASF); BVH carries its own.
-pub fn load_motion(motion: Source<'_>, skeleton: Option<Source<'_>>, opts: &LoadOptions) -> Result<Parsed<Motion>, Error> {
+pub fn load_motion(
+    motion: Source<'_>,
+    skeleton: Option<Source<'_>>,
+    opts: &LoadOptions,
+) -> Result<Parsed<Motion>, Error> {
     let format = Format::detect(motion.name, motion.bytes).ok_or_else(|| Error::Format {
         file: motion.name.to_string(),
         message: "not a motion file relmo can read (expected .amc with its .asf, or .bvh)".into(),
     })?;
     let mut parsed = match format {
-        Format::Asf => {
-            return Err(Error::Format {
-                file: motion.name.to_string(),
-                message: "an ASF file holds a skeleton only; give the AMC motion with --skeleton FILE.asf".into(),
-            })
-        }
+        Format::Asf => return Err(Error::Format {
+            file: motion.name.to_string(),
+            message:
+                "an ASF file holds a skeleton only; give the AMC motion with --skeleton FILE.asf"
+                    .into(),
+        }),
         Format::Amc => {
-            let skel = skeleton.ok_or_else(|| Error::MissingSkeleton { file: motion.name.to_string() })?;
+            let skel = skeleton.ok_or_else(|| Error::MissingSkeleton {
+                file: motion.name.to_string(),
+            })?;
             let s = load_skeleton(skel)?;
             load_amc(motion, s.value, s.warnings)?
         }
@@ -116,18 +131,31 @@ pub fn load_motion(motion: Source<'_>, skeleton: Option<Source<'_>>, opts: &Load
 
 /// Parses an AMC motion for an already parsed skeleton (`warnings` are the
 /// skeleton's, carried along).
-pub fn load_amc(motion: Source<'_>, skeleton: Arc<Skeleton>, mut warnings: Vec<super::Warning>) -> Result<Parsed<Motion>, Error> {
+pub fn load_amc(
+    motion: Source<'_>,
+    skeleton: Arc<Skeleton>,
+    mut warnings: Vec<super::Warning>,
+) -> Result<Parsed<Motion>, Error> {
     let p = amc::parse_amc(motion.bytes, motion.name, skeleton)?;
     warnings.extend(p.warnings);
-    Ok(Parsed { value: p.value, warnings })
+    Ok(Parsed {
+        value: p.value,
+        warnings,
+    })
 }
 
 /// The standard joints' trajectories of a motion (forward kinematics, then
 /// the joint map). Missing joints give an error that names them.
-pub fn standard_trajectories(motion: &Motion, map: Option<&JointMap>) -> Result<StandardTrajectories, Error> {
+pub fn standard_trajectories(
+    motion: &Motion,
+    map: Option<&JointMap>,
+) -> Result<StandardTrajectories, Error> {
     let (idx, _) = resolve_standard(motion.skeleton(), map)?;
     let all = motion.trajectories();
-    Ok(StandardTrajectories::new(all.select(&idx, standard_names())).expect("standard names in order"))
+    Ok(
+        StandardTrajectories::new(all.select(&idx, standard_names()))
+            .expect("standard names in order"),
+    )
 }
 
 /// The standard joints followed by every point of the skeleton under its own
@@ -158,7 +186,11 @@ pub fn all_trajectories(motion: &Motion, map: Option<&JointMap>) -> Result<Traje
             }
         }
         let alias = n == "lclavicle" || n == "rclavicle";
-        let n = if std.is_some() || alias { format!("{n}{suffix}") } else { n.clone() };
+        let n = if std.is_some() || alias {
+            format!("{n}{suffix}")
+        } else {
+            n.clone()
+        };
         sel.push(i);
         names.push(n);
     }

@@ -209,10 +209,16 @@ impl Skeleton {
             for &i in &eval_order {
                 seen[i] = true;
             }
-            let lost: Vec<&str> = (0..n).filter(|&i| !seen[i]).map(|i| joints[i].name.as_str()).collect();
+            let lost: Vec<&str> = (0..n)
+                .filter(|&i| !seen[i])
+                .map(|i| joints[i].name.as_str())
+                .collect();
             return Err(format!(
                 "{} not connected to the root (a cycle in the hierarchy?)",
-                lost.iter().map(|s| format!("\"{s}\"")).collect::<Vec<_>>().join(", ")
+                lost.iter()
+                    .map(|s| format!("\"{s}\""))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ));
         }
         let mut next = 0;
@@ -248,7 +254,9 @@ impl Skeleton {
 
     /// Index of the joint called `name` (ASCII case-insensitive).
     pub fn find(&self, name: &str) -> Option<usize> {
-        self.joints.iter().position(|j| j.name.eq_ignore_ascii_case(name))
+        self.joints
+            .iter()
+            .position(|j| j.name.eq_ignore_ascii_case(name))
     }
 
     /// Rest-pose point positions in file units: rotations zero, BVH

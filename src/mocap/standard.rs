@@ -213,7 +213,10 @@ impl StandardTrajectories {
     /// the CMU/HDM05 frame, left = +x) and every left joint swapped with its
     /// right twin.
     pub fn mirrored(&self) -> StandardTrajectories {
-        let order: Vec<usize> = StandardJoint::ALL.iter().map(|j| j.mirror().index()).collect();
+        let order: Vec<usize> = StandardJoint::ALL
+            .iter()
+            .map(|j| j.mirror().index())
+            .collect();
         let mut tr = self.0.select(&order, standard_names());
         tr.map_positions(|[x, y, z]| [-x, y, z]);
         StandardTrajectories(tr)
@@ -227,7 +230,10 @@ impl StandardTrajectories {
 
 /// The 22 standard names in canonical order.
 pub fn standard_names() -> Vec<String> {
-    StandardJoint::ALL.iter().map(|j| j.name().to_string()).collect()
+    StandardJoint::ALL
+        .iter()
+        .map(|j| j.name().to_string())
+        .collect()
 }
 
 #[cfg(test)]

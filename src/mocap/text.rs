@@ -237,7 +237,12 @@ fn slow(tok: &[u8]) -> Option<f64> {
 
 /// Parses a finite number or says what was expected.
 #[inline]
-pub(crate) fn number(ctx: &Ctx<'_>, line: usize, tok: &[u8], expected: &'static str) -> Result<f64, ParseError> {
+pub(crate) fn number(
+    ctx: &Ctx<'_>,
+    line: usize,
+    tok: &[u8],
+    expected: &'static str,
+) -> Result<f64, ParseError> {
     match parse_f64(tok) {
         Some(v) if v.is_finite() => Ok(v),
         Some(_) => Err(ctx.err(line, ErrorKind::NonFinite { token: show(tok) })),
@@ -261,7 +266,11 @@ pub(crate) fn numbers<const N: usize>(
     let mut out = [0.0; N];
     for (k, slot) in out.iter_mut().enumerate() {
         let tok = toks.next().ok_or_else(|| {
-            ctx.expected(line, format!("{N} numbers after \"{what}\""), format!("{k}"))
+            ctx.expected(
+                line,
+                format!("{N} numbers after \"{what}\""),
+                format!("{k}"),
+            )
         })?;
         *slot = number(ctx, line, tok, "a number")?;
     }
@@ -296,10 +305,30 @@ mod tests {
     #[test]
     fn fast_float_equals_std_on_tricky_inputs() {
         let cases = [
-            "0", "-0", "1", "-12.3456", "168.3", "7.62852e-016", "1.5367e-011", "-1.27222e-014",
-            "0.1", "0.2", "0.3", "123456789012345678", "1234567890123456789012", "9007199254740993",
-            "1e22", "1e23", "4.9e-324", "1.7976931348623157e308", ".5", "5.", "+3.25", "1E5",
-            "0.000000000000000000000000001", "99999999999999999999.5",
+            "0",
+            "-0",
+            "1",
+            "-12.3456",
+            "168.3",
+            "7.62852e-016",
+            "1.5367e-011",
+            "-1.27222e-014",
+            "0.1",
+            "0.2",
+            "0.3",
+            "123456789012345678",
+            "1234567890123456789012",
+            "9007199254740993",
+            "1e22",
+            "1e23",
+            "4.9e-324",
+            "1.7976931348623157e308",
+            ".5",
+            "5.",
+            "+3.25",
+            "1E5",
+            "0.000000000000000000000000001",
+            "99999999999999999999.5",
         ];
         for c in cases {
             let expect: f64 = c.parse().unwrap();

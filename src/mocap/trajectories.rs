@@ -39,7 +39,11 @@ impl Trajectories {
     pub fn from_frames(fps: f64, names: Vec<String>, frames: &[Vec<[f32; 3]>]) -> Self {
         let mut out = Trajectories::zeros(fps, names, frames.len());
         for (t, frame) in frames.iter().enumerate() {
-            assert_eq!(frame.len(), out.n_points(), "frame {t} has the wrong number of points");
+            assert_eq!(
+                frame.len(),
+                out.n_points(),
+                "frame {t} has the wrong number of points"
+            );
             for (j, p) in frame.iter().enumerate() {
                 out.set(t, j, *p);
             }
@@ -97,7 +101,11 @@ impl Trajectories {
     pub fn get(&self, t: usize, j: usize) -> [f32; 3] {
         let n = self.n_frames;
         let base = j * 3 * n + t;
-        [self.data[base], self.data[base + n], self.data[base + 2 * n]]
+        [
+            self.data[base],
+            self.data[base + n],
+            self.data[base + 2 * n],
+        ]
     }
 
     /// Sets the position of point `j` at frame `t`.

@@ -1,0 +1,142 @@
+//! Shared helpers for the integration tests.
+//!
+//! Real-data tests read the shared corpus from `RELMO_DATA_DIR` (default:
+//! `../shared/data` beside the checkout) and its golden outputs from
+//! `<data>/../golden`. Without the folder they print a notice and pass —
+//! except under `CI=true`, where a missing corpus is a failure.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+/// The shared corpus folder, or `None` (after a notice) when it is absent.
+///
+/// # Panics
+/// When the folder is absent and `CI=true`.
+pub fn data_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("RELMO_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+    if dir.join("labels.csv").is_file() {
+        return Some(dir);
+    }
+    if std::env::var("CI").map(|v| v == "true").unwrap_or(false) {
+        panic!(
+            "CI=true but the shared corpus is missing at {} (set RELMO_DATA_DIR)",
+            dir.display()
+        );
+    }
+    eprintln!(
+        "notice: shared corpus not found at {}; skipping real-data test",
+        dir.display()
+    );
+    None
+}
+
+/// The golden outputs beside the corpus.
+pub fn golden_dir(data: &Path) -> PathBuf {
+    data.join("../golden")
+}
+
+/// One row of `labels.csv`.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub path: PathBuf,
+    pub format: String,
+    pub skeleton: Option<PathBuf>,
+    pub fps: f64,
+    pub frames: usize,
+    pub label: String,
+    pub rel: String,
+}
+
+/// The AMC and BVH rows of `labels.csv`.
+pub fn motions(data: &Path) -> Vec<Row> {
+    let text = std::fs::read_to_string(data.join("labels.csv")).expect("labels.csv");
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            if c.len() < 6 || !(c[1] == "amc" || c[1] == "bvh") {
+                return None;
+            }
+            Some(Row {
+                path: data.join(c[0]),
+                format: c[1].to_string(),
+                skeleton: (c[1] == "amc").then(|| data.join(c[2])),
+                fps: c[3].parse().unwrap(),
+                frames: c[4].parse().unwrap(),
+                label: c[5].to_string(),
+                rel: c[0].to_string(),
+            })
+        })
+        .collect()
+}
+
+/// Checks that forward kinematics kept every bone's length on every frame:
+/// ASF |end(b) − end(parent)| = |direction·length|; BVH |p(j) − p(parent)| =
+/// |t(j)| with position channels replacing the OFFSET. Joints with
+/// translation or length channels on ASF bones are skipped. Returns the
+/// number of (frame, bone) pairs checked.
+pub fn assert_bone_lengths(
+    m: &relmo::mocap::Motion,
+    tr: &relmo::mocap::Trajectories,
+    what: &str,
+) -> usize {
+    use relmo::mocap::{Channel, SkeletonFormat};
+    let skel = m.skeleton();
+    let scale = skel.metres_per_unit;
+    let mut n = 0;
+    for (ji, j) in skel.joints.iter().enumerate() {
+        let Some(p) = j.parent else { continue };
+        let has_trans = j
+            .channels
+            .iter()
+            .any(|c| !matches!(c, Channel::Rotation(_)));
+        if skel.format == SkeletonFormat::Asf && has_trans {
+            continue;
+        }
+        for t in 0..m.n_frames() {
+            let mut off = j.offset;
+            if skel.format == SkeletonFormat::Bvh {
+                for (k, c) in j.channels.iter().enumerate() {
+                    if let Channel::Translation(a) = c {
+                        off[a.index()] = m.frame(t)[j.first_channel + k];
+                    }
+                }
+            }
+            let want = off.length() * scale;
+            let a = tr.get(t, ji);
+            let b = tr.get(t, p);
+            let d = ((a[0] as f64 - b[0] as f64).powi(2)
+                + (a[1] as f64 - b[1] as f64).powi(2)
+                + (a[2] as f64 - b[2] as f64).powi(2))
+            .sqrt();
+            let tol =
+                2e-6 + 1e-6 * want + 1e-7 * (a[0].abs().max(a[1].abs()).max(a[2].abs()) as f64);
+            assert!(
+                (d - want).abs() <= tol,
+                "{what}: frame {t}, bone \"{}\": length {d} m, expected {want} m",
+                j.name
+            );
+            n += 1;
+        }
+    }
+    n
+}
+
+/// Largest coordinate difference between two trajectories over the points
+/// of `a` whose names `b` also has (metres).
+pub fn max_diff_by_name(a: &relmo::mocap::Trajectories, b: &relmo::mocap::Trajectories) -> f64 {
+    assert_eq!(a.n_frames(), b.n_frames());
+    let mut md = 0.0f64;
+    for (ja, name) in a.names().iter().enumerate() {
+        let Some(jb) = b.index_of(name) else { continue };
+        for t in 0..a.n_frames() {
+            let (p, q) = (a.get(t, ja), b.get(t, jb));
+            for k in 0..3 {
+                md = md.max((p[k] as f64 - q[k] as f64).abs());
+            }
+        }
+    }
+    md
+}
