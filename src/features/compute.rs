@@ -77,8 +77,19 @@ impl FeatureSet {
     /// scaled by the body units of frame 0 (§1.3). Deterministic: fixed
     /// evaluation order, `f64` throughout, no fast-math.
     pub fn compute(&self, motion: &StandardTrajectories) -> FeatureMatrix {
+        self.compute_with_units(motion, &BodyUnits::measure(motion))
+    }
+
+    /// [`FeatureSet::compute`] with thresholds scaled by given body units
+    /// instead of those of frame 0 (e.g. [`BodyUnits::mirrored`], or units
+    /// measured once per actor).
+    pub fn compute_with_units(
+        &self,
+        motion: &StandardTrajectories,
+        units: &BodyUnits,
+    ) -> FeatureMatrix {
         let pos = Positions::new(motion);
-        let units = BodyUnits::measure(motion);
+        let units = *units;
         let mut rows = vec![0u64; pos.n_frames()];
         for_each_quantity(self, &pos, |def, values| {
             let scale = def.unit.scale(&units);

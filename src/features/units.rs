@@ -77,6 +77,24 @@ impl BodyUnits {
     }
 }
 
+impl BodyUnits {
+    /// The units [`BodyUnits::measure`] finds on the left/right mirrored
+    /// motion: `hl` (right humerus) and `hlL` (left humerus) swap; `fl`
+    /// (right femur) is kept, as the left femur is not measured; the
+    /// symmetric units are unchanged.
+    ///
+    /// Because `hl` names the *right* arm, a motion and its mirror image only
+    /// have mirrored features (§3) when both use the **same** units, the
+    /// original's: pass them to [`FeatureSet::compute_with_units`](super::FeatureSet::compute_with_units).
+    pub fn mirrored(&self) -> BodyUnits {
+        BodyUnits {
+            hl: self.hl_left,
+            hl_left: self.hl,
+            ..*self
+        }
+    }
+}
+
 /// What a real-valued quantity measures, to check that a threshold's unit fits it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Dimension {
