@@ -1,6 +1,6 @@
 //! relmo: relational motion retrieval for 3D motion capture.
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod features;
 pub mod mocap;
-pub mod cli;
