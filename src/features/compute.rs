@@ -267,6 +267,30 @@ mod tests {
     }
 
     #[test]
+    fn mirrored_quantities_of_left_right_pairs() {
+        // pairs whose definitions are literal mirror images of each other
+        let set = FeatureSet::standard();
+        for (a, b) in [
+            (3, 4),
+            (5, 6),
+            (7, 8),
+            (11, 12),
+            (13, 14),
+            (17, 18),
+            (20, 21),
+            (25, 26),
+            (27, 28),
+            (29, 30),
+            (33, 34),
+        ] {
+            let qa = &set.feature(a).unwrap().quantity;
+            let qb = &set.feature(b).unwrap().quantity;
+            assert_eq!(&qa.mirrored(), qb, "F{a} vs F{b}");
+            assert_eq!(&qb.mirrored(), qa, "F{b} vs F{a}");
+        }
+    }
+
+    #[test]
     fn shared_quantities_and_raw_columns() {
         let clip = StandardTrajectories::from_frames(120.0, &vec![standing(); 3]);
         let raw = FeatureSet::standard().compute_raw(&clip);

@@ -211,14 +211,14 @@ pub enum Quantity {
         /// Take |d| (F9, F19).
         abs: bool,
     },
-    /// Angle in degrees between s1 = p(s1[0]) − p(s1[1]) and s2 = p(s2[0]) − p(s2[1]).
+    /// Angle in degrees between `s1 = p(s1[0]) − p(s1[1])` and `s2 = p(s2[0]) − p(s2[1])`.
     Angle {
         /// First directed segment, head then tail.
         s1: [StandardJoint; 2],
         /// Second directed segment, head then tail.
         s2: [StandardJoint; 2],
     },
-    /// Angle in degrees between unit(p(segment[0]) − p(segment[1])) and a fixed unit vector.
+    /// Angle in degrees between `unit(p(segment[0]) − p(segment[1]))` and a fixed unit vector.
     AngleToVector {
         /// The directed segment, head then tail.
         segment: [StandardJoint; 2],
