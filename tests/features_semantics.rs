@@ -10,6 +10,9 @@ use std::path::{Path, PathBuf};
 use relmo::features::{BodyUnits, FeatureMatrix, FeatureSet};
 use relmo::mocap::StandardTrajectories;
 
+/// A named rigid or similarity transform of positions.
+type Transform = Box<dyn Fn([f32; 3]) -> [f32; 3]>;
+
 fn data_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("RELMO_DATA_DIR")
         .map(PathBuf::from)
@@ -194,7 +197,7 @@ fn rotating_about_y_translating_and_scaling_leave_features_unchanged() {
     for (name, m) in law_clips(&data) {
         let want = features(&m);
         let (s, c) = (0.7f64.sin(), 0.7f64.cos());
-        let transforms: [(&str, Box<dyn Fn([f32; 3]) -> [f32; 3]>); 4] = [
+        let transforms: [(&str, Transform); 4] = [
             (
                 "rotate 0.7 rad about y",
                 Box::new(move |[x, y, z]| {

@@ -332,11 +332,12 @@ fn every_golden_feature_file_is_reproduced() {
         let want = load_bits_csv(csv);
         let got = set.compute(&motion);
         let (got, raw, want) = if got.n_frames() + 1 == want.len() && rel == TRUNCATED {
-            // Correction 11: the loader drops the truncated last frame; the
-            // golden file has a row for it. Compare the complete frames, but
-            // not the last velocity window, whose end padding differs.
-            let keep = got.n_frames() - 16;
-            eprintln!("{rel}: truncated last frame dropped; comparing frames 0..{keep} of the full computation");
+            // Correction 11: the loader drops the truncated last frame. The
+            // golden file keeps it, with the bones missing from it carried over
+            // from the frame before (checked by hand: that reproduces the golden
+            // file exactly). Every frame we keep must match.
+            let keep = got.n_frames();
+            eprintln!("{rel}: truncated last frame dropped; comparing frames 0..{keep}");
             let rows = got.rows()[..keep].to_vec();
             let m = FeatureMatrix::from_rows(
                 got.fps(),

@@ -77,10 +77,25 @@ fn mutate(b: &[u8], rng: &mut Rng) -> (Vec<u8>, String) {
         }
         5 => {
             let at = rng.below(v.len() + 1);
-            let junk: &[&[u8]] = &[b" 1e308", b" nan", b"-", b"\n", b"{", b"}", b" 99999999999999999999", b"\xff\xfe", b" inf", b"\r", b" 0 0 0"];
+            let junk: &[&[u8]] = &[
+                b" 1e308",
+                b" nan",
+                b"-",
+                b"\n",
+                b"{",
+                b"}",
+                b" 99999999999999999999",
+                b"\xff\xfe",
+                b" inf",
+                b"\r",
+                b" 0 0 0",
+            ];
             let j = junk[rng.below(junk.len())];
             v.splice(at..at, j.iter().copied());
-            (v, format!("insert {:?} at {at}", String::from_utf8_lossy(j)))
+            (
+                v,
+                format!("insert {:?} at {at}", String::from_utf8_lossy(j)),
+            )
         }
         _ => {
             // Swap two lines.
@@ -104,7 +119,10 @@ fn mutate(b: &[u8], rng: &mut Rng) -> (Vec<u8>, String) {
 /// Parses and runs FK; returns true for a motion, false for an error. Panics propagate.
 fn try_load(motion: (&str, &[u8]), skeleton: Option<(&str, &[u8])>) -> bool {
     let r = load_motion(
-        Source { name: motion.0, bytes: motion.1 },
+        Source {
+            name: motion.0,
+            bytes: motion.1,
+        },
         skeleton.map(|(n, b)| Source { name: n, bytes: b }),
         &LoadOptions::default(),
     );
@@ -123,9 +141,15 @@ fn try_load(motion: (&str, &[u8]), skeleton: Option<(&str, &[u8])>) -> bool {
     }
 }
 
+/// A named file and its bytes.
+type Named = (String, Vec<u8>);
+
+/// A motion file and, for AMC, its skeleton.
+type Pair = (String, Vec<u8>, Option<Named>);
+
 /// Mutates each (motion, skeleton) pair `n` times (the motion, or the skeleton
 /// for AMC on every third round) and checks that nothing panics.
-fn run(pairs: &[(String, Vec<u8>, Option<(String, Vec<u8>)>)], n: usize, seed: u64) -> (usize, usize) {
+fn run(pairs: &[Pair], n: usize, seed: u64) -> (usize, usize) {
     let mut rng = Rng(seed);
     let (mut ok, mut err) = (0, 0);
     for round in 0..n {
@@ -134,7 +158,9 @@ fn run(pairs: &[(String, Vec<u8>, Option<(String, Vec<u8>)>)], n: usize, seed: u
         let (desc, res) = if mutate_skel {
             let (sname, sbytes) = skel.as_ref().unwrap();
             let (mutated, desc) = mutate(sbytes, &mut rng);
-            let r = catch_unwind(AssertUnwindSafe(|| try_load((mname, mbytes), Some((sname, &mutated)))));
+            let r = catch_unwind(AssertUnwindSafe(|| {
+                try_load((mname, mbytes), Some((sname, &mutated)))
+            }));
             (format!("{sname}: {desc}"), r)
         } else {
             let (mutated, desc) = mutate(mbytes, &mut rng);
@@ -161,14 +187,23 @@ fn mutated_fixtures_never_panic() {
     let asf = ("stick.asf".to_string(), read(&fx.join("stick.asf")));
     let amc = read(&fx.join("stick.amc"));
     let m = load_motion(
-        Source { name: "stick.amc", bytes: &amc },
-        Some(Source { name: "stick.asf", bytes: &asf.1 }),
+        Source {
+            name: "stick.amc",
+            bytes: &amc,
+        },
+        Some(Source {
+            name: "stick.asf",
+            bytes: &asf.1,
+        }),
         &LoadOptions::default(),
     )
     .unwrap()
     .value;
     let bvh = relmo::mocap::bvh::write_bvh(&m).unwrap().into_bytes();
-    let pairs = vec![("stick.amc".to_string(), amc, Some(asf)), ("stick.bvh".to_string(), bvh, None)];
+    let pairs = vec![
+        ("stick.amc".to_string(), amc, Some(asf)),
+        ("stick.bvh".to_string(), bvh, None),
+    ];
     let (ok, err) = run(&pairs, 3000, 0x5eed);
     // Both outcomes occur: mutations that keep a valid file, and ones that break it.
     assert!(ok > 100 && err > 100, "ok {ok}, err {err}");
@@ -176,16 +211,24 @@ fn mutated_fixtures_never_panic() {
 
 #[test]
 fn mutated_real_files_never_panic() {
-    let Some(data) = common::data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     let mut rows = common::motions(&data);
     // The smallest files of each format keep the run short; every subject's ASF is in.
     rows.sort_by_key(|r| std::fs::metadata(&r.path).unwrap().len());
     let mut pairs = Vec::new();
     let mut seen_skel = std::collections::HashSet::new();
     for r in &rows {
-        let fresh_skel = r.skeleton.as_ref().is_some_and(|s| seen_skel.insert(s.clone()));
+        let fresh_skel = r
+            .skeleton
+            .as_ref()
+            .is_some_and(|s| seen_skel.insert(s.clone()));
         if pairs.len() < 12 || fresh_skel {
-            let skel = r.skeleton.as_ref().map(|s| (s.display().to_string(), read(s)));
+            let skel = r
+                .skeleton
+                .as_ref()
+                .map(|s| (s.display().to_string(), read(s)));
             pairs.push((r.path.display().to_string(), read(&r.path), skel));
         }
     }

@@ -12,6 +12,8 @@ use crate::mocap::{bvh, io, Motion};
 pub enum BenchCommand {
     /// Parse + forward kinematics throughput, AMC and BVH separately (frames/s per core).
     Parse(CorpusArgs),
+    /// The 39 features on trajectories, and the whole parse → FK → features path (frames/s per core).
+    Features(CorpusArgs),
 }
 
 /// Where the corpus is.
@@ -29,6 +31,7 @@ pub struct CorpusArgs {
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Parse(a) => bench_parse(a),
+        BenchCommand::Features(a) => bench_features(a),
     }
 }
 
@@ -53,19 +56,23 @@ pub(crate) fn corpus_files(data: &Path) -> anyhow::Result<Vec<(PathBuf, Option<P
     Ok(out)
 }
 
+/// A corpus file read into memory (with its ASF for AMC), so that the
+/// benchmarks time parsing, not the disk.
 struct Loaded {
     bytes: Vec<u8>,
     name: String,
     skel: Option<(Vec<u8>, String)>,
 }
 
-fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
-    let files = corpus_files(&a.data)?;
-    for fmt in ["amc", "bvh"] {
-        let inputs: Vec<Loaded> = files
+impl Loaded {
+    fn read_all(
+        files: &[(PathBuf, Option<PathBuf>, String)],
+        format: Option<&str>,
+    ) -> anyhow::Result<Vec<Loaded>> {
+        files
             .iter()
-            .filter(|f| f.2 == fmt)
-            .map(|(m, s, _)| -> anyhow::Result<Loaded> {
+            .filter(|f| format.is_none_or(|fmt| f.2 == fmt))
+            .map(|(m, s, _)| {
                 Ok(Loaded {
                     bytes: io::read_file(m)?,
                     name: m.display().to_string(),
@@ -75,7 +82,32 @@ fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
                     },
                 })
             })
-            .collect::<anyhow::Result<_>>()?;
+            .collect()
+    }
+
+    /// Parses the motion (and its skeleton) from memory.
+    fn motion(&self) -> anyhow::Result<Motion> {
+        let src = Source {
+            name: &self.name,
+            bytes: &self.bytes,
+        };
+        Ok(match &self.skel {
+            Some((sb, sn)) => {
+                let skel = load_skeleton(Source {
+                    name: sn,
+                    bytes: sb,
+                })?;
+                load_amc(src, skel.value, Vec::new())?.value
+            }
+            None => bvh::parse_bvh(&self.bytes, &self.name, None)?.value,
+        })
+    }
+}
+
+fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
+    let files = corpus_files(&a.data)?;
+    for fmt in ["amc", "bvh"] {
+        let inputs = Loaded::read_all(&files, Some(fmt))?;
         let bytes: usize = inputs.iter().map(|l| l.bytes.len()).sum();
         let (mut best_parse, mut best_fk) = (f64::INFINITY, f64::INFINITY);
         let mut frames = 0usize;
@@ -83,22 +115,7 @@ fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
             let t0 = Instant::now();
             let motions: Vec<Motion> = inputs
                 .iter()
-                .map(|l| -> anyhow::Result<Motion> {
-                    let src = Source {
-                        name: &l.name,
-                        bytes: &l.bytes,
-                    };
-                    Ok(match &l.skel {
-                        Some((sb, sn)) => {
-                            let skel = load_skeleton(Source {
-                                name: sn,
-                                bytes: sb,
-                            })?;
-                            load_amc(src, skel.value, Vec::new())?.value
-                        }
-                        None => bvh::parse_bvh(&l.bytes, &l.name, None)?.value,
-                    })
-                })
+                .map(Loaded::motion)
                 .collect::<anyhow::Result<_>>()?;
             let parse = t0.elapsed().as_secs_f64();
             let t1 = Instant::now();
@@ -124,5 +141,39 @@ fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
             f / (best_parse + best_fk)
         );
     }
+    Ok(())
+}
+
+fn bench_features(a: &CorpusArgs) -> anyhow::Result<()> {
+    use crate::features::FeatureSet;
+    use crate::mocap::load::standard_trajectories;
+    let inputs = Loaded::read_all(&corpus_files(&a.data)?, None)?;
+    let load_all = || -> anyhow::Result<Vec<crate::mocap::StandardTrajectories>> {
+        inputs
+            .iter()
+            .map(|l| Ok(standard_trajectories(&l.motion()?, None)?))
+            .collect()
+    };
+    let motions = load_all()?;
+    let (frames, fps) = super::features::bench(&motions, a.repeat);
+    println!(
+        "features: {} motions, {frames} frames | 39 features on trajectories: {fps:.0} frames/s per core",
+        motions.len()
+    );
+    let set = FeatureSet::standard();
+    let mut best = f64::INFINITY;
+    for _ in 0..a.repeat.max(1) {
+        let t0 = Instant::now();
+        let mut check = 0u64;
+        for st in load_all()? {
+            check ^= set.compute(&st).iter().fold(0, |x, r| x ^ r);
+        }
+        std::hint::black_box(check);
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    println!(
+        "pipeline: parse → FK → standard joints → 39 features: {:.0} frames/s per core",
+        frames as f64 / best
+    );
     Ok(())
 }

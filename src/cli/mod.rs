@@ -3,6 +3,7 @@
 //! `anyhow` lives here and in `main.rs` only; the library layers return typed errors.
 
 mod bench;
+pub mod features;
 mod positions;
 
 use clap::{Parser, Subcommand};
@@ -19,6 +20,10 @@ pub struct Cli {
 enum Command {
     /// Print the joint positions of a motion as JSON (forward kinematics).
     Positions(positions::PositionsArgs),
+    /// Print the 39 relational features of a motion as CSV (frame,F1,…,F39).
+    Features(features::FeaturesArgs),
+    /// Propose an on/stay threshold pair for one feature from positive and negative examples.
+    LearnThreshold(features::LearnThresholdArgs),
     /// Measure throughput on a corpus.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -29,6 +34,8 @@ pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Positions(a) => positions::run(a),
+        Command::Features(a) => features::run(a),
+        Command::LearnThreshold(a) => features::run_learn_threshold(a),
         Command::Bench(b) => bench::run(b),
     };
     match result {

@@ -201,6 +201,12 @@ pub fn parse_amc(
         let j = &skel.joints[ji];
         let k = j.channels.len();
         let dst = &mut frame_buf[j.first_channel..j.first_channel + k];
+        if fast_values(toks.rest(), dst) {
+            if k > 0 {
+                n_seen += 1;
+            }
+            continue;
+        }
         let mut found = 0;
         let mut bad: Option<ParseError> = None;
         for tok in toks.by_ref() {
@@ -260,4 +266,34 @@ pub fn parse_amc(
         value: motion,
         warnings,
     })
+}
+
+/// The fast path for a bone line's values: exactly `dst.len()` plain
+/// decimals separated by blanks, each read exactly as `str::parse::<f64>`
+/// would ([`super::text::fast_decimal`]). Returns false on anything else,
+/// and the caller re-reads the line carefully to say what is wrong.
+#[inline]
+fn fast_values(rest: &[u8], dst: &mut [f64]) -> bool {
+    let n = rest.len();
+    let mut i = 0;
+    let mut k = 0;
+    loop {
+        while i < n && matches!(rest[i], b' ' | b'\t' | b'\r') {
+            i += 1;
+        }
+        if i == n {
+            return k == dst.len();
+        }
+        if k == dst.len() {
+            return false;
+        }
+        match super::text::fast_decimal(rest, i) {
+            Some((v, end)) => {
+                dst[k] = v;
+                i = end;
+            }
+            None => return false,
+        }
+        k += 1;
+    }
 }

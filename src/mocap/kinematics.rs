@@ -37,8 +37,12 @@ enum Place {
 struct JointPlan {
     joint: usize,
     parent: Option<usize>,
-    pre: DQuat,
-    rot: Vec<(super::skeleton::Axis, usize)>,
+    /// Constant left factor; `None` when it is the identity (common: a bone
+    /// whose axis frame equals its parent's), which saves a product.
+    pre: Option<DQuat>,
+    /// Up to three rotations (axis, absolute channel), in product order.
+    rot: [(super::skeleton::Axis, usize); 3],
+    n_rot: usize,
     base: DVec3,
     trans: [Option<usize>; 3],
     length: Option<usize>,
@@ -71,17 +75,20 @@ impl FkPlan {
                     Channel::Rotation(_) => {}
                 }
             }
-            let rot = j
-                .rotations
-                .iter()
-                .map(|&(a, k)| (a, j.first_channel + k))
-                .collect();
+            // More than three rotation channels cannot occur (each axis at most once).
+            let n_rot = j.rotations.len().min(3);
+            let mut rot = [(super::skeleton::Axis::X, 0); 3];
+            for (slot, &(a, k)) in rot.iter_mut().zip(&j.rotations) {
+                *slot = (a, j.first_channel + k);
+            }
+            let pre_of = |q: DQuat| (!q.abs_diff_eq(DQuat::IDENTITY, 0.0)).then_some(q);
             let plan = match (skel.format, j.parent) {
                 (SkeletonFormat::Asf, None) => JointPlan {
                     joint: i,
                     parent: None,
-                    pre: quat_of(j.axis),
+                    pre: pre_of(quat_of(j.axis)),
                     rot,
+                    n_rot,
                     base: j.offset,
                     trans,
                     length: None,
@@ -100,8 +107,9 @@ impl FkPlan {
                     JointPlan {
                         joint: i,
                         parent: Some(p),
-                        pre: quat_of(c_parent.transpose() * j.axis),
+                        pre: pre_of(quat_of(c_parent.transpose() * j.axis)),
                         rot,
+                        n_rot,
                         base: ct * j.offset,
                         trans,
                         length,
@@ -112,8 +120,9 @@ impl FkPlan {
                 (SkeletonFormat::Bvh, parent) => JointPlan {
                     joint: i,
                     parent,
-                    pre: DQuat::IDENTITY,
+                    pre: None,
                     rot,
+                    n_rot,
                     base: j.offset,
                     trans,
                     length: None,
@@ -135,12 +144,14 @@ impl FkPlan {
         debug_assert_eq!(q.len(), self.n_joints);
         debug_assert_eq!(out.len(), self.n_joints);
         for jp in &self.joints {
-            let mut rot = match jp.parent {
-                Some(p) => q[p] * jp.pre,
-                None => jp.pre,
+            let mut rot = match (jp.parent, jp.pre) {
+                (Some(p), Some(pre)) => q[p] * pre,
+                (Some(p), None) => q[p],
+                (None, Some(pre)) => pre,
+                (None, None) => DQuat::IDENTITY,
             };
-            for &(axis, ch) in &jp.rot {
-                rot = rot * axis.quat(values[ch] * to_rad);
+            for &(axis, ch) in &jp.rot[..jp.n_rot] {
+                rot = axis.post_rotate(rot, values[ch] * to_rad);
             }
             let mut v = jp.base;
             match jp.place {
@@ -235,7 +246,6 @@ pub fn forward(motion: &Motion) -> Trajectories {
 mod tests {
     use std::sync::Arc;
 
-    use super::*;
     use crate::mocap::{amc, asf, bvh};
 
     fn close(a: [f32; 3], b: [f64; 3], tol: f64) -> bool {

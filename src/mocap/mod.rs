@@ -23,6 +23,7 @@ mod skeleton;
 mod standard;
 mod text;
 mod trajectories;
+mod trig;
 
 pub use error::{Error, ErrorKind, ParseError, Warning};
 pub use jointmap::{resolve_standard, unit_factor, JointMap};

@@ -45,11 +45,24 @@ impl Axis {
     /// The elementary rotation about this axis by `angle` radians.
     #[inline]
     pub fn quat(self, angle: f64) -> DQuat {
-        let (s, c) = (angle * 0.5).sin_cos();
+        let (s, c) = super::trig::sin_cos(angle * 0.5);
         match self {
             Axis::X => DQuat::from_xyzw(s, 0.0, 0.0, c),
             Axis::Y => DQuat::from_xyzw(0.0, s, 0.0, c),
             Axis::Z => DQuat::from_xyzw(0.0, 0.0, s, c),
+        }
+    }
+
+    /// `q · R(angle)` for the elementary rotation about this axis, in 8
+    /// multiplications instead of a general quaternion product's 16.
+    #[inline]
+    pub fn post_rotate(self, q: DQuat, angle: f64) -> DQuat {
+        let (s, c) = super::trig::sin_cos(angle * 0.5);
+        let (x, y, z, w) = (q.x, q.y, q.z, q.w);
+        match self {
+            Axis::X => DQuat::from_xyzw(w * s + x * c, y * c + z * s, z * c - y * s, w * c - x * s),
+            Axis::Y => DQuat::from_xyzw(x * c - z * s, w * s + y * c, x * s + z * c, w * c - y * s),
+            Axis::Z => DQuat::from_xyzw(x * c + y * s, y * c - x * s, w * s + z * c, w * c - z * s),
         }
     }
 
@@ -275,5 +288,26 @@ impl Skeleton {
         let mut out = vec![DVec3::ZERO; self.joints.len()];
         crate::mocap::kinematics::pose_points(self, &zeros, 1.0, &mut out);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn post_rotate_equals_the_general_product() {
+        let q = DQuat::from_xyzw(0.3, -0.5, 0.1, 0.8).normalize();
+        for axis in [Axis::X, Axis::Y, Axis::Z] {
+            for angle in [-3.0, -0.7, 0.0, 0.4, 1.9, 2.5] {
+                let want = q * axis.quat(angle);
+                let got = axis.post_rotate(q, angle);
+                assert!((want - got).length() < 1e-15, "{axis:?} {angle}");
+                // And the quaternion agrees with the matrix.
+                let m = axis.mat(angle);
+                let v = DVec3::new(0.2, -1.0, 0.7);
+                assert!((DQuat::from_mat3(&m) * v - m * v).length() < 1e-14);
+            }
+        }
     }
 }

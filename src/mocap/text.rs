@@ -70,6 +70,12 @@ impl<'a> Tokens<'a> {
     pub fn new(line: &'a [u8]) -> Self {
         Tokens { rest: line }
     }
+
+    /// The bytes not yet tokenised.
+    #[inline]
+    pub fn rest(&self) -> &'a [u8] {
+        self.rest
+    }
 }
 
 impl<'a> Iterator for Tokens<'a> {
@@ -230,6 +236,89 @@ pub(crate) fn parse_f64(tok: &[u8]) -> Option<f64> {
     Some(if neg { -v } else { v })
 }
 
+/// Reads a plain decimal (`-12.345`, `7.6e-016`) starting at `bytes[i]` and
+/// ending at a blank or the end, on the exact fast path of [`parse_f64`]
+/// only. Returns the value and the index after it, or `None` when the token
+/// is anything else (the caller then takes the careful path).
+#[inline(always)]
+pub(crate) fn fast_decimal(bytes: &[u8], mut i: usize) -> Option<(f64, usize)> {
+    let n = bytes.len();
+    let neg = bytes.get(i) == Some(&b'-');
+    if neg {
+        i += 1;
+    }
+    let mut mant: u64 = 0;
+    let mut n_digits = 0u32;
+    let start = i;
+    while i < n {
+        let d = bytes[i].wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        // Wrapping: a token this long is rejected below (n_digits > 18).
+        mant = mant.wrapping_mul(10).wrapping_add(d as u64);
+        n_digits += 1;
+        i += 1;
+    }
+    let mut frac = 0i32;
+    if i < n && bytes[i] == b'.' {
+        i += 1;
+        while i < n {
+            let d = bytes[i].wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
+            // Wrapping: a token this long is rejected below (n_digits > 18).
+            mant = mant.wrapping_mul(10).wrapping_add(d as u64);
+            n_digits += 1;
+            frac += 1;
+            i += 1;
+        }
+    }
+    // Leading zeros count here, so this is conservative: 18 digits always fit.
+    if n_digits == 0 || n_digits > 18 || i == start {
+        return None;
+    }
+    let mut exp10 = -frac;
+    if i < n && (bytes[i] | 0x20) == b'e' {
+        i += 1;
+        let eneg = match bytes.get(i) {
+            Some(b'-') => {
+                i += 1;
+                true
+            }
+            Some(b'+') => {
+                i += 1;
+                false
+            }
+            _ => false,
+        };
+        let es = i;
+        let mut e = 0i32;
+        while i < n && bytes[i].is_ascii_digit() && i - es < 4 {
+            e = e * 10 + (bytes[i] - b'0') as i32;
+            i += 1;
+        }
+        if i == es {
+            return None;
+        }
+        exp10 += if eneg { -e } else { e };
+    }
+    if i < n && !matches!(bytes[i], b' ' | b'\t' | b'\r') {
+        return None;
+    }
+    if mant > (1u64 << 53) || !(-22..=22).contains(&exp10) {
+        return None;
+    }
+    let m = mant as f64;
+    let v = if exp10 >= 0 {
+        m * POW10[exp10 as usize]
+    } else {
+        m / POW10[(-exp10) as usize]
+    };
+    Some((if neg { -v } else { v }, i))
+}
+
 #[cold]
 fn slow(tok: &[u8]) -> Option<f64> {
     std::str::from_utf8(tok).ok()?.parse::<f64>().ok()
@@ -339,6 +428,15 @@ mod tests {
             assert_eq!(parse_f64(bad.as_bytes()), None, "{bad}");
         }
         assert!(parse_f64(b"nan").unwrap().is_nan());
+        for c in cases {
+            if let Some((v, end)) = fast_decimal(c.as_bytes(), 0) {
+                assert_eq!(end, c.len());
+                assert_eq!(v.to_bits(), c.parse::<f64>().unwrap().to_bits(), "{c}");
+            }
+        }
+        for bad in ["", "-", "abc", "1.2.3", "1e", "--1", "1x", "+", "."] {
+            assert_eq!(fast_decimal(bad.as_bytes(), 0), None, "{bad}");
+        }
     }
 
     proptest::proptest! {
@@ -352,6 +450,10 @@ mod tests {
             };
             let expect: f64 = s.parse().unwrap();
             proptest::prop_assert_eq!(parse_f64(s.as_bytes()).unwrap().to_bits(), expect.to_bits(), "{}", s);
+            if let Some((v, end)) = fast_decimal(s.as_bytes(), 0) {
+                proptest::prop_assert_eq!(end, s.len());
+                proptest::prop_assert_eq!(v.to_bits(), expect.to_bits(), "{}", s);
+            }
         }
     }
 }
