@@ -3,4 +3,7 @@
 
 pub mod cli;
 pub mod features;
+pub mod index;
 pub mod mocap;
+pub mod segment;
+pub mod templates;

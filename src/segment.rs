@@ -1,0 +1,1 @@
+//! F-segmentation (paper §5.1, algorithms.md §5): in progress.
