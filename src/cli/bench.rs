@@ -131,7 +131,7 @@ fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
             best_fk = best_fk.min(fk);
         }
         let f = frames as f64;
-        println!(
+        outln!(
             "{fmt}: {} files, {frames} frames, {:.1} MB | parse {:.0} frames/s ({:.0} MB/s) | FK {:.0} frames/s | parse+FK {:.0} frames/s per core",
             inputs.len(),
             bytes as f64 / 1e6,
@@ -156,7 +156,7 @@ fn bench_features(a: &CorpusArgs) -> anyhow::Result<()> {
     };
     let motions = load_all()?;
     let (frames, fps) = super::features::bench(&motions, a.repeat);
-    println!(
+    outln!(
         "features: {} motions, {frames} frames | 39 features on trajectories: {fps:.0} frames/s per core",
         motions.len()
     );
@@ -171,7 +171,7 @@ fn bench_features(a: &CorpusArgs) -> anyhow::Result<()> {
         std::hint::black_box(check);
         best = best.min(t0.elapsed().as_secs_f64());
     }
-    println!(
+    outln!(
         "pipeline: parse → FK → standard joints → 39 features: {:.0} frames/s per core",
         frames as f64 / best
     );

@@ -266,7 +266,7 @@ pub fn run_learn_threshold(args: &LearnThresholdArgs) -> anyhow::Result<()> {
     };
     let op = if l.side == Side::Above { ">=" } else { "<=" };
     let current = describe(def.on, def.stay);
-    println!(
+    outln!(
         "feature {} ({}), kind {}, unit {}: {} positive and {} negative frames",
         def.id,
         def.name,
@@ -275,7 +275,7 @@ pub fn run_learn_threshold(args: &LearnThresholdArgs) -> anyhow::Result<()> {
         pos.len(),
         neg.len()
     );
-    println!(
+    outln!(
         "best threshold {:.6} {} (positive {} it): balanced accuracy {:.4}, true-positive rate {:.4}, true-negative rate {:.4}",
         l.threshold,
         def.unit,
@@ -284,8 +284,8 @@ pub fn run_learn_threshold(args: &LearnThresholdArgs) -> anyhow::Result<()> {
         l.true_positive_rate,
         l.true_negative_rate
     );
-    println!("current: {current}");
-    println!(
+    outln!("current: {current}");
+    outln!(
         "proposed (our design, margin {}): test = \"{op}\"\non = {:.6}\nstay = {:.6}\nunit = \"{}\"",
         args.margin, l.on, l.stay, def.unit
     );

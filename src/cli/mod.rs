@@ -2,6 +2,15 @@
 //!
 //! `anyhow` lives here and in `main.rs` only; the library layers return typed errors.
 
+/// `println!` that hands write errors (a closed pipe: `relmo … | head`) back
+/// to the caller instead of panicking; `main` treats a broken pipe as success.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)?
+    }};
+}
+
 mod bench;
 pub mod features;
 mod positions;

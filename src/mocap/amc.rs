@@ -175,7 +175,14 @@ pub fn parse_amc(
         }
         // Which bone? Try the order of the first frame, then the name table.
         let ji = match order.get(pred) {
-            Some(&i) if skel.joints[i].name.as_bytes().eq_ignore_ascii_case(first) => i,
+            Some(&i)
+                if {
+                    let n = skel.joints[i].name.as_bytes();
+                    n.len() == first.len() && (n == first || n.eq_ignore_ascii_case(first))
+                } =>
+            {
+                i
+            }
             _ => {
                 lower.clear();
                 lower.extend(first.iter().map(|b| b.to_ascii_lowercase()));

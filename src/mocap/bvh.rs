@@ -410,8 +410,27 @@ pub fn parse_bvh(
     let mut values: Vec<f64> = Vec::with_capacity(reserve);
     let mut last_line = data_start_line;
     for (ln, line) in lines.by_ref() {
-        for tok in Tokens::new(line) {
-            values.push(number(&ctx, ln, tok, "a channel value")?);
+        // Fast path: plain decimals; anything else is re-read carefully.
+        let mut i = 0;
+        loop {
+            while i < line.len() && super::text::is_space(line[i]) {
+                i += 1;
+            }
+            if i == line.len() {
+                break;
+            }
+            match super::text::fast_decimal(line, i) {
+                Some((v, end)) => {
+                    values.push(v);
+                    i = end;
+                }
+                None => {
+                    for tok in Tokens::new(&line[i..]) {
+                        values.push(number(&ctx, ln, tok, "a channel value")?);
+                    }
+                    break;
+                }
+            }
         }
         last_line = ln;
     }

@@ -21,6 +21,7 @@
 use glam::{DMat3, DQuat, DVec3};
 
 use super::skeleton::{Channel, Skeleton, SkeletonFormat};
+use super::trig;
 use super::{Motion, Trajectories};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,6 +44,8 @@ struct JointPlan {
     /// Up to three rotations (axis, absolute channel), in product order.
     rot: [(super::skeleton::Axis, usize); 3],
     n_rot: usize,
+    /// Index of this joint's first rotation in the frame's flat list.
+    first_rot: usize,
     base: DVec3,
     trans: [Option<usize>; 3],
     length: Option<usize>,
@@ -55,6 +58,29 @@ struct JointPlan {
 pub(crate) struct FkPlan {
     joints: Vec<JointPlan>,
     n_joints: usize,
+    /// Channel of every rotation, in evaluation order (for the batched sin/cos).
+    rot_channels: Vec<usize>,
+}
+
+/// Per-frame working memory of [`FkPlan::pose`], reused across frames.
+#[derive(Debug, Clone)]
+pub(crate) struct FkScratch {
+    q: Vec<DQuat>,
+    half: Vec<f64>,
+    sin: Vec<f64>,
+    cos: Vec<f64>,
+}
+
+impl FkScratch {
+    pub fn new(plan: &FkPlan) -> FkScratch {
+        let r = plan.rot_channels.len();
+        FkScratch {
+            q: vec![DQuat::IDENTITY; plan.n_joints],
+            half: vec![0.0; r],
+            sin: vec![0.0; r],
+            cos: vec![0.0; r],
+        }
+    }
 }
 
 fn quat_of(m: DMat3) -> DQuat {
@@ -64,6 +90,7 @@ fn quat_of(m: DMat3) -> DQuat {
 impl FkPlan {
     pub fn new(skel: &Skeleton) -> FkPlan {
         let mut joints = Vec::with_capacity(skel.joints.len());
+        let mut rot_channels = Vec::new();
         for &i in skel.eval_order() {
             let j = &skel.joints[i];
             let mut trans = [None; 3];
@@ -82,6 +109,8 @@ impl FkPlan {
                 *slot = (a, j.first_channel + k);
             }
             let pre_of = |q: DQuat| (!q.abs_diff_eq(DQuat::IDENTITY, 0.0)).then_some(q);
+            let first_rot = rot_channels.len();
+            rot_channels.extend(rot[..n_rot].iter().map(|r| r.1));
             let plan = match (skel.format, j.parent) {
                 (SkeletonFormat::Asf, None) => JointPlan {
                     joint: i,
@@ -89,6 +118,7 @@ impl FkPlan {
                     pre: pre_of(quat_of(j.axis)),
                     rot,
                     n_rot,
+                    first_rot,
                     base: j.offset,
                     trans,
                     length: None,
@@ -110,6 +140,7 @@ impl FkPlan {
                         pre: pre_of(quat_of(c_parent.transpose() * j.axis)),
                         rot,
                         n_rot,
+                        first_rot,
                         base: ct * j.offset,
                         trans,
                         length,
@@ -123,6 +154,7 @@ impl FkPlan {
                     pre: None,
                     rot,
                     n_rot,
+                    first_rot,
                     base: j.offset,
                     trans,
                     length: None,
@@ -135,14 +167,20 @@ impl FkPlan {
         FkPlan {
             joints,
             n_joints: skel.joints.len(),
+            rot_channels,
         }
     }
 
-    /// Points of one frame in file units. `q` is scratch of `n_joints` quaternions.
+    /// Points of one frame in file units.
     #[inline]
-    pub fn pose(&self, values: &[f64], to_rad: f64, q: &mut [DQuat], out: &mut [DVec3]) {
-        debug_assert_eq!(q.len(), self.n_joints);
+    pub fn pose(&self, values: &[f64], to_rad: f64, scratch: &mut FkScratch, out: &mut [DVec3]) {
         debug_assert_eq!(out.len(), self.n_joints);
+        let half = 0.5 * to_rad;
+        for (h, &ch) in scratch.half.iter_mut().zip(&self.rot_channels) {
+            *h = values[ch] * half;
+        }
+        trig::sin_cos_batch(&scratch.half, &mut scratch.sin, &mut scratch.cos);
+        let q = &mut scratch.q;
         for jp in &self.joints {
             let mut rot = match (jp.parent, jp.pre) {
                 (Some(p), Some(pre)) => q[p] * pre,
@@ -150,8 +188,9 @@ impl FkPlan {
                 (None, Some(pre)) => pre,
                 (None, None) => DQuat::IDENTITY,
             };
-            for &(axis, ch) in &jp.rot[..jp.n_rot] {
-                rot = axis.post_rotate(rot, values[ch] * to_rad);
+            for (k, &(axis, _)) in jp.rot[..jp.n_rot].iter().enumerate() {
+                let r = jp.first_rot + k;
+                rot = axis.post_rotate_sc(rot, scratch.sin[r], scratch.cos[r]);
             }
             let mut v = jp.base;
             match jp.place {
@@ -189,9 +228,10 @@ impl FkPlan {
 /// rotation that moves the bone's own end; BVH: R_world). Indexed by joint.
 pub fn pose_rotations(skel: &Skeleton, values: &[f64], to_rad: f64) -> Vec<DQuat> {
     let plan = FkPlan::new(skel);
-    let mut q = vec![DQuat::IDENTITY; skel.joints.len()];
+    let mut scratch = FkScratch::new(&plan);
     let mut pts = vec![DVec3::ZERO; skel.joints.len()];
-    plan.pose(values, to_rad, &mut q, &mut pts);
+    plan.pose(values, to_rad, &mut scratch, &mut pts);
+    let mut q = scratch.q;
     if skel.format == SkeletonFormat::Asf {
         for (i, j) in skel.joints.iter().enumerate() {
             if j.parent.is_some() {
@@ -206,8 +246,8 @@ pub fn pose_rotations(skel: &Skeleton, values: &[f64], to_rad: f64) -> Vec<DQuat
 /// in file units.
 pub(crate) fn pose_points(skel: &Skeleton, values: &[f64], to_rad: f64, out: &mut [DVec3]) {
     let plan = FkPlan::new(skel);
-    let mut q = vec![DQuat::IDENTITY; skel.joints.len()];
-    plan.pose(values, to_rad, &mut q, out);
+    let mut scratch = FkScratch::new(&plan);
+    plan.pose(values, to_rad, &mut scratch, out);
 }
 
 /// Forward kinematics of every frame: one point per joint, in metres (f32).
@@ -221,12 +261,12 @@ pub fn forward(motion: &Motion) -> Trajectories {
     let mut tr = Trajectories::zeros(motion.fps(), names, n);
     let plan = FkPlan::new(skel);
     let nj = skel.joints.len();
-    let mut q = vec![DQuat::IDENTITY; nj];
+    let mut scratch = FkScratch::new(&plan);
     let mut pts = vec![DVec3::ZERO; nj];
     let to_rad = motion.angle_unit().to_radians();
     let scale = skel.metres_per_unit;
     for t in 0..n {
-        plan.pose(motion.frame(t), to_rad, &mut q, &mut pts);
+        plan.pose(motion.frame(t), to_rad, &mut scratch, &mut pts);
         for (j, p) in pts.iter().enumerate() {
             tr.set(
                 t,

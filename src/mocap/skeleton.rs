@@ -58,6 +58,12 @@ impl Axis {
     #[inline]
     pub fn post_rotate(self, q: DQuat, angle: f64) -> DQuat {
         let (s, c) = super::trig::sin_cos(angle * 0.5);
+        self.post_rotate_sc(q, s, c)
+    }
+
+    /// [`Axis::post_rotate`] given s = sin(angle/2) and c = cos(angle/2).
+    #[inline]
+    pub(crate) fn post_rotate_sc(self, q: DQuat, s: f64, c: f64) -> DQuat {
         let (x, y, z, w) = (q.x, q.y, q.z, q.w);
         match self {
             Axis::X => DQuat::from_xyzw(w * s + x * c, y * c + z * s, z * c - y * s, w * c - x * s),

@@ -54,9 +54,21 @@ impl<'a> Iterator for Lines<'a> {
     }
 }
 
-#[inline]
+/// Blank bytes: space, tab, CR, LF, vertical tab, form feed.
+static SPACE: [bool; 256] = {
+    let mut t = [false; 256];
+    t[b' ' as usize] = true;
+    t[b'\t' as usize] = true;
+    t[b'\r' as usize] = true;
+    t[b'\n' as usize] = true;
+    t[0x0b] = true;
+    t[0x0c] = true;
+    t
+};
+
+#[inline(always)]
 pub(crate) fn is_space(b: u8) -> bool {
-    matches!(b, b' ' | b'\t' | b'\r' | b'\n' | 0x0b | 0x0c)
+    SPACE[b as usize]
 }
 
 /// Whitespace-separated tokens of one line.
@@ -104,6 +116,10 @@ impl<'a> Iterator for Tokens<'a> {
 /// The line without leading and trailing whitespace.
 #[inline]
 pub(crate) fn trim(line: &[u8]) -> &[u8] {
+    match (line.first(), line.last()) {
+        (Some(&a), Some(&b)) if !is_space(a) && !is_space(b) => return line,
+        _ => {}
+    }
     let mut s = 0;
     let mut e = line.len();
     while s < e && is_space(line[s]) {
@@ -248,7 +264,6 @@ pub(crate) fn fast_decimal(bytes: &[u8], mut i: usize) -> Option<(f64, usize)> {
         i += 1;
     }
     let mut mant: u64 = 0;
-    let mut n_digits = 0u32;
     let start = i;
     while i < n {
         let d = bytes[i].wrapping_sub(b'0');
@@ -257,28 +272,29 @@ pub(crate) fn fast_decimal(bytes: &[u8], mut i: usize) -> Option<(f64, usize)> {
         }
         // Wrapping: a token this long is rejected below (n_digits > 18).
         mant = mant.wrapping_mul(10).wrapping_add(d as u64);
-        n_digits += 1;
         i += 1;
     }
-    let mut frac = 0i32;
+    let int_digits = i - start;
+    let mut frac = 0usize;
     if i < n && bytes[i] == b'.' {
         i += 1;
+        let fs = i;
         while i < n {
             let d = bytes[i].wrapping_sub(b'0');
             if d > 9 {
                 break;
             }
-            // Wrapping: a token this long is rejected below (n_digits > 18).
             mant = mant.wrapping_mul(10).wrapping_add(d as u64);
-            n_digits += 1;
-            frac += 1;
             i += 1;
         }
+        frac = i - fs;
     }
+    let n_digits = int_digits + frac;
     // Leading zeros count here, so this is conservative: 18 digits always fit.
-    if n_digits == 0 || n_digits > 18 || i == start {
+    if n_digits == 0 || n_digits > 18 {
         return None;
     }
+    let frac = frac as i32;
     let mut exp10 = -frac;
     if i < n && (bytes[i] | 0x20) == b'e' {
         i += 1;

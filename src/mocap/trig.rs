@@ -49,29 +49,84 @@ fn kernel_cos(x: f64) -> f64 {
     w + (((1.0 - w) - hz) + z * r)
 }
 
+/// 1.5·2^52: adding and subtracting it rounds to the nearest integer
+/// (ties to even) in two IEEE operations, without a branch.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+
+/// One argument with |x| ≤ 1e5, branch-free so that [`sin_cos_batch`]
+/// vectorises: reduce by k·π/2, evaluate both kernels, pick the quadrant by
+/// exact arithmetic (multiplying by 0, 1 or −1 and adding ±0 is exact).
+#[inline(always)]
+fn reduced(x: f64) -> (f64, f64) {
+    let kf = (x * FRAC_2_PI + ROUND_MAGIC) - ROUND_MAGIC;
+    let r = ((x - kf * PIO2_1) - kf * PIO2_2) - kf * PIO2_3;
+    let (s, c) = (kernel_sin(r), kernel_cos(r));
+    let q = (kf as i32) & 3;
+    let swap = (q & 1) as f64;
+    let keep = 1.0 - swap;
+    let sign_s = (1 - 2 * ((q >> 1) & 1)) as f64;
+    let sign_c = (1 - 2 * (((q + 1) >> 1) & 1)) as f64;
+    (
+        (s * keep + c * swap) * sign_s,
+        (c * keep + s * swap) * sign_c,
+    )
+}
+
 /// (sin x, cos x).
 #[inline]
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() > 1e5 {
         return x.sin_cos();
     }
-    if x.abs() <= std::f64::consts::FRAC_PI_4 {
-        return (kernel_sin(x), kernel_cos(x));
+    reduced(x)
+}
+
+/// `(s[i], c[i]) = sin_cos(x[i])` for every i, the same bits as [`sin_cos`],
+/// in a loop the compiler vectorises.
+///
+/// # Panics
+/// When the slices differ in length (a programming error).
+pub(crate) fn sin_cos_batch(x: &[f64], s: &mut [f64], c: &mut [f64]) {
+    assert!(x.len() == s.len() && x.len() == c.len());
+    let mut all_small = true;
+    for i in 0..x.len() {
+        let xi = x[i];
+        all_small &= xi.abs() <= 1e5;
+        let xr = if xi.abs() <= 1e5 { xi } else { 0.0 };
+        let (a, b) = reduced(xr);
+        s[i] = a;
+        c[i] = b;
     }
-    let k = (x * FRAC_2_PI).round();
-    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3;
-    let (s, c) = (kernel_sin(r), kernel_cos(r));
-    match (k as i64) & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
+    if !all_small {
+        for i in 0..x.len() {
+            if x[i].is_nan() || x[i].abs() > 1e5 {
+                (s[i], c[i]) = x[i].sin_cos();
+            }
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn batch_equals_scalar_bit_for_bit() {
+        let x: Vec<f64> = (0..1000)
+            .map(|i| (i as f64 - 500.0) * 0.377 + if i == 7 { 1e7 } else { 0.0 })
+            .collect();
+        let (mut s, mut c) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        sin_cos_batch(&x, &mut s, &mut c);
+        for i in 0..x.len() {
+            let (a, b) = sin_cos(x[i]);
+            assert_eq!(
+                (s[i].to_bits(), c[i].to_bits()),
+                (a.to_bits(), b.to_bits()),
+                "{}",
+                x[i]
+            );
+        }
+    }
 
     #[test]
     fn agrees_with_the_platform_to_a_few_ulp() {
