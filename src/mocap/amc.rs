@@ -78,7 +78,25 @@ pub fn parse_amc(
 
     let mut lines = Lines::new(bytes);
     let mut cut_mid_line = false;
-    while let Some((ln, raw)) = lines.next() {
+    loop {
+        // Fast path: the bone the first frame had at this position, with plain
+        // values and a newline; anything else goes through the general path.
+        if frame_no > 1 {
+            if let Some(&ji) = order.get(pred) {
+                if stamp[ji] != frame_no {
+                    let j = &skel.joints[ji];
+                    let dst = &mut frame_buf[j.first_channel..j.first_channel + j.channels.len()];
+                    if let Some(used) = fast_bone_line(lines.rest(), j.name.as_bytes(), dst) {
+                        lines.skip_line(used);
+                        stamp[ji] = frame_no;
+                        pred += 1;
+                        n_seen += usize::from(!j.channels.is_empty());
+                        continue;
+                    }
+                }
+            }
+        }
+        let Some((ln, raw)) = lines.next() else { break };
         let line = trim(raw);
         if line.is_empty() || line[0] == b'#' {
             continue;
@@ -303,4 +321,29 @@ fn fast_values(rest: &[u8], dst: &mut [f64]) -> bool {
         }
         k += 1;
     }
+}
+
+/// A whole bone line on the fast path: `name` exactly as the skeleton
+/// spells it, then exactly `dst.len()` plain decimals, then blanks and a
+/// newline. Returns the bytes used (newline included), or `None` for
+/// anything else, which the caller then reads on the general path.
+#[inline]
+fn fast_bone_line(rest: &[u8], name: &[u8], dst: &mut [f64]) -> Option<usize> {
+    let n = rest.len();
+    let mut i = name.len();
+    if n <= i || &rest[..i] != name || !matches!(rest[i], b' ' | b'\t') {
+        return None;
+    }
+    for slot in dst.iter_mut() {
+        while i < n && matches!(rest[i], b' ' | b'\t') {
+            i += 1;
+        }
+        let (v, end) = super::text::fast_decimal(rest, i)?;
+        *slot = v;
+        i = end;
+    }
+    while i < n && matches!(rest[i], b' ' | b'\t' | b'\r') {
+        i += 1;
+    }
+    (i < n && rest[i] == b'\n').then_some(i + 1)
 }

@@ -31,6 +31,20 @@ impl<'a> Lines<'a> {
     pub fn remaining(&self) -> usize {
         self.rest.len()
     }
+
+    /// The bytes not read yet, starting at the next line.
+    #[inline]
+    pub fn rest(&self) -> &'a [u8] {
+        self.rest
+    }
+
+    /// Skips `n` bytes that a caller read as one whole line, newline included.
+    #[inline]
+    pub fn skip_line(&mut self, n: usize) {
+        debug_assert!(n <= self.rest.len() && self.rest[n - 1] == b'\n');
+        self.rest = &self.rest[n..];
+        self.line += 1;
+    }
 }
 
 impl<'a> Iterator for Lines<'a> {

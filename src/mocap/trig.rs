@@ -86,6 +86,7 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
 ///
 /// # Panics
 /// When the slices differ in length (a programming error).
+#[inline(never)]
 pub(crate) fn sin_cos_batch(x: &[f64], s: &mut [f64], c: &mut [f64]) {
     assert!(x.len() == s.len() && x.len() == c.len());
     let mut all_small = true;
