@@ -1,0 +1,402 @@
+//! [`MotionIndex`]: the documents and one [`InvertedIndex`] per sub-index
+//! (standard layout: upper F1–F14, lower F15–F26, mix F27–F39, §6.1), and
+//! [`Searcher`], its immutable query snapshot that answers a [`Query`] with
+//! ranked [`Hit`]s (§6.3–6.7).
+
+use std::collections::BTreeMap;
+
+use crate::features::{FeatureMatrix, SubIndex};
+use crate::segment::BitProjection;
+
+use super::error::{IndexError, QueryError};
+use super::lists::InvertedIndex;
+use super::query::{Mode, Query, QueryPart};
+use super::rank::dtw_score;
+use super::searcher::{SegmentHit, SubIndexSearcher};
+use super::DocId;
+
+/// Most sub-indices an index may have.
+pub const MAX_SUB_INDICES: usize = 4;
+
+/// What the index knows about a document.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DocInfo {
+    /// Display name (the file path for the CLI).
+    pub name: String,
+    /// Native frame rate.
+    pub fps: f64,
+    /// Native number of frames.
+    pub n_frames: u32,
+    /// Decimation step to 30 Hz: 30 Hz frame t is native frame t · step.
+    pub step: u32,
+    /// Number of 30 Hz frames.
+    pub n_frames_30: u32,
+}
+
+impl DocInfo {
+    /// The native frame range of the 30 Hz frames `start..=end`:
+    /// [start · step, min((end + 1) · step − 1, n_frames − 1)].
+    pub fn native_range(&self, start: u32, end: u32) -> (u32, u32) {
+        let s = start.saturating_mul(self.step);
+        let e = (end.saturating_add(1))
+            .saturating_mul(self.step)
+            .saturating_sub(1)
+            .min(self.n_frames.saturating_sub(1));
+        (s.min(e), e)
+    }
+}
+
+/// A document's matched segments in one sub-index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SegmentRange {
+    /// First segment.
+    pub first: u32,
+    /// Last segment (inclusive).
+    pub last: u32,
+}
+
+/// A ranked hit: document, frame range at 30 Hz and at the native rate, the
+/// matched segments per sub-index, and the score (higher is better).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// The document.
+    pub doc: DocId,
+    /// First frame, 30 Hz.
+    pub start_frame: u32,
+    /// Last frame (inclusive), 30 Hz.
+    pub end_frame: u32,
+    /// First frame at the document's native rate.
+    pub native_start_frame: u32,
+    /// Last frame (inclusive) at the native rate.
+    pub native_end_frame: u32,
+    /// Matched segments, indexed by sub-index (`None` where not queried).
+    pub segments: [Option<SegmentRange>; MAX_SUB_INDICES],
+    /// Score: the product of the parts' segment-length scores
+    /// ([`super::rank::length_score`]), or the DTW score when re-ranked.
+    pub score: f64,
+}
+
+/// Documents and their sub-indices; the writer side (add, remove, compact,
+/// serialise). Queries run on a [`Searcher`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionIndex {
+    pub(crate) parts: Vec<InvertedIndex>,
+    pub(crate) docs: BTreeMap<DocId, DocInfo>,
+    pub(crate) next_doc: DocId,
+}
+
+impl MotionIndex {
+    /// An empty index with the three standard sub-indices (upper, lower, mix).
+    pub fn standard() -> MotionIndex {
+        MotionIndex::with_layout(&SubIndex::ALL.map(SubIndex::standard_mask))
+            .expect("the standard masks are a valid layout")
+    }
+
+    /// An empty index with one sub-index per mask (disjoint, 1–31 bits each,
+    /// at most [`MAX_SUB_INDICES`]).
+    pub fn with_layout(masks: &[u64]) -> Result<MotionIndex, IndexError> {
+        if masks.is_empty() || masks.len() > MAX_SUB_INDICES {
+            return Err(IndexError::Layout(format!(
+                "{} sub-indices, expected 1..={MAX_SUB_INDICES}",
+                masks.len()
+            )));
+        }
+        let mut seen = 0u64;
+        let mut parts = Vec::with_capacity(masks.len());
+        for &m in masks {
+            let p = BitProjection::new(m)
+                .ok_or_else(|| IndexError::Layout(format!("mask {m:#x} must have 1 to 31 bits")))?;
+            if seen & m != 0 {
+                return Err(IndexError::Layout(format!(
+                    "mask {m:#x} overlaps another sub-index"
+                )));
+            }
+            seen |= m;
+            parts.push(InvertedIndex::new(p));
+        }
+        Ok(MotionIndex {
+            parts,
+            docs: BTreeMap::new(),
+            next_doc: 0,
+        })
+    }
+
+    /// The sub-indices' projections, in order.
+    pub fn layout(&self) -> Vec<BitProjection> {
+        self.parts.iter().map(|p| *p.projection()).collect()
+    }
+
+    /// Adds a motion from its native-rate feature matrix (decimated to 30 Hz
+    /// here, §5.2) and returns its id.
+    pub fn add_motion(
+        &mut self,
+        name: &str,
+        features: &FeatureMatrix,
+    ) -> Result<DocId, IndexError> {
+        let d = features.decimate_to(30.0);
+        let step = (features.fps() / d.fps()).round().max(1.0) as u32;
+        let n_frames = u32::try_from(features.n_frames())
+            .map_err(|_| IndexError::Layout(format!("{name}: too many frames")))?;
+        self.add_rows_30hz(name, features.fps(), n_frames, step, d.rows())
+    }
+
+    /// Adds a motion from 30 Hz rows, with its native rate, frame count and
+    /// decimation step.
+    pub fn add_rows_30hz(
+        &mut self,
+        name: &str,
+        fps: f64,
+        n_frames: u32,
+        step: u32,
+        rows_30hz: &[u64],
+    ) -> Result<DocId, IndexError> {
+        let doc = self.next_doc;
+        let n30 = u32::try_from(rows_30hz.len())
+            .map_err(|_| IndexError::Layout(format!("{name}: too many frames")))?;
+        for i in 0..self.parts.len() {
+            if let Err(e) = self.parts[i].add_rows(doc, rows_30hz) {
+                for p in &mut self.parts[..i] {
+                    p.remove_document(doc);
+                }
+                return Err(e);
+            }
+        }
+        self.docs.insert(
+            doc,
+            DocInfo {
+                name: name.to_string(),
+                fps,
+                n_frames,
+                step: step.max(1),
+                n_frames_30: n30,
+            },
+        );
+        self.next_doc += 1;
+        Ok(doc)
+    }
+
+    /// Removes a document from every sub-index; whether it was there.
+    pub fn remove(&mut self, doc: DocId) -> bool {
+        for p in &mut self.parts {
+            p.remove_document(doc);
+        }
+        self.docs.remove(&doc).is_some()
+    }
+
+    /// Renumbers segment ids densely in every sub-index (document ids stay).
+    pub fn compact(&mut self) {
+        for p in &mut self.parts {
+            p.compact();
+        }
+    }
+
+    /// The documents.
+    pub fn documents(&self) -> &BTreeMap<DocId, DocInfo> {
+        &self.docs
+    }
+
+    /// The sub-indices.
+    pub fn parts(&self) -> &[InvertedIndex] {
+        &self.parts
+    }
+
+    /// An immutable snapshot for queries.
+    pub fn searcher(&self) -> Searcher {
+        Searcher {
+            layout: self.layout(),
+            parts: self.parts.iter().map(SubIndexSearcher::new).collect(),
+            docs: self.docs.clone(),
+        }
+    }
+}
+
+/// A query snapshot of a [`MotionIndex`].
+#[derive(Debug, Clone)]
+pub struct Searcher {
+    layout: Vec<BitProjection>,
+    parts: Vec<SubIndexSearcher>,
+    docs: BTreeMap<DocId, DocInfo>,
+}
+
+impl Searcher {
+    /// The sub-index projections.
+    pub fn layout(&self) -> &[BitProjection] {
+        &self.layout
+    }
+
+    /// A sub-index snapshot.
+    pub fn part(&self, i: usize) -> Option<&SubIndexSearcher> {
+        self.parts.get(i)
+    }
+
+    /// The documents.
+    pub fn documents(&self) -> &BTreeMap<DocId, DocInfo> {
+        &self.docs
+    }
+
+    /// The hits of one part on its sub-index (unranked, by document and
+    /// first segment for exact/fuzzy/mismatch).
+    pub fn search_part(&self, part: &QueryPart, mode: Mode) -> Result<Vec<SegmentHit>, QueryError> {
+        let s = self
+            .parts
+            .get(part.sub_index)
+            .ok_or(QueryError::UnknownSubIndex {
+                index: part.sub_index,
+                n: self.parts.len(),
+            })?;
+        let q = &part.query;
+        Ok(match mode {
+            Mode::Exact => {
+                let codes = q
+                    .as_exact(s.n_bits())
+                    .map_err(|position| QueryError::NotExact {
+                        sub_index: part.sub_index,
+                        position,
+                    })?;
+                s.exact(&codes, q.durations())
+            }
+            Mode::Fuzzy => s.fuzzy(q),
+            Mode::Adaptive => s.adaptive(q),
+            Mode::Mismatch { k } => {
+                if k >= q.len() {
+                    return Err(QueryError::TooManyMismatches {
+                        mismatches: k,
+                        sub_index: part.sub_index,
+                        n_positions: q.len(),
+                    });
+                }
+                s.mismatch(q, k)
+            }
+        })
+    }
+
+    /// Answers a query: every part on its sub-index, AND-combined on frame
+    /// intervals ([`combine_and`]), optionally DTW re-ranked, sorted by score
+    /// (descending), then document and start frame.
+    pub fn search(&self, q: &Query) -> Result<Vec<Hit>, QueryError> {
+        q.validate(&self.layout)?;
+        let mut hits: Option<Vec<Hit>> = None;
+        for part in &q.parts {
+            let seg = self.search_part(part, q.mode)?;
+            let mine: Vec<Hit> = seg.iter().map(|h| self.to_hit(h, part.sub_index)).collect();
+            hits = Some(match hits {
+                None => mine,
+                Some(prev) => combine_and(&prev, &mine),
+            });
+            if hits.as_ref().is_some_and(Vec::is_empty) {
+                break;
+            }
+        }
+        let mut hits = hits.unwrap_or_default();
+        for h in &mut hits {
+            let (s, e) = self.docs[&h.doc].native_range(h.start_frame, h.end_frame);
+            h.native_start_frame = s;
+            h.native_end_frame = e;
+        }
+        if let Some(r) = &q.rerank {
+            use rayon::prelude::*;
+            let score = |h: &mut Hit| {
+                let rows = self.frame_rows(h.doc, h.start_frame, h.end_frame);
+                h.score = dtw_score(&r.rows, &rows, r.mask);
+            };
+            if hits.len() > 32 {
+                hits.par_iter_mut().for_each(score);
+            } else {
+                hits.iter_mut().for_each(score);
+            }
+        }
+        hits.sort_by(|a, b| {
+            b.score
+                .total_cmp(&a.score)
+                .then(a.doc.cmp(&b.doc))
+                .then(a.start_frame.cmp(&b.start_frame))
+                .then(a.end_frame.cmp(&b.end_frame))
+        });
+        Ok(hits)
+    }
+
+    fn to_hit(&self, h: &SegmentHit, sub: usize) -> Hit {
+        let mut segments = [None; MAX_SUB_INDICES];
+        segments[sub] = Some(SegmentRange {
+            first: h.first_segment,
+            last: h.last_segment,
+        });
+        Hit {
+            doc: h.doc,
+            start_frame: h.start_frame,
+            end_frame: h.end_frame,
+            native_start_frame: 0,
+            native_end_frame: 0,
+            segments,
+            score: h.score,
+        }
+    }
+
+    /// A document's 30 Hz feature rows `from..=to`, rebuilt from the
+    /// segments of every sub-index (bits outside the sub-indices are 0).
+    pub fn frame_rows(&self, doc: DocId, from: u32, to: u32) -> Vec<u64> {
+        let Some(info) = self.docs.get(&doc) else {
+            return Vec::new();
+        };
+        let to = to.min(info.n_frames_30.saturating_sub(1));
+        if from > to {
+            return Vec::new();
+        }
+        let mut rows = vec![0u64; (to - from + 1) as usize];
+        let mut codes = Vec::with_capacity(rows.len());
+        for (p, s) in self.layout.iter().zip(&self.parts) {
+            codes.clear();
+            s.frame_codes(doc, from, to, &mut codes);
+            for (r, &c) in rows.iter_mut().zip(&codes) {
+                *r |= p.unpack(c);
+            }
+        }
+        rows
+    }
+}
+
+/// AND of two hit sets on frame intervals (algorithms.md §6.6): for every
+/// pair of hits in the same document whose 30 Hz frame ranges overlap, the
+/// intersection of the ranges, with the product of the scores and the
+/// segment ranges of both. Identical intervals are reported once (best
+/// score). Output sorted by (document, start, end).
+pub fn combine_and(a: &[Hit], b: &[Hit]) -> Vec<Hit> {
+    let key = |h: &Hit| (h.doc, h.start_frame, h.end_frame);
+    let mut a: Vec<&Hit> = a.iter().collect();
+    let mut b: Vec<&Hit> = b.iter().collect();
+    a.sort_unstable_by_key(|h| key(h));
+    b.sort_unstable_by_key(|h| key(h));
+    let mut out = Vec::new();
+    let mut j0 = 0;
+    for x in &a {
+        while j0 < b.len() && b[j0].doc < x.doc {
+            j0 += 1;
+        }
+        for y in &b[j0..] {
+            if y.doc != x.doc || y.start_frame > x.end_frame {
+                break;
+            }
+            if y.end_frame < x.start_frame {
+                continue;
+            }
+            let mut segments = x.segments;
+            for (s, o) in segments.iter_mut().zip(y.segments) {
+                if s.is_none() {
+                    *s = o;
+                }
+            }
+            out.push(Hit {
+                doc: x.doc,
+                start_frame: x.start_frame.max(y.start_frame),
+                end_frame: x.end_frame.min(y.end_frame),
+                native_start_frame: 0,
+                native_end_frame: 0,
+                segments,
+                score: x.score * y.score,
+            });
+        }
+    }
+    out.sort_by(|p, q| key(p).cmp(&key(q)).then(q.score.total_cmp(&p.score)));
+    out.dedup_by_key(|h| key(h));
+    out
+}

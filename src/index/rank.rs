@@ -1,0 +1,92 @@
+//! Ranking (algorithms.md §6.7, seed chapter §5.2): index hits are unordered
+//! sets; these scores order them.
+//!
+//! * [`length_score`]: agreement of segment lengths. A hit matches the query
+//!   block by block, so the query's durations ℓ_n (frames of position n) are
+//!   compared with the hit's block durations ℓ′_n. **Our formula** (the
+//!   papers' is not known, §6.7): the mean log ratio
+//!   c = (1/(N+1)) Σₙ |ln(ℓ′ₙ/ℓₙ)|, reported as score = exp(−c) ∈ (0, 1]:
+//!   1 for identical durations, 0.5 when every block is twice (or half) as
+//!   long. A uniform time scaling by s scores 1/s (or s), so slower and
+//!   faster performances are penalised symmetrically.
+//! * [`dtw_score`]: optional re-ranking ([10] (mem)): classic DTW between
+//!   the query's 30 Hz frames and the hit's frames on the selected features,
+//!   local cost = Hamming distance / number of selected features, steps
+//!   (1,0), (0,1), (1,1), total cost divided by n + m; score = 1 − cost.
+
+/// Segment-length agreement exp(−mean |ln(ℓ′ₙ/ℓₙ)|) (module docs); 1 when
+/// `query` is empty. `hit` yields ℓ′_0 … ℓ′_N (extra or missing items are
+/// ignored / counted as a perfect match).
+pub fn length_score(query: &[u32], hit: impl IntoIterator<Item = u32>) -> f64 {
+    if query.is_empty() {
+        return 1.0;
+    }
+    let mut sum = 0.0;
+    for (&l, h) in query.iter().zip(hit) {
+        sum += (h.max(1) as f64 / l.max(1) as f64).ln().abs();
+    }
+    (-sum / query.len() as f64).exp()
+}
+
+/// The normalised DTW cost of two frame sequences on the bits of `mask`
+/// (module docs), in [0, 1]; 1 when either is empty or the mask is empty.
+/// O(n·m) time, O(m) memory.
+pub fn dtw_cost(a: &[u64], b: &[u64], mask: u64) -> f64 {
+    let bits = mask.count_ones();
+    if a.is_empty() || b.is_empty() || bits == 0 {
+        return 1.0;
+    }
+    let cost = |x: u64, y: u64| ((x ^ y) & mask).count_ones();
+    let m = b.len();
+    let mut prev = vec![u32::MAX; m];
+    let mut cur = vec![0u32; m];
+    for (i, &x) in a.iter().enumerate() {
+        for j in 0..m {
+            let c = cost(x, b[j]);
+            let best = if i == 0 && j == 0 {
+                0
+            } else {
+                let up = prev[j];
+                let left = if j > 0 { cur[j - 1] } else { u32::MAX };
+                let diag = if j > 0 { prev[j - 1] } else { u32::MAX };
+                up.min(left).min(diag)
+            };
+            cur[j] = best.saturating_add(c);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[m - 1] as f64 / (bits as f64 * (a.len() + m) as f64)
+}
+
+/// 1 − [`dtw_cost`]: 1 for identical sequences.
+pub fn dtw_score(query: &[u64], hit: &[u64], mask: u64) -> f64 {
+    1.0 - dtw_cost(query, hit, mask)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn length_score_is_one_for_equal_and_half_for_doubled_durations() {
+        assert_eq!(length_score(&[3, 5], [3, 5]), 1.0);
+        assert!((length_score(&[3, 5], [6, 10]) - 0.5).abs() < 1e-12);
+        assert!((length_score(&[6, 10], [3, 5]) - 0.5).abs() < 1e-12);
+        assert_eq!(length_score(&[], [1]), 1.0);
+        let s = length_score(&[4, 4], [4, 8]);
+        assert!((s - 0.5f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn dtw_is_zero_on_time_warps_and_counts_bit_differences() {
+        let q = [0b00, 0b01, 0b11];
+        let warped = [0b00, 0b00, 0b01, 0b01, 0b01, 0b11];
+        assert_eq!(dtw_cost(&q, &warped, 0b11), 0.0);
+        assert_eq!(dtw_score(&q, &q, 0b11), 1.0);
+        // one frame differing in one of two bits, path length 2 + 2
+        assert!((dtw_cost(&[0b00, 0b01], &[0b00, 0b11], 0b11) - 1.0 / 8.0).abs() < 1e-12);
+        // bits outside the mask are ignored
+        assert_eq!(dtw_cost(&[0b10], &[0b00], 0b01), 0.0);
+        assert_eq!(dtw_cost(&[], &[1], 1), 1.0);
+    }
+}

@@ -1,0 +1,531 @@
+//! [`SubIndexSearcher`]: an immutable snapshot of one sub-index laid out for
+//! queries, and the hit algorithms of algorithms.md §6.3–6.5 on it.
+//!
+//! The snapshot holds the inverted lists decoded into one flat array
+//! (`postings`, sliced per code, each slice sorted) and the segment table
+//! indexed by global segment id (`codes`, `starts`, `lens`, with the
+//! sentinel [`GAP`] at the gap ids between documents and at removed
+//! documents). Membership in a fuzzy list, m ∈ L(V) ⇔ w_m ∈ V, is therefore
+//! an O(1) lookup, which lets every algorithm start from its *smallest* list
+//! and test the other positions by lookup instead of materialising large
+//! unions. All results are identical to the set formulas; the tests compare
+//! them with the linear scans of [`super::scan`].
+
+use super::query::{low_bits, CodeSet, FuzzyQuery};
+use super::rank::length_score;
+use super::DocId;
+
+/// The code stored at ids that belong to no segment (the gaps between
+/// documents, removed documents). Never a valid code: codes have ≤ 31 bits.
+pub const GAP: u32 = u32::MAX;
+
+/// A hit on one sub-index: a document, the range of its segments that the
+/// query positions matched, their frames at 30 Hz, and the score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SegmentHit {
+    /// The document.
+    pub doc: DocId,
+    /// First matched segment (index within the document).
+    pub first_segment: u32,
+    /// Last matched segment (inclusive).
+    pub last_segment: u32,
+    /// First frame (30 Hz) of the first segment.
+    pub start_frame: u32,
+    /// Last frame (30 Hz, inclusive) of the last segment.
+    pub end_frame: u32,
+    /// Segment-length agreement in (0, 1], 1 when the query has no durations
+    /// ([`super::rank::length_score`]).
+    pub score: f64,
+}
+
+/// Where one document's segments sit in the global id space.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DocSpan {
+    /// The document.
+    pub doc: DocId,
+    /// Its first global segment id.
+    pub base: u32,
+    /// Its number of segments.
+    pub n_segments: u32,
+}
+
+/// An immutable, query-ready snapshot of one [`InvertedIndex`](super::InvertedIndex).
+#[derive(Debug, Clone, Default)]
+pub struct SubIndexSearcher {
+    n_bits: u32,
+    codes: Vec<u32>,
+    starts: Vec<u32>,
+    lens: Vec<u32>,
+    list_codes: Vec<u32>,
+    list_offsets: Vec<u32>,
+    postings: Vec<u32>,
+    spans: Vec<DocSpan>,
+}
+
+impl SubIndexSearcher {
+    /// Builds the snapshot (linear in the id space and the number of segments).
+    pub fn new(index: &super::InvertedIndex) -> SubIndexSearcher {
+        let n = index.id_space() as usize;
+        let mut codes = vec![GAP; n];
+        let mut starts = vec![0u32; n];
+        let mut lens = vec![0u32; n];
+        let mut spans = Vec::with_capacity(index.n_documents());
+        for (doc, e) in index.documents() {
+            for (i, s) in e.segments.iter().enumerate() {
+                let id = e.base as usize + i;
+                codes[id] = s.code;
+                starts[id] = s.start;
+                lens[id] = s.len;
+            }
+            spans.push(DocSpan {
+                doc,
+                base: e.base,
+                n_segments: e.segments.len() as u32,
+            });
+        }
+        spans.sort_unstable_by_key(|s| s.base);
+        let mut list_codes = Vec::with_capacity(index.n_lists());
+        let mut list_offsets = Vec::with_capacity(index.n_lists() + 1);
+        let mut postings = Vec::with_capacity(index.n_segments() as usize);
+        list_offsets.push(0);
+        for (code, list) in index.lists() {
+            list_codes.push(code);
+            postings.extend(list.iter());
+            list_offsets.push(postings.len() as u32);
+        }
+        SubIndexSearcher {
+            n_bits: index.projection().n_bits(),
+            codes,
+            starts,
+            lens,
+            list_codes,
+            list_offsets,
+            postings,
+            spans,
+        }
+    }
+
+    /// Number of code bits f.
+    pub fn n_bits(&self) -> u32 {
+        self.n_bits
+    }
+
+    /// The documents' id ranges, by increasing base.
+    pub fn spans(&self) -> &[DocSpan] {
+        &self.spans
+    }
+
+    /// The span of a document.
+    pub fn span(&self, doc: DocId) -> Option<&DocSpan> {
+        self.spans.iter().find(|s| s.doc == doc)
+    }
+
+    /// The sorted list L(v) (empty when v does not occur).
+    pub fn list(&self, code: u32) -> &[u32] {
+        match self.list_codes.binary_search(&code) {
+            Ok(i) => self.list_at(i),
+            Err(_) => &[],
+        }
+    }
+
+    fn list_at(&self, i: usize) -> &[u32] {
+        &self.postings[self.list_offsets[i] as usize..self.list_offsets[i + 1] as usize]
+    }
+
+    /// The code of global segment id `id` ([`GAP`] outside documents).
+    #[inline]
+    pub fn code(&self, id: u32) -> u32 {
+        self.codes.get(id as usize).copied().unwrap_or(GAP)
+    }
+
+    /// The (start frame, length) of global segment id `id`, if it is one.
+    pub fn segment(&self, id: u32) -> Option<(u32, u32)> {
+        (self.code(id) != GAP).then(|| (self.starts[id as usize], self.lens[id as usize]))
+    }
+
+    #[inline]
+    fn member(&self, id: u32, set: &CodeSet) -> bool {
+        let c = self.code(id);
+        c != GAP && set.contains(c)
+    }
+
+    /// Calls `f` with the index of every occurring code in `set`.
+    fn for_each_list(&self, set: &CodeSet, mut f: impl FnMut(usize)) {
+        if let Some(c) = set.as_single(self.n_bits) {
+            if let Ok(i) = self.list_codes.binary_search(&c) {
+                f(i);
+            }
+            return;
+        }
+        match set {
+            CodeSet::Pattern { .. } => {
+                for (i, &c) in self.list_codes.iter().enumerate() {
+                    if set.contains(c) {
+                        f(i);
+                    }
+                }
+            }
+            CodeSet::Set(v) => {
+                for c in v {
+                    if let Ok(i) = self.list_codes.binary_search(c) {
+                        f(i);
+                    }
+                }
+            }
+        }
+    }
+
+    /// |L(V)| = Σ_{v∈V} |L(v)|.
+    pub fn fuzzy_list_len(&self, set: &CodeSet) -> usize {
+        let mut n = 0;
+        self.for_each_list(set, |i| n += self.list_at(i).len());
+        n
+    }
+
+    /// The fuzzy list L(V) = ⋃_{v∈V} L(v), sorted (§6.3). The lists are
+    /// disjoint, so this is a gather and a sort.
+    pub fn fuzzy_list(&self, set: &CodeSet) -> Vec<u32> {
+        let mut out = Vec::with_capacity(self.fuzzy_list_len(set));
+        let mut parts = 0;
+        self.for_each_list(set, |i| {
+            out.extend_from_slice(self.list_at(i));
+            parts += 1;
+        });
+        if parts > 1 {
+            out.sort_unstable();
+        }
+        out
+    }
+
+    fn doc_of(&self, id: u32) -> &DocSpan {
+        let i = self.spans.partition_point(|s| s.base <= id) - 1;
+        &self.spans[i]
+    }
+
+    fn hit(&self, first: u32, last: u32, score: f64) -> SegmentHit {
+        let span = self.doc_of(first);
+        debug_assert!(last < span.base + span.n_segments);
+        SegmentHit {
+            doc: span.doc,
+            first_segment: first - span.base,
+            last_segment: last - span.base,
+            start_frame: self.starts[first as usize],
+            end_frame: self.starts[last as usize] + self.lens[last as usize] - 1,
+            score,
+        }
+    }
+
+    fn sync_score(&self, q: &FuzzyQuery, first: u32) -> f64 {
+        let d = q.durations();
+        if d.is_empty() {
+            return 1.0;
+        }
+        let f = first as usize;
+        length_score(d, self.lens[f..f + d.len()].iter().copied())
+    }
+
+    /// Exact hits, seed chapter Eq. (1.7): H(v) = ⋂ₙ (L(vₙ) − n)
+    /// (algorithms.md §6.3), by shifted intersection of the sorted lists,
+    /// smallest list first, with galloping search. A hit k covers segments
+    /// k … k + N of one document (the gap ids keep chains inside documents).
+    /// `durations` (query frames per position) gives the score; pass `&[]`
+    /// for none.
+    pub fn exact(&self, codes: &[u32], durations: &[u32]) -> Vec<SegmentHit> {
+        if codes.is_empty() {
+            return Vec::new();
+        }
+        let lists: Vec<&[u32]> = codes.iter().map(|&c| self.list(c)).collect();
+        let mut order: Vec<usize> = (0..lists.len()).collect();
+        order.sort_by_key(|&n| lists[n].len());
+        let p = order[0];
+        let mut h: Vec<u32> = lists[p]
+            .iter()
+            .filter_map(|&x| x.checked_sub(p as u32))
+            .collect();
+        for &n in &order[1..] {
+            if h.is_empty() {
+                break;
+            }
+            retain_shifted(&mut h, lists[n], n as u32);
+        }
+        let n = codes.len();
+        let score = |k: u32| {
+            if durations.len() == n {
+                let k = k as usize;
+                length_score(durations, self.lens[k..k + n].iter().copied())
+            } else {
+                1.0
+            }
+        };
+        h.iter()
+            .map(|&k| self.hit(k, k + n as u32 - 1, score(k)))
+            .collect()
+    }
+
+    /// Fuzzy hits, algorithms.md §6.3: H(V) = ⋂ₙ (L(Vₙ) − n) with
+    /// L(Vₙ) = ⋃_{v∈Vₙ} L(v); database segment k + n has a code in Vₙ for
+    /// every n. Evaluated from the smallest fuzzy list; the other positions
+    /// are tested by lookup, most selective first.
+    pub fn fuzzy(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
+        let pos = q.positions();
+        if pos.is_empty() {
+            return Vec::new();
+        }
+        let order = self.selectivity_order(pos);
+        let p = order[0];
+        let mut out = Vec::new();
+        for x in self.fuzzy_list(&pos[p]) {
+            let Some(k) = x.checked_sub(p as u32) else {
+                continue;
+            };
+            if order[1..]
+                .iter()
+                .all(|&n| self.member(k + n as u32, &pos[n]))
+            {
+                out.push(self.hit(k, k + pos.len() as u32 - 1, self.sync_score(q, k)));
+            }
+        }
+        out
+    }
+
+    /// k-mismatch fuzzy hits (algorithms.md §6.5): windows of N + 1
+    /// consecutive segments of one document where at most `k` positions n
+    /// have a code outside Vₙ. (Exact queries are the case of singleton
+    /// sets.) Candidates come from the k + 1 smallest fuzzy lists — by the
+    /// pigeonhole principle every hit matches at least one of any k + 1
+    /// positions — and are verified by lookup. Returns nothing when
+    /// `k ≥ N + 1` (every window would match; [`super::Query::validate`]
+    /// rejects that).
+    pub fn mismatch(&self, q: &FuzzyQuery, k: usize) -> Vec<SegmentHit> {
+        let pos = q.positions();
+        let n_pos = pos.len();
+        if n_pos == 0 || k >= n_pos {
+            return Vec::new();
+        }
+        let order = self.selectivity_order(pos);
+        let mut cand: Vec<u32> = Vec::new();
+        for &n in &order[..=k] {
+            self.for_each_list(&pos[n], |i| {
+                cand.extend(
+                    self.list_at(i)
+                        .iter()
+                        .filter_map(|&x| x.checked_sub(n as u32)),
+                )
+            });
+        }
+        cand.sort_unstable();
+        cand.dedup();
+        let mut out = Vec::new();
+        'cand: for &start in &cand {
+            let mut misses = 0;
+            for (n, set) in pos.iter().enumerate() {
+                let c = self.code(start + n as u32);
+                if c == GAP {
+                    continue 'cand;
+                }
+                if !set.contains(c) {
+                    misses += 1;
+                    if misses > k {
+                        continue 'cand;
+                    }
+                }
+            }
+            out.push(self.hit(start, start + n_pos as u32 - 1, self.sync_score(q, start)));
+        }
+        out
+    }
+
+    /// Adaptive fuzzy hits (algorithms.md §6.4, [25], [26]): segment indices
+    /// i_0 < i_1 < … < i_{N+1} of one document such that block n, segments
+    /// i_n … i_{n+1} − 1, is a **maximal run** of consecutive segments with
+    /// codes in Vₙ. Reported as (first segment i_0, last segment
+    /// i_{N+1} − 1) and the merged ("adaptive") frame range.
+    ///
+    /// With V_n ∩ V_{n+1} = ∅ (every query built from an example) this is
+    /// exactly the (mem) definition of §6.4 with each hit reported at the
+    /// start of its first run and extended to the end of its last run.
+    /// **General case (V_n ∩ V_{n+1} ≠ ∅), our choice:** blocks stay maximal
+    /// runs of their own set, so block n + 1 must start where the run of
+    /// Vₙ ends (segment i_{n+1} − 1 in Vₙ, segment i_{n+1} not in Vₙ). This
+    /// keeps hits disjoint and uniquely determined by any one of their blocks;
+    /// splits that cut a run of Vₙ early in favour of V_{n+1} are not
+    /// reported.
+    ///
+    /// Algorithm: take the position p with the smallest fuzzy list; its
+    /// maximal intervals of consecutive ids are the candidate blocks
+    /// (step 2 of §6.4); extend each to the left for p − 1 … 0 and to the
+    /// right for p + 1 … N, each block a maximal run found by lookup (the
+    /// linear merge of step 4, done from the pivot in both directions).
+    pub fn adaptive(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
+        let pos = q.positions();
+        if pos.is_empty() {
+            return Vec::new();
+        }
+        let order = self.selectivity_order(pos);
+        let p = order[0];
+        let u = self.fuzzy_list(&pos[p]);
+        let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < u.len() {
+            let a = u[i];
+            let mut b = a;
+            while i + 1 < u.len() && u[i + 1] == b + 1 {
+                i += 1;
+                b += 1;
+            }
+            i += 1;
+            if let Some((first, last)) = self.chain(pos, p, a, b, &mut bounds) {
+                out.push(self.hit(first, last, self.adaptive_score(q, &bounds)));
+            }
+        }
+        out.sort_unstable_by_key(|h| (h.doc, h.first_segment));
+        out
+    }
+
+    /// Extends the maximal run [a, b] of V_p to a chain of maximal runs for
+    /// all positions; fills `bounds` with the block starts (global ids) and
+    /// one past the last block.
+    fn chain(
+        &self,
+        pos: &[CodeSet],
+        p: usize,
+        a: u32,
+        b: u32,
+        bounds: &mut [u32],
+    ) -> Option<(u32, u32)> {
+        bounds[p] = a;
+        let mut start = a;
+        for n in (0..p).rev() {
+            let set = &pos[n];
+            // block n ends at start − 1 and is maximal there: start ∉ Vₙ
+            if start == 0 || !self.member(start - 1, set) || set.contains(self.code(start)) {
+                return None;
+            }
+            let mut s = start - 1;
+            while s > 0 && self.member(s - 1, set) {
+                s -= 1;
+            }
+            start = s;
+            bounds[n] = s;
+        }
+        let mut end = b;
+        for (n, set) in pos.iter().enumerate().skip(p + 1) {
+            // block n starts at end + 1 and is maximal there: end ∉ Vₙ
+            if !self.member(end + 1, set) || set.contains(self.code(end)) {
+                return None;
+            }
+            bounds[n] = end + 1;
+            let mut e = end + 1;
+            while self.member(e + 1, set) {
+                e += 1;
+            }
+            end = e;
+        }
+        bounds[pos.len()] = end + 1;
+        Some((start, end))
+    }
+
+    fn adaptive_score(&self, q: &FuzzyQuery, bounds: &[u32]) -> f64 {
+        let d = q.durations();
+        if d.is_empty() {
+            return 1.0;
+        }
+        let last = bounds[d.len()] - 1;
+        let end_frame = self.starts[last as usize] + self.lens[last as usize];
+        let frame = |n: usize| {
+            if n == d.len() {
+                end_frame
+            } else {
+                self.starts[bounds[n] as usize]
+            }
+        };
+        length_score(d, (0..d.len()).map(|n| frame(n + 1) - frame(n)))
+    }
+
+    /// Positions sorted by the size of their fuzzy lists, smallest first.
+    fn selectivity_order(&self, pos: &[CodeSet]) -> Vec<usize> {
+        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
+        let mut order: Vec<usize> = (0..pos.len()).collect();
+        order.sort_by_key(|&n| (sizes[n], n));
+        order
+    }
+
+    /// The 30 Hz codes of a document's frames `from..=to` (clamped),
+    /// expanded from its segments, appended to `out`.
+    pub fn frame_codes(&self, doc: DocId, from: u32, to: u32, out: &mut Vec<u32>) {
+        let Some(span) = self.span(doc) else { return };
+        let (b, n) = (span.base as usize, span.n_segments as usize);
+        let starts = &self.starts[b..b + n];
+        let mut i = starts.partition_point(|&s| s <= from).saturating_sub(1);
+        let mut t = from;
+        while i < n && t <= to {
+            let end = starts[i] + self.lens[b + i];
+            while t < end && t <= to {
+                out.push(self.codes[b + i]);
+                t += 1;
+            }
+            i += 1;
+        }
+    }
+
+    /// The mask of the low f bits.
+    pub fn full_care(&self) -> u32 {
+        low_bits(self.n_bits)
+    }
+}
+
+/// Keeps the h ∈ `h` (sorted) with h + shift ∈ `list` (sorted), by galloping.
+fn retain_shifted(h: &mut Vec<u32>, list: &[u32], shift: u32) {
+    let mut lo = 0;
+    let mut w = 0;
+    for r in 0..h.len() {
+        let Some(target) = h[r].checked_add(shift) else {
+            break;
+        };
+        lo = gallop(list, lo, target);
+        if lo == list.len() {
+            break;
+        }
+        if list[lo] == target {
+            h[w] = h[r];
+            w += 1;
+        }
+    }
+    h.truncate(w);
+}
+
+/// First index ≥ `lo` with list[i] ≥ target (exponential, then binary search).
+#[inline]
+fn gallop(list: &[u32], lo: usize, target: u32) -> usize {
+    if lo >= list.len() || list[lo] >= target {
+        return lo;
+    }
+    // invariant: list[prev] < target; the answer lies in (prev, hi]
+    let (mut prev, mut step) = (lo, 1);
+    let mut hi = lo + 1;
+    while hi < list.len() && list[hi] < target {
+        prev = hi;
+        step *= 2;
+        hi = lo + step;
+    }
+    let hi = hi.min(list.len());
+    prev + 1 + list[prev + 1..hi].partition_point(|&x| x < target)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gallop_finds_lower_bounds() {
+        let l = [1, 3, 5, 7, 9, 11, 13, 15, 17];
+        for lo in 0..l.len() {
+            for t in 0..20 {
+                let want = lo + l[lo..].partition_point(|&x| x < t);
+                assert_eq!(gallop(&l, lo, t), want, "lo {lo} t {t}");
+            }
+        }
+        assert_eq!(gallop(&[], 0, 5), 0);
+    }
+}
