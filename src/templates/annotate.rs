@@ -1,0 +1,231 @@
+//! MT-based annotation, classification and retrieval (seed §5.4,
+//! algorithms.md §7.7).
+//!
+//! * [`annotate`]: one motion against many class MTs: per class its Δ curve
+//!   and hits, plus a non-overlapping labelling in which competing classes
+//!   are resolved by lowest cost ([`resolve_overlaps`]).
+//! * [`classify`]: the ranking of all classes for one clip by the minimum
+//!   of Δ over the clip, lowest first (the protocol of correction 15).
+//! * [`retrieve`]: all hits of one MT across many documents, sorted by
+//!   cost; [`retrieve_prefiltered`] gives the same hits while running the
+//!   DP only where the lower bound of [`super::prefilter`] allows a hit.
+//!
+//! Documents are independent (the toolbox separates them by NaN columns, so
+//! no path crosses a boundary); work is spread over documents (or classes)
+//! with rayon.
+
+use rayon::prelude::*;
+
+use super::matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher, Scratch};
+use super::prefilter::{candidate_windows, PrefilterParams, PrefilterStats};
+
+/// One labelled interval of an [`Annotation`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledHit {
+    /// The class (template name).
+    pub label: String,
+    /// First frame (30 Hz, 0-based).
+    pub start_frame: usize,
+    /// Last frame (inclusive).
+    pub end_frame: usize,
+    /// Δ_C at the end frame.
+    pub cost: f64,
+}
+
+/// The result of [`annotate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Annotation {
+    /// Frame rate of the curves and frames.
+    pub fps: f64,
+    /// Per class (in the order of the matchers): its name and Δ curve.
+    pub curves: Vec<(String, DistanceCurve)>,
+    /// Every hit of every class, sorted by start frame, then cost.
+    pub hits: Vec<LabelledHit>,
+    /// Non-overlapping labelling: hits taken by increasing cost, dropping
+    /// any that overlaps an accepted one ([`resolve_overlaps`]).
+    pub segments: Vec<LabelledHit>,
+}
+
+/// One class of a [`classify`] ranking.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassScore {
+    /// The class (template name).
+    pub label: String,
+    /// min over the clip of Δ_C (+∞ when the clip is too short for any path).
+    pub cost: f64,
+}
+
+/// One hit of [`retrieve`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RetrievalHit {
+    /// Index of the document in the input slice.
+    pub doc: usize,
+    /// The match inside the document.
+    pub hit: Hit,
+}
+
+/// Annotates one motion (its 30 Hz feature rows) with many class MTs.
+pub fn annotate(matchers: &[Matcher], rows: &[u64], fps: f64, params: &HitParams) -> Annotation {
+    let per_class: Vec<(DistanceCurve, Vec<Hit>)> = matchers
+        .par_iter()
+        .map(|m| {
+            let c = m.curve(rows);
+            let h = extract_hits(&c, params);
+            (c, h)
+        })
+        .collect();
+    let mut hits = Vec::new();
+    let mut curves = Vec::with_capacity(matchers.len());
+    for (m, (c, h)) in matchers.iter().zip(per_class) {
+        hits.extend(h.into_iter().map(|h| LabelledHit {
+            label: m.name().to_string(),
+            start_frame: h.start_frame,
+            end_frame: h.end_frame,
+            cost: h.cost,
+        }));
+        curves.push((m.name().to_string(), c));
+    }
+    hits.sort_by(|a, b| {
+        a.start_frame
+            .cmp(&b.start_frame)
+            .then(a.cost.total_cmp(&b.cost))
+    });
+    let segments = resolve_overlaps(&hits);
+    Annotation {
+        fps,
+        curves,
+        hits,
+        segments,
+    }
+}
+
+/// Competing classes resolved by lowest cost (algorithms.md §7.7): hits are
+/// accepted in increasing cost; a hit sharing any frame with an accepted
+/// one is dropped. The result is sorted by start frame.
+pub fn resolve_overlaps(hits: &[LabelledHit]) -> Vec<LabelledHit> {
+    let mut order: Vec<&LabelledHit> = hits.iter().collect();
+    order.sort_by(|a, b| {
+        a.cost
+            .total_cmp(&b.cost)
+            .then(a.start_frame.cmp(&b.start_frame))
+    });
+    let mut kept: Vec<LabelledHit> = Vec::new();
+    for h in order {
+        if kept
+            .iter()
+            .all(|k| h.end_frame < k.start_frame || h.start_frame > k.end_frame)
+        {
+            kept.push(h.clone());
+        }
+    }
+    kept.sort_by_key(|h| h.start_frame);
+    kept
+}
+
+/// Ranks all classes for one clip by min Δ_C over the clip, lowest first
+/// (ties keep the matchers' order).
+pub fn classify(matchers: &[Matcher], rows: &[u64]) -> Vec<ClassScore> {
+    let mut scores: Vec<ClassScore> = matchers
+        .par_iter()
+        .map(|m| ClassScore {
+            label: m.name().to_string(),
+            cost: m.curve(rows).min().map_or(f64::INFINITY, |(_, v)| v),
+        })
+        .collect();
+    scores.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    scores
+}
+
+fn sort_hits(hits: &mut [RetrievalHit]) {
+    hits.sort_by(|a, b| {
+        a.hit
+            .cost
+            .total_cmp(&b.hit.cost)
+            .then(a.doc.cmp(&b.doc))
+            .then(a.hit.end_frame.cmp(&b.hit.end_frame))
+    });
+}
+
+/// All hits of one MT in many documents (30 Hz rows each), sorted by cost,
+/// at most `params.max_hits` in all (the toolbox's global cap).
+pub fn retrieve(matcher: &Matcher, docs: &[&[u64]], params: &HitParams) -> Vec<RetrievalHit> {
+    let mut hits: Vec<RetrievalHit> = docs
+        .par_iter()
+        .enumerate()
+        .map_init(
+            || (Scratch::default(), DistanceCurve::default()),
+            |(scratch, curve), (doc, rows)| {
+                matcher.curve_with(rows, scratch, curve);
+                extract_hits(curve, params)
+                    .into_iter()
+                    .map(|hit| RetrievalHit { doc, hit })
+                    .collect::<Vec<_>>()
+            },
+        )
+        .flatten()
+        .collect();
+    sort_hits(&mut hits);
+    hits.truncate(params.max_hits);
+    hits
+}
+
+/// [`retrieve`] with lower-bound preselection: per document, the DP runs only
+/// on windows where the bound of [`super::prefilter`] is ≤ τ; every other
+/// end frame provably has Δ_C > τ, so the hits are exactly those of
+/// [`retrieve`]. Returns the hits and how many DP cells were computed.
+pub fn retrieve_prefiltered(
+    matcher: &Matcher,
+    docs: &[&[u64]],
+    params: &HitParams,
+    pre: &PrefilterParams,
+) -> (Vec<RetrievalHit>, PrefilterStats) {
+    let n = matcher.len();
+    let results: Vec<(Vec<RetrievalHit>, PrefilterStats)> = docs
+        .par_iter()
+        .enumerate()
+        .map_init(
+            || (Scratch::default(), DistanceCurve::default()),
+            |(scratch, part), (doc, rows)| {
+                let m = rows.len();
+                let windows = candidate_windows(matcher, rows, params.tau, pre);
+                let mut curve = DistanceCurve {
+                    values: vec![f64::INFINITY; m],
+                    starts: vec![0; m],
+                };
+                let mut cells = 0u64;
+                for w in &windows {
+                    matcher.curve_with(&rows[w.dp_start..w.end], scratch, part);
+                    cells += ((w.end - w.dp_start) * n) as u64;
+                    for j in w.first_end..w.end {
+                        let k = j - w.dp_start;
+                        curve.values[j] = part.values[k];
+                        curve.starts[j] = part.starts[k] + w.dp_start as u32;
+                    }
+                }
+                let hits = extract_hits(&curve, params)
+                    .into_iter()
+                    .map(|hit| RetrievalHit { doc, hit })
+                    .collect();
+                (
+                    hits,
+                    PrefilterStats {
+                        cells_total: (m * n) as u64,
+                        cells_computed: cells,
+                        windows: windows.len(),
+                    },
+                )
+            },
+        )
+        .collect();
+    let mut stats = PrefilterStats::default();
+    let mut hits = Vec::new();
+    for (h, s) in results {
+        hits.extend(h);
+        stats.cells_total += s.cells_total;
+        stats.cells_computed += s.cells_computed;
+        stats.windows += s.windows;
+    }
+    sort_hits(&mut hits);
+    hits.truncate(params.max_hits);
+    (hits, stats)
+}

@@ -1,0 +1,289 @@
+//! Evaluation of MT classification and retrieval by leave-one-group-out
+//! cross-validation (issue 5, item 7; protocol of algorithms.md §7.7 and
+//! correction 15), with a 1-nearest-neighbour classic-DTW baseline.
+//!
+//! The groups are the HDM05 actors: for each actor, the class MTs are
+//! learnt from the other actors' clips and tested on that actor's clips.
+//!
+//! * Classification: a clip gets the class whose quantised MT has the lowest
+//!   min Δ_C over the clip; the baseline gives it the class of the training
+//!   clip with the smallest [`dtw_distance`].
+//! * Retrieval: per fold, every class MT is matched against all test clips
+//!   of the fold (each clip a document); a hit with cost ≤ τ is relevant when
+//!   its clip has the MT's class. Per class, counts are summed over the folds:
+//!   precision = relevant hits / hits (0 when there are no hits), recall =
+//!   relevant clips with at least one hit / relevant clips.
+//!
+//! Principal items: [`Clip`], [`evaluate_classification`], [`evaluate_retrieval`].
+
+use rayon::prelude::*;
+
+use super::annotate::{classify, retrieve};
+use super::learn::{dtw_distance, learn_template, LearnOptions};
+use super::matching::{HitParams, Matcher};
+use super::TemplateError;
+use crate::features::FeatureMatrix;
+
+/// One labelled clip: its 30 Hz features, class and group (actor).
+#[derive(Debug, Clone)]
+pub struct Clip {
+    /// A name for reports (the file path).
+    pub name: String,
+    /// Class label.
+    pub label: String,
+    /// Cross-validation group (the actor).
+    pub group: String,
+    /// The 30 Hz boolean feature matrix.
+    pub features: FeatureMatrix,
+}
+
+/// Classification results of one method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassificationResult {
+    /// Class names, sorted.
+    pub classes: Vec<String>,
+    /// `confusion[t][p]`: clips of class t classified as p.
+    pub confusion: Vec<Vec<usize>>,
+    /// Correctly classified clips.
+    pub correct: usize,
+    /// Test clips.
+    pub total: usize,
+    /// Per test clip: (name, true label, predicted label).
+    pub predictions: Vec<(String, String, String)>,
+}
+
+impl ClassificationResult {
+    /// correct / total.
+    pub fn accuracy(&self) -> f64 {
+        if self.total == 0 {
+            0.0
+        } else {
+            self.correct as f64 / self.total as f64
+        }
+    }
+}
+
+/// Retrieval counts of one class at one τ (summed over folds).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassRetrieval {
+    /// The class.
+    pub class: String,
+    /// Hits with cost ≤ τ.
+    pub hits: usize,
+    /// Of them, hits in a clip of the class.
+    pub relevant_hits: usize,
+    /// Test clips of the class.
+    pub relevant_clips: usize,
+    /// Test clips of the class with at least one hit.
+    pub found_clips: usize,
+}
+
+impl ClassRetrieval {
+    /// relevant_hits / hits (0 without hits).
+    pub fn precision(&self) -> f64 {
+        if self.hits == 0 {
+            0.0
+        } else {
+            self.relevant_hits as f64 / self.hits as f64
+        }
+    }
+
+    /// found_clips / relevant_clips (0 without relevant clips).
+    pub fn recall(&self) -> f64 {
+        if self.relevant_clips == 0 {
+            0.0
+        } else {
+            self.found_clips as f64 / self.relevant_clips as f64
+        }
+    }
+}
+
+/// Retrieval results at one τ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RetrievalResult {
+    /// The threshold.
+    pub tau: f64,
+    /// Per class, sorted by name.
+    pub classes: Vec<ClassRetrieval>,
+}
+
+impl RetrievalResult {
+    /// Mean precision over classes.
+    pub fn macro_precision(&self) -> f64 {
+        mean(self.classes.iter().map(ClassRetrieval::precision))
+    }
+
+    /// Mean recall over classes.
+    pub fn macro_recall(&self) -> f64 {
+        mean(self.classes.iter().map(ClassRetrieval::recall))
+    }
+}
+
+fn mean(it: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = it.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        s / n as f64
+    }
+}
+
+/// Options of the evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalOptions {
+    /// Learning parameters.
+    pub learn: LearnOptions,
+    /// Quantisation δ.
+    pub delta: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> EvalOptions {
+        EvalOptions {
+            learn: LearnOptions::default(),
+            delta: super::DEFAULT_DELTA,
+        }
+    }
+}
+
+fn sorted_unique(it: impl Iterator<Item = String>) -> Vec<String> {
+    let mut v: Vec<String> = it.collect();
+    v.sort();
+    v.dedup();
+    v
+}
+
+/// The class matchers learnt from the clips outside `group` (classes with
+/// no training clip are skipped).
+pub fn fold_matchers(
+    clips: &[Clip],
+    group: &str,
+    classes: &[String],
+    opts: &EvalOptions,
+) -> Result<Vec<Matcher>, TemplateError> {
+    classes
+        .par_iter()
+        .filter_map(|c| {
+            let train: Vec<FeatureMatrix> = clips
+                .iter()
+                .filter(|x| x.group != group && &x.label == c)
+                .map(|x| x.features.clone())
+                .collect();
+            (!train.is_empty()).then(|| {
+                learn_template(c, &train, &opts.learn)
+                    .map(|(t, _)| Matcher::new(&t.quantize(opts.delta)))
+            })
+        })
+        .collect()
+}
+
+/// Leave-one-group-out classification with MTs and with the 1-NN baseline:
+/// returns (MT result, 1-NN result).
+pub fn evaluate_classification(
+    clips: &[Clip],
+    opts: &EvalOptions,
+) -> Result<(ClassificationResult, ClassificationResult), TemplateError> {
+    let classes = sorted_unique(clips.iter().map(|c| c.label.clone()));
+    let groups = sorted_unique(clips.iter().map(|c| c.group.clone()));
+    let mut preds_mt = Vec::new();
+    let mut preds_nn = Vec::new();
+    for g in &groups {
+        let matchers = fold_matchers(clips, g, &classes, opts)?;
+        let train: Vec<&Clip> = clips.iter().filter(|c| &c.group != g).collect();
+        let test: Vec<&Clip> = clips.iter().filter(|c| &c.group == g).collect();
+        let out: Vec<((String, String, String), (String, String, String))> = test
+            .par_iter()
+            .map(|c| {
+                let ranking = classify(&matchers, c.features.rows());
+                let mt = ranking.first().map_or(String::new(), |s| s.label.clone());
+                let nn = train
+                    .iter()
+                    .map(|t| (dtw_distance(c.features.rows(), t.features.rows()), &t.label))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .map_or(String::new(), |(_, l)| l.clone());
+                (
+                    (c.name.clone(), c.label.clone(), mt),
+                    (c.name.clone(), c.label.clone(), nn),
+                )
+            })
+            .collect();
+        for (a, b) in out {
+            preds_mt.push(a);
+            preds_nn.push(b);
+        }
+    }
+    Ok((tally(&classes, preds_mt), tally(&classes, preds_nn)))
+}
+
+fn tally(classes: &[String], predictions: Vec<(String, String, String)>) -> ClassificationResult {
+    let k = classes.len();
+    let mut confusion = vec![vec![0usize; k]; k];
+    let mut correct = 0;
+    for (_, t, p) in &predictions {
+        if t == p {
+            correct += 1;
+        }
+        if let (Ok(ti), Ok(pi)) = (classes.binary_search(t), classes.binary_search(p)) {
+            confusion[ti][pi] += 1;
+        }
+    }
+    ClassificationResult {
+        classes: classes.to_vec(),
+        confusion,
+        correct,
+        total: predictions.len(),
+        predictions,
+    }
+}
+
+/// Leave-one-group-out retrieval at each τ of `taus` (see the module docs).
+pub fn evaluate_retrieval(
+    clips: &[Clip],
+    taus: &[f64],
+    opts: &EvalOptions,
+) -> Result<Vec<RetrievalResult>, TemplateError> {
+    let classes = sorted_unique(clips.iter().map(|c| c.label.clone()));
+    let groups = sorted_unique(clips.iter().map(|c| c.group.clone()));
+    let mut results: Vec<RetrievalResult> = taus
+        .iter()
+        .map(|&tau| RetrievalResult {
+            tau,
+            classes: classes
+                .iter()
+                .map(|c| ClassRetrieval {
+                    class: c.clone(),
+                    hits: 0,
+                    relevant_hits: 0,
+                    relevant_clips: 0,
+                    found_clips: 0,
+                })
+                .collect(),
+        })
+        .collect();
+    let max_tau = taus.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    for g in &groups {
+        let matchers = fold_matchers(clips, g, &classes, opts)?;
+        let test: Vec<&Clip> = clips.iter().filter(|c| &c.group == g).collect();
+        let docs: Vec<&[u64]> = test.iter().map(|c| c.features.rows()).collect();
+        for m in &matchers {
+            let ci = classes
+                .binary_search(&m.name().to_string())
+                .expect("class of a matcher");
+            let hits = retrieve(m, &docs, &HitParams::with_tau(max_tau));
+            for r in &mut results {
+                let row = &mut r.classes[ci];
+                let mut found = vec![false; test.len()];
+                for h in hits.iter().filter(|h| h.hit.cost <= r.tau) {
+                    row.hits += 1;
+                    if test[h.doc].label == row.class {
+                        row.relevant_hits += 1;
+                        found[h.doc] = true;
+                    }
+                }
+                row.relevant_clips += test.iter().filter(|c| c.label == row.class).count();
+                row.found_clips += found.iter().filter(|&&f| f).count();
+            }
+        }
+    }
+    Ok(results)
+}

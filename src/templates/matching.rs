@@ -1,0 +1,491 @@
+//! Subsequence DTW of a quantised MT against a feature matrix (seed §5.4,
+//! algorithms.md §7.4) and hit extraction (§7.5).
+//!
+//! The local cost is c^Q of seed eq. (1.9) with the toolbox's weighting and
+//! normalisation (§7.4): for template column i (after expanding the MT by
+//! its weights to length n, weights a_i) and database frame j,
+//!
+//! ```text
+//! c(i, j) = (#mismatching consistent bits / n) · (a_i + 1) / (2 · max(1, #consistent bits))
+//! ```
+//!
+//! computed as `popcount((ones_i ^ F_j) & care_i)`. The DP is
+//! D(0, j) = c(0, j) (free start) and, for i ≥ 1,
+//! D(i, j) = min over the steps (1,1), (1,2), (2,1) of D(i − di, j − dj)
+//! plus w · c(i, j) with w = 1, 1, 2; ties go to the first step in that
+//! order. Δ_C(j) = D(n − 1, j). Each cell also carries the database frame
+//! where its path starts, so a hit needs no backtracking table: memory is
+//! O(n) per document.
+//!
+//! [`Matcher`] is the fast implementation; [`reference_curve`] is the
+//! straightforward float version with a full table, for tests.
+
+use super::template::QuantizedTemplate;
+
+/// Δ_C of one template over one document (§7.4): `values[j]` = D(n − 1, j),
+/// the cost of the best match ending at frame j (`f64::INFINITY` where no
+/// path ends), and `starts[j]` its first frame.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DistanceCurve {
+    /// Δ_C per frame.
+    pub values: Vec<f64>,
+    /// Start frame of the best path ending at each frame.
+    pub starts: Vec<u32>,
+}
+
+impl DistanceCurve {
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// `true` for an empty document.
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    /// The smallest Δ value and its frame (first on ties), or `None` when no
+    /// frame has a finite value.
+    pub fn min(&self) -> Option<(usize, f64)> {
+        let mut best: Option<(usize, f64)> = None;
+        for (j, &v) in self.values.iter().enumerate() {
+            if v.is_finite() && best.is_none_or(|(_, b)| v < b) {
+                best = Some((j, v));
+            }
+        }
+        best
+    }
+}
+
+/// A match of a template in one document: frames (0-based, inclusive, at
+/// the matrix's rate, 30 Hz) and its cost Δ_C(end_frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// First frame of the match.
+    pub start_frame: usize,
+    /// Last frame of the match.
+    pub end_frame: usize,
+    /// Δ_C at `end_frame`.
+    pub cost: f64,
+}
+
+/// Parameters of hit extraction (§7.5); the defaults are the toolbox's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HitParams {
+    /// Cost threshold τ (0.1).
+    pub tau: f64,
+    /// Most hits (500).
+    pub max_hits: usize,
+    /// Start claim before a hit's start, fraction of its length (0.1).
+    pub start_backward: f64,
+    /// Start claim after a hit's start (0.5).
+    pub start_forward: f64,
+    /// Δ suppression before a hit's end (0.5).
+    pub end_backward: f64,
+    /// Δ suppression after a hit's end (0.1).
+    pub end_forward: f64,
+}
+
+impl Default for HitParams {
+    fn default() -> HitParams {
+        HitParams {
+            tau: 0.1,
+            max_hits: 500,
+            start_backward: 0.1,
+            start_forward: 0.5,
+            end_backward: 0.5,
+            end_forward: 0.1,
+        }
+    }
+}
+
+impl HitParams {
+    /// The defaults with threshold `tau`.
+    pub fn with_tau(tau: f64) -> HitParams {
+        HitParams {
+            tau,
+            ..HitParams::default()
+        }
+    }
+}
+
+/// Hits from local minima of Δ below τ with the exclusion rules of §7.5:
+/// repeatedly take the smallest remaining Δ(j*) ≤ τ; if its start frame was
+/// already claimed by an earlier hit, record nothing, else record the hit
+/// and claim [s − ⌈0.1 L⌉, s + ⌈0.5 L⌉] (L = its length); in both cases set
+/// Δ to +∞ on [j* − ⌈0.5 L⌉, j* + ⌈0.1 L⌉]. Hits come out sorted by cost.
+pub fn extract_hits(curve: &DistanceCurve, params: &HitParams) -> Vec<Hit> {
+    let m = curve.len();
+    let mut hits = Vec::new();
+    if m == 0 || params.max_hits == 0 {
+        return hits;
+    }
+    // Visiting frames in (cost, frame) order equals the toolbox's repeated
+    // argmin: suppression only ever raises values to +∞.
+    let mut order: Vec<u32> = (0..m as u32)
+        .filter(|&j| curve.values[j as usize] <= params.tau)
+        .collect();
+    order.sort_by(|&a, &b| {
+        curve.values[a as usize]
+            .total_cmp(&curve.values[b as usize])
+            .then(a.cmp(&b))
+    });
+    let mut suppressed = vec![false; m];
+    let mut start_len = vec![0usize; m];
+    for &j in &order {
+        let j = j as usize;
+        if suppressed[j] {
+            continue;
+        }
+        let cost = curve.values[j];
+        let s = (curve.starts[j] as usize).min(j);
+        let len = if start_len[s] > 0 {
+            start_len[s]
+        } else {
+            hits.push(Hit {
+                start_frame: s,
+                end_frame: j,
+                cost,
+            });
+            let len = j - s + 1;
+            let lo = s.saturating_sub(ceil_frac(params.start_backward, len));
+            let hi = (s + ceil_frac(params.start_forward, len)).min(m - 1);
+            start_len[lo..=hi].fill(len);
+            len
+        };
+        let lo = j.saturating_sub(ceil_frac(params.end_backward, len));
+        let hi = (j + ceil_frac(params.end_forward, len)).min(m - 1);
+        suppressed[lo..=hi].fill(true);
+        if hits.len() == params.max_hits {
+            break;
+        }
+    }
+    hits
+}
+
+fn ceil_frac(f: f64, len: usize) -> usize {
+    let x = (f * len as f64).ceil();
+    if x.is_finite() && x > 0.0 {
+        x as usize
+    } else {
+        0
+    }
+}
+
+/// A quantised MT prepared for matching: expanded by its weights (§7.4),
+/// its ones/care masks per column and the factors of c^Q.
+#[derive(Debug, Clone)]
+pub struct Matcher {
+    name: String,
+    ones: Vec<u64>,
+    care: Vec<u64>,
+    /// Per column: (a_i + 1) / (2 · max(1, #care bits)).
+    factor: Vec<f64>,
+    /// `q[k]` = k / n for k = 0..=64 mismatches (128 entries so that an
+    /// index masked with 127 needs no bounds check).
+    q: [f64; 128],
+}
+
+/// Reusable buffers of [`Matcher::curve_with`] (three DP columns of costs
+/// and starts, padded by one cell).
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    d: [Vec<f64>; 3],
+    s: [Vec<u32>; 3],
+}
+
+impl Matcher {
+    /// Prepares `template` (expanded by its weights first, §7.4).
+    pub fn new(template: &QuantizedTemplate) -> Matcher {
+        let e = template.expanded();
+        let n = e.len();
+        let factor = e
+            .care()
+            .iter()
+            .zip(e.weights())
+            .map(|(&c, &a)| (a + 1.0) / (2.0 * (c.count_ones().max(1) as f64)))
+            .collect();
+        let mut q = [0.0; 128];
+        for (k, x) in q.iter_mut().enumerate().take(65) {
+            *x = k as f64 / n as f64;
+        }
+        Matcher {
+            name: e.name().to_string(),
+            ones: e.ones().to_vec(),
+            care: e.care().to_vec(),
+            factor,
+            q,
+        }
+    }
+
+    /// The template's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Length n of the expanded template (rows of the DP).
+    pub fn len(&self) -> usize {
+        self.care.len()
+    }
+
+    /// `true` for an empty template.
+    pub fn is_empty(&self) -> bool {
+        self.care.is_empty()
+    }
+
+    /// c^Q(i, row) of eq. (1.9) with the §7.4 weighting (for tests and bounds).
+    #[inline]
+    pub fn cost(&self, i: usize, row: u64) -> f64 {
+        let k = ((self.ones[i] ^ row) & self.care[i]).count_ones() as usize;
+        self.q[k] * self.factor[i]
+    }
+
+    /// The factor (a_i + 1) / (2 · max(1, #care bits)) of column `i`.
+    pub(crate) fn factor(&self, i: usize) -> f64 {
+        self.factor[i]
+    }
+
+    /// `k / n`, the first factor of c^Q for `k` mismatches.
+    pub(crate) fn q(&self, k: usize) -> f64 {
+        self.q[k.min(64)]
+    }
+
+    /// Per column: ones and care masks.
+    pub(crate) fn masks(&self) -> (&[u64], &[u64]) {
+        (&self.ones, &self.care)
+    }
+
+    /// Δ_C over one document's 30 Hz feature rows.
+    pub fn curve(&self, rows: &[u64]) -> DistanceCurve {
+        let mut out = DistanceCurve::default();
+        self.curve_with(rows, &mut Scratch::default(), &mut out);
+        out
+    }
+
+    /// [`Matcher::curve`] into reused buffers (no allocation once they are large enough).
+    pub fn curve_with(&self, rows: &[u64], scratch: &mut Scratch, out: &mut DistanceCurve) {
+        out.values.clear();
+        out.values.resize(rows.len(), f64::INFINITY);
+        out.starts.clear();
+        out.starts.resize(rows.len(), 0);
+        if self.is_empty() || rows.is_empty() {
+            return;
+        }
+        let n = self.len();
+        for k in 0..3 {
+            scratch.d[k].clear();
+            scratch.d[k].resize(n + 1, f64::INFINITY);
+            scratch.s[k].clear();
+            scratch.s[k].resize(n + 1, 0);
+        }
+        dp_dispatch(self, rows, scratch, &mut out.values, &mut out.starts);
+    }
+
+    /// Hits of the template in one document (§7.5).
+    pub fn hits(&self, rows: &[u64], params: &HitParams) -> Vec<Hit> {
+        extract_hits(&self.curve(rows), params)
+    }
+}
+
+fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("popcnt")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the features were detected at run time.
+            unsafe { dp_avx2(m, rows, sc, vals, starts) };
+            return;
+        }
+    }
+    dp_kernel(m, rows, sc, vals, starts);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,popcnt,fma,bmi2")]
+unsafe fn dp_avx2(
+    m: &Matcher,
+    rows: &[u64],
+    sc: &mut Scratch,
+    vals: &mut [f64],
+    starts: &mut [u32],
+) {
+    dp_kernel(m, rows, sc, vals, starts)
+}
+
+/// The DP over columns j with three rolling columns (index i + 1 holds row
+/// i; index 0 is a +∞ pad for the (2,1) step from row 1).
+#[inline(always)]
+fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
+    let n = m.len();
+    let ones = &m.ones[..n];
+    let care = &m.care[..n];
+    let factor = &m.factor[..n];
+    let q = &m.q;
+    let [d0, d1, d2] = &mut sc.d;
+    let [s0, s1, s2] = &mut sc.s;
+    let (mut cur, mut p1, mut p2) = (d0, d1, d2);
+    let (mut scur, mut sp1, mut sp2) = (s0, s1, s2);
+    p1.fill(f64::INFINITY);
+    p2.fill(f64::INFINITY);
+    for (j, &f) in rows.iter().enumerate() {
+        {
+            let cur = &mut cur[..n + 1];
+            let scur = &mut scur[..n + 1];
+            let p1 = &p1[..n + 1];
+            let p2 = &p2[..n + 1];
+            let sp1 = &sp1[..n + 1];
+            let sp2 = &sp2[..n + 1];
+            cur[0] = f64::INFINITY;
+            cur[1] = q[(((ones[0] ^ f) & care[0]).count_ones() & 127) as usize] * factor[0];
+            scur[1] = j as u32;
+            for i in 1..n {
+                let c = q[(((ones[i] ^ f) & care[i]).count_ones() & 127) as usize] * factor[i];
+                let (a, sa) = (p1[i], sp1[i]);
+                let (b, sb) = (p2[i], sp2[i]);
+                let (e, se) = (p1[i - 1], sp1[i - 1]);
+                let (mut best, mut s) = (a, sa);
+                if b < best {
+                    best = b;
+                    s = sb;
+                }
+                let w = if e < best {
+                    best = e;
+                    s = se;
+                    2.0
+                } else {
+                    1.0
+                };
+                cur[i + 1] = best + w * c;
+                scur[i + 1] = s;
+            }
+            vals[j] = cur[n];
+            starts[j] = scur[n];
+        }
+        std::mem::swap(&mut p2, &mut p1);
+        std::mem::swap(&mut p1, &mut cur);
+        std::mem::swap(&mut sp2, &mut sp1);
+        std::mem::swap(&mut sp1, &mut scur);
+    }
+}
+
+/// The straightforward float implementation of §7.4 with full n × m cost,
+/// D and step tables, following the toolbox's formulas literally: the
+/// quantised MT as values 0 / 0.5 / 1, C = #disagreements / n ·
+/// (a_i + 1) / (2 · max(1, #non-gray)), then D and a backtrack per frame.
+/// For tests: it must equal [`Matcher::curve`].
+pub fn reference_curve(template: &QuantizedTemplate, rows: &[u64]) -> DistanceCurve {
+    let e = template.expanded();
+    let tv = e.to_template();
+    let (n, m, p) = (e.len(), rows.len(), e.features().len());
+    let mut c = vec![0.0f64; n * m];
+    for i in 0..n {
+        let col = tv.column(i).expect("i < n");
+        let non_gray = col.iter().filter(|&&v| v != 0.5).count().max(1) as f64;
+        let fac = (e.weights()[i] + 1.0) / (2.0 * non_gray);
+        for j in 0..m {
+            let mut agree = 0.0f64;
+            for (r, &id) in e.features().iter().enumerate() {
+                let w = ((rows[j] >> (id - 1)) & 1) as f64;
+                let v0 = (col[r] == 0.0 || col[r] == 0.5) as u8 as f64;
+                let v1 = (col[r] == 1.0 || col[r] == 0.5) as u8 as f64;
+                agree += v1 * w + v0 * (1.0 - w);
+            }
+            c[i * m + j] = (p as f64 - agree) / n as f64 * fac;
+        }
+    }
+    let steps = [(1usize, 1usize, 1.0f64), (1, 2, 1.0), (2, 1, 2.0)];
+    let mut d = vec![f64::NAN; n * m];
+    let mut e_tab = vec![0u8; n * m];
+    d[..m].copy_from_slice(&c[..m]);
+    for i in 1..n {
+        for j in 0..m {
+            let mut best = f64::MAX;
+            let mut choice = 0u8;
+            let mut any = false;
+            for (k, &(di, dj, _)) in steps.iter().enumerate() {
+                if i >= di && j >= dj {
+                    let v = d[(i - di) * m + j - dj];
+                    if !v.is_nan() && v < best {
+                        best = v;
+                        choice = k as u8;
+                        any = true;
+                    }
+                }
+            }
+            if any {
+                d[i * m + j] = best + steps[choice as usize].2 * c[i * m + j];
+                e_tab[i * m + j] = choice;
+            }
+        }
+    }
+    let mut out = DistanceCurve {
+        values: vec![f64::INFINITY; m],
+        starts: vec![0; m],
+    };
+    for j in 0..m {
+        let v = d[(n - 1) * m + j];
+        if v.is_nan() {
+            continue;
+        }
+        out.values[j] = v;
+        let (mut i, mut jj) = (n - 1, j);
+        while i > 0 && jj > 0 {
+            let (di, dj, _) = steps[e_tab[i * m + jj] as usize];
+            i -= di;
+            jj -= dj;
+        }
+        out.starts[j] = jj as u32;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn curve(values: &[f64], starts: &[u32]) -> DistanceCurve {
+        DistanceCurve {
+            values: values.to_vec(),
+            starts: starts.to_vec(),
+        }
+    }
+
+    #[test]
+    fn hits_take_minima_and_suppress_their_neighbourhood() {
+        let inf = f64::INFINITY;
+        let c = curve(
+            &[inf, inf, 0.5, 0.05, 0.06, 0.5, inf, 0.5, 0.02, 0.5],
+            &[0, 0, 0, 0, 0, 1, 0, 5, 5, 5],
+        );
+        let h = extract_hits(&c, &HitParams::default());
+        assert_eq!(
+            h,
+            vec![
+                Hit {
+                    start_frame: 5,
+                    end_frame: 8,
+                    cost: 0.02
+                },
+                Hit {
+                    start_frame: 0,
+                    end_frame: 3,
+                    cost: 0.05
+                }
+            ]
+        );
+    }
+
+    #[test]
+    fn a_claimed_start_records_no_second_hit() {
+        // Frames 3 and 9 both start at 0; the second is not a new hit.
+        let mut v = vec![1.0; 12];
+        v[3] = 0.01;
+        v[9] = 0.02;
+        let c = curve(&v, &[0; 12]);
+        let h = extract_hits(&c, &HitParams::default());
+        assert_eq!(h.len(), 1);
+        assert_eq!((h[0].start_frame, h[0].end_frame), (0, 3));
+    }
+}
