@@ -183,6 +183,11 @@ impl InvertedIndex {
         self.docs.iter().map(|(&d, e)| (d, e))
     }
 
+    /// An immutable query snapshot of the current state.
+    pub fn searcher(&self) -> super::SubIndexSearcher {
+        super::SubIndexSearcher::new(self)
+    }
+
     /// The document and segment index of a global segment id.
     pub fn locate(&self, id: u32) -> Option<(DocId, u32)> {
         self.docs

@@ -1,0 +1,566 @@
+//! Every query type of the index against a brute-force scan of the feature
+//! sequences (issue 4, item 5): identical hit sets, on random data and on
+//! the shared corpus. New query tests go here; serialisation tests live in
+//! `index_codec.rs`, CLI tests in `index_cli.rs`.
+
+mod common;
+
+use std::collections::BTreeSet;
+
+use proptest::prelude::*;
+use relmo::features::{FeatureMatrix, FeatureSet, MirrorPermutation, SubIndex};
+use relmo::index::{
+    rank::length_score, scan, BodyPart, CodeSet, DocId, FeatureMask, FuzzyQuery, InvertedIndex,
+    Mode, MotionIndex, PartialVector, Query, SegmentHit,
+};
+use relmo::segment::{feature_sequence, segment_codes, segment_rows, BitProjection, Segment};
+
+// ---------------------------------------------------------------------------
+// sub-index level: random documents over a 3-bit alphabet
+
+const BITS: u32 = 3;
+
+fn docs_strategy() -> impl Strategy<Value = Vec<Vec<u32>>> {
+    prop::collection::vec(prop::collection::vec(0u32..(1 << BITS), 0..50), 1..6)
+}
+
+fn set_strategy() -> impl Strategy<Value = CodeSet> {
+    prop_oneof![
+        (0u32..8).prop_map(CodeSet::single),
+        (0u32..8, 0u32..8).prop_map(|(c, v)| CodeSet::pattern(c, v)),
+        prop::collection::vec(0u32..8, 0..4).prop_map(CodeSet::set),
+    ]
+}
+
+struct Db {
+    index: InvertedIndex,
+    segs: Vec<(DocId, Vec<Segment>)>,
+}
+
+impl Db {
+    fn new(frames: &[Vec<u32>], removed: &[bool]) -> Db {
+        let mut index = InvertedIndex::new(BitProjection::new((1 << BITS) - 1).unwrap());
+        let mut segs = Vec::new();
+        for (d, f) in frames.iter().enumerate() {
+            let s = segment_codes(f);
+            index.add_segments(d as DocId * 3 + 1, s.clone()).unwrap();
+            segs.push((d as DocId * 3 + 1, s));
+        }
+        for (d, &r) in removed.iter().enumerate().take(frames.len()) {
+            if r {
+                assert!(index.remove_document(d as DocId * 3 + 1));
+                segs.retain(|(id, _)| *id != d as DocId * 3 + 1);
+            }
+        }
+        Db { index, segs }
+    }
+
+    fn seqs(&self) -> Vec<(DocId, Vec<u32>)> {
+        self.segs
+            .iter()
+            .map(|(d, s)| (*d, feature_sequence(s)))
+            .collect()
+    }
+
+    fn seg(&self, doc: DocId, i: u32) -> Segment {
+        self.segs.iter().find(|(d, _)| *d == doc).unwrap().1[i as usize]
+    }
+}
+
+fn scan_with(
+    seqs: &[(DocId, Vec<u32>)],
+    f: impl Fn(&[(DocId, &[u32])]) -> Vec<scan::ScanHit>,
+) -> Vec<scan::ScanHit> {
+    let refs: Vec<(DocId, &[u32])> = seqs.iter().map(|(d, w)| (*d, w.as_slice())).collect();
+    f(&refs)
+}
+
+/// Checks hit set equality and each hit's frame range against the segments.
+fn check(db: &Db, got: &[SegmentHit], want: Vec<scan::ScanHit>) -> Result<(), TestCaseError> {
+    let mut g: Vec<scan::ScanHit> = got
+        .iter()
+        .map(|h| (h.doc, h.first_segment, h.last_segment))
+        .collect();
+    g.sort_unstable();
+    prop_assert_eq!(&g, &want);
+    for h in got {
+        prop_assert_eq!(h.start_frame, db.seg(h.doc, h.first_segment).start);
+        prop_assert_eq!(h.end_frame, db.seg(h.doc, h.last_segment).end());
+        prop_assert!(h.score > 0.0 && h.score <= 1.0);
+    }
+    Ok(())
+}
+
+/// The blocks (segment ranges) of an adaptive hit, walking naively.
+fn adaptive_blocks(w: &[u32], q: &[CodeSet], first: usize) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut pos = first;
+    for set in q {
+        let mut end = pos;
+        while end + 1 < w.len() && set.contains(w[end + 1]) {
+            end += 1;
+        }
+        out.push((pos, end));
+        pos = end + 1;
+    }
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(400))]
+
+    #[test]
+    fn exact_hits_equal_the_scan(
+        frames in docs_strategy(),
+        removed in prop::collection::vec(any::<bool>(), 6),
+        pick in (0usize..6, 0usize..50, 1usize..5),
+        random in prop::collection::vec(0u32..8, 1..4),
+        use_random in any::<bool>(),
+    ) {
+        let db = Db::new(&frames, &removed);
+        let seqs = db.seqs();
+        // a query taken from the data (so hits exist) or random
+        let v: Vec<u32> = match seqs.get(pick.0 % seqs.len().max(1)) {
+            Some((_, w)) if !use_random && w.len() > pick.1 => {
+                w[pick.1..(pick.1 + pick.2).min(w.len())].to_vec()
+            }
+            _ => random,
+        };
+        let durations: Vec<u32> = (0..v.len() as u32).map(|i| i % 3 + 1).collect();
+        let s = db.index.searcher();
+        let got = s.exact(&v, &durations);
+        check(&db, &got, scan_with(&seqs, |d| scan::exact(d, &v)))?;
+        for h in &got {
+            let lens = (h.first_segment..=h.last_segment).map(|i| db.seg(h.doc, i).len);
+            prop_assert_eq!(h.score, length_score(&durations, lens));
+        }
+    }
+
+    #[test]
+    fn fuzzy_hits_equal_the_scan(
+        frames in docs_strategy(),
+        removed in prop::collection::vec(any::<bool>(), 6),
+        q in prop::collection::vec(set_strategy(), 1..5),
+    ) {
+        let db = Db::new(&frames, &removed);
+        let got = db.index.searcher().fuzzy(&FuzzyQuery::new(q.clone()));
+        check(&db, &got, scan_with(&db.seqs(), |d| scan::fuzzy(d, &q)))?;
+    }
+
+    #[test]
+    fn mismatch_hits_equal_the_scan(
+        frames in docs_strategy(),
+        removed in prop::collection::vec(any::<bool>(), 6),
+        q in prop::collection::vec(set_strategy(), 1..6),
+        k in 0usize..5,
+    ) {
+        let db = Db::new(&frames, &removed);
+        let k = k % q.len();
+        let got = db.index.searcher().mismatch(&FuzzyQuery::new(q.clone()), k);
+        check(&db, &got, scan_with(&db.seqs(), |d| scan::mismatch(d, &q, k)))?;
+    }
+
+    #[test]
+    fn adaptive_hits_equal_the_scan(
+        frames in docs_strategy(),
+        removed in prop::collection::vec(any::<bool>(), 6),
+        q in prop::collection::vec(set_strategy(), 1..5),
+        durations in prop::collection::vec(1u32..6, 5),
+    ) {
+        let db = Db::new(&frames, &removed);
+        let fq = FuzzyQuery::new(q.clone()).with_durations(durations[..q.len()].to_vec()).unwrap();
+        let got = db.index.searcher().adaptive(&fq);
+        let seqs = db.seqs();
+        check(&db, &got, scan_with(&seqs, |d| scan::adaptive(d, &q)))?;
+        for h in &got {
+            let w = &seqs.iter().find(|(d, _)| *d == h.doc).unwrap().1;
+            let blocks = adaptive_blocks(w, &q, h.first_segment as usize);
+            prop_assert_eq!(blocks.last().unwrap().1 as u32, h.last_segment);
+            let lens = blocks.iter().map(|&(a, b)| {
+                db.seg(h.doc, b as u32).end() + 1 - db.seg(h.doc, a as u32).start
+            });
+            let want = length_score(fq.durations(), lens);
+            prop_assert!((h.score - want).abs() < 1e-12);
+        }
+    }
+
+    /// With disjoint consecutive sets, the maximal-run hits are exactly the
+    /// (mem) definition of §6.4: some split into blocks exists, each block
+    /// ⊂ Vₙ, reported once per maximal first run.
+    #[test]
+    fn adaptive_hits_with_disjoint_sets_match_the_block_definition(
+        frames in docs_strategy(),
+        bits in prop::collection::vec(0u32..4, 1..5),
+        care in 1u32..8,
+    ) {
+        // consecutive positions differ on the cared bits → disjoint sets
+        let mut q: Vec<CodeSet> = Vec::new();
+        for b in bits {
+            let set = CodeSet::pattern(care, b);
+            if q.last() != Some(&set) {
+                q.push(set);
+            }
+        }
+        let db = Db::new(&frames, &[]);
+        let seqs = db.seqs();
+        let mut want = BTreeSet::new();
+        for (doc, w) in &seqs {
+            // every split: DP over (position, segment) — a block of ≥ 1
+            // segments in Vₙ; record (run start of the first block, end)
+            for k in 0..w.len() {
+                let mut reach = vec![BTreeSet::from([k])]; // block starts per n
+                for set in &q {
+                    let mut next = BTreeSet::new();
+                    for &s in reach.last().unwrap() {
+                        let mut e = s;
+                        while e < w.len() && set.contains(w[e]) {
+                            e += 1;
+                            next.insert(e);
+                        }
+                    }
+                    reach.push(next);
+                }
+                for &end in reach.last().unwrap() {
+                    // report at the run start, extended to the run end
+                    let mut a = k;
+                    while a > 0 && q[0].contains(w[a - 1]) {
+                        a -= 1;
+                    }
+                    let mut e = end - 1;
+                    while e + 1 < w.len() && q[q.len() - 1].contains(w[e + 1]) {
+                        e += 1;
+                    }
+                    want.insert((*doc, a as u32, e as u32));
+                }
+            }
+        }
+        let got: BTreeSet<_> = db
+            .index
+            .searcher()
+            .adaptive(&FuzzyQuery::new(q.clone()))
+            .iter()
+            .map(|h| (h.doc, h.first_segment, h.last_segment))
+            .collect();
+        prop_assert_eq!(got, want);
+    }
+}
+
+// ---------------------------------------------------------------------------
+// motion-index level: several sub-indices, masks, explicit queries, AND
+
+/// Frame intervals of a query by brute force: each part scanned on feature
+/// sequences segmented here from the raw rows, then all overlapping pairs
+/// intersected.
+fn oracle(
+    docs: &[(DocId, Vec<u64>)],
+    layout: &[BitProjection],
+    q: &Query,
+) -> BTreeSet<(DocId, u32, u32)> {
+    let mut acc: Option<BTreeSet<(DocId, u32, u32)>> = None;
+    for part in &q.parts {
+        let p = &layout[part.sub_index];
+        let segs: Vec<(DocId, Vec<Segment>)> = docs
+            .iter()
+            .map(|(d, rows)| (*d, segment_rows(rows, p)))
+            .collect();
+        let seqs: Vec<(DocId, Vec<u32>)> = segs
+            .iter()
+            .map(|(d, s)| (*d, feature_sequence(s)))
+            .collect();
+        let refs: Vec<(DocId, &[u32])> = seqs.iter().map(|(d, w)| (*d, w.as_slice())).collect();
+        let pos = part.query.positions();
+        let hits = match q.mode {
+            Mode::Exact => scan::exact(&refs, &part.query.as_exact(p.n_bits()).unwrap()),
+            Mode::Fuzzy => scan::fuzzy(&refs, pos),
+            Mode::Adaptive => scan::adaptive(&refs, pos),
+            Mode::Mismatch { k } => scan::mismatch(&refs, pos, k),
+        };
+        let frames: BTreeSet<(DocId, u32, u32)> = hits
+            .iter()
+            .map(|&(d, a, b)| {
+                let s = &segs.iter().find(|(id, _)| *id == d).unwrap().1;
+                (d, s[a as usize].start, s[b as usize].end())
+            })
+            .collect();
+        acc = Some(match acc {
+            None => frames,
+            Some(prev) => {
+                let mut out = BTreeSet::new();
+                for &(d, a, b) in &prev {
+                    for &(e, c, f) in &frames {
+                        if d == e && a.max(c) <= b.min(f) {
+                            out.insert((d, a.max(c), b.min(f)));
+                        }
+                    }
+                }
+                out
+            }
+        });
+    }
+    acc.unwrap_or_default()
+}
+
+fn search_set(index: &MotionIndex, q: &Query) -> BTreeSet<(DocId, u32, u32)> {
+    let hits = index.searcher().search(q).unwrap();
+    let set: BTreeSet<_> = hits
+        .iter()
+        .map(|h| (h.doc, h.start_frame, h.end_frame))
+        .collect();
+    assert_eq!(set.len(), hits.len(), "duplicate hits");
+    assert!(
+        hits.windows(2).all(|w| w[0].score >= w[1].score),
+        "ranked by score"
+    );
+    set
+}
+
+/// Six features in three sub-indices: F3, F4 (upper), F17, F18, F20 (lower), F29 (mix).
+const SOME: [u32; 6] = [3, 4, 17, 18, 20, 29];
+
+fn rows_strategy() -> impl Strategy<Value = Vec<Vec<u64>>> {
+    prop::collection::vec(
+        prop::collection::vec(0u64..64, 0..80).prop_map(|v| {
+            v.into_iter()
+                .map(|b| {
+                    SOME.iter()
+                        .enumerate()
+                        .fold(0u64, |r, (i, &f)| r | ((b >> i) & 1) << (f - 1))
+                })
+                .collect()
+        }),
+        1..5,
+    )
+}
+
+fn build(docs: &[Vec<u64>]) -> (MotionIndex, Vec<(DocId, Vec<u64>)>) {
+    let mut index = MotionIndex::standard();
+    let mut out = Vec::new();
+    for (i, rows) in docs.iter().enumerate() {
+        let doc = index
+            .add_rows_30hz(&format!("doc{i}"), 120.0, rows.len() as u32 * 4, 4, rows)
+            .unwrap();
+        out.push((doc, rows.clone()));
+    }
+    (index, out)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn example_queries_with_masks_equal_the_scan(
+        docs in rows_strategy(),
+        pick in (0usize..5, 0usize..80, 1usize..30),
+        mask_bits in 1u64..64,
+        mode in 0usize..4,
+    ) {
+        let (index, rows) = build(&docs);
+        let layout = index.layout();
+        let (_, src) = &rows[pick.0 % rows.len()];
+        if src.is_empty() {
+            return Ok(());
+        }
+        let a = pick.1 % src.len();
+        let example = &src[a..(a + pick.2).min(src.len())];
+        let ids: Vec<u32> = SOME.iter().enumerate().filter(|(i, _)| mask_bits >> i & 1 == 1).map(|(_, &f)| f).collect();
+        let mask = FeatureMask::from_ids(&ids).unwrap();
+        let mode = [Mode::Fuzzy, Mode::Adaptive, Mode::Mismatch { k: 1 }, Mode::Exact][mode];
+        let q = match Query::from_example(&layout, example, mask, mode) {
+            Ok(q) => q,
+            Err(_) => {
+                // exact needs whole sub-indices; mismatch needs ≥ 2 positions
+                let q = Query::from_example(&layout, example, mask, Mode::Adaptive).unwrap();
+                let expected_error = matches!(mode, Mode::Exact | Mode::Mismatch { .. });
+                prop_assert!(expected_error);
+                q
+            }
+        };
+        prop_assert_eq!(search_set(&index, &q), oracle(&rows, &layout, &q));
+    }
+
+    #[test]
+    fn whole_sub_index_exact_queries_find_their_example(
+        docs in rows_strategy(),
+        pick in (0usize..5, 0usize..80, 1usize..30),
+        sub in 0usize..3,
+    ) {
+        let (index, rows) = build(&docs);
+        let layout = index.layout();
+        let (doc, src) = &rows[pick.0 % rows.len()];
+        if src.is_empty() {
+            return Ok(());
+        }
+        let a = pick.1 % src.len();
+        let b = (a + pick.2).min(src.len());
+        let mask = FeatureMask::sub_index(SubIndex::ALL[sub]);
+        let q = Query::from_example(&layout, &src[a..b], mask, Mode::Exact).unwrap();
+        let got = search_set(&index, &q);
+        prop_assert_eq!(&got, &oracle(&rows, &layout, &q));
+        // the example itself lies inside one of the hits
+        prop_assert!(got.iter().any(|&(d, s, e)| d == *doc && s <= a as u32 && e >= b as u32 - 1));
+    }
+
+    #[test]
+    fn explicit_queries_equal_the_scan(
+        docs in rows_strategy(),
+        steps in prop::collection::vec((0u64..64, 0u64..64), 1..4),
+        mode in 0usize..3,
+    ) {
+        let (index, rows) = build(&docs);
+        let layout = index.layout();
+        let spread = |b: u64| SOME.iter().enumerate().fold(0u64, |r, (i, &f)| r | ((b >> i) & 1) << (f - 1));
+        let steps: Vec<PartialVector> = steps.iter().map(|&(c, v)| PartialVector::new(spread(c), spread(v))).collect();
+        let mode = [Mode::Fuzzy, Mode::Adaptive, Mode::Mismatch { k: 1 }][mode];
+        let Ok(q) = Query::explicit(&layout, &steps, mode) else { return Ok(()) };
+        prop_assert_eq!(search_set(&index, &q), oracle(&rows, &layout, &q));
+    }
+
+    #[test]
+    fn removing_documents_equals_never_adding_them(
+        docs in rows_strategy(),
+        drop in prop::collection::vec(any::<bool>(), 5),
+        compact in any::<bool>(),
+        mask_bits in 1u64..64,
+    ) {
+        let (mut index, rows) = build(&docs);
+        let mut kept = Vec::new();
+        for (i, (doc, r)) in rows.iter().enumerate() {
+            if drop[i] {
+                prop_assert!(index.remove(*doc));
+            } else {
+                kept.push((*doc, r.clone()));
+            }
+        }
+        if compact {
+            index.compact();
+        }
+        let layout = index.layout();
+        let Some((_, src)) = rows.first() else { return Ok(()) };
+        if src.is_empty() {
+            return Ok(());
+        }
+        let ids: Vec<u32> = SOME.iter().enumerate().filter(|(i, _)| mask_bits >> i & 1 == 1).map(|(_, &f)| f).collect();
+        let q = Query::from_example(&layout, &src[..src.len().min(20)], FeatureMask::from_ids(&ids).unwrap(), Mode::Adaptive).unwrap();
+        prop_assert_eq!(search_set(&index, &q), oracle(&kept, &layout, &q));
+    }
+}
+
+#[test]
+fn native_frame_ranges_follow_the_decimation_step() {
+    let f17 = 1u64 << 16;
+    let rows: Vec<u64> = [0, 0, 1, 1, 1, 0, 0].iter().map(|&b| b * f17).collect();
+    // 10 native frames at 120 Hz → rows 0, 4, 8
+    let native: Vec<u64> = (0..26).map(|t| rows[t / 4]).collect();
+    let m = FeatureMatrix::from_rows(120.0, native, (1 << 39) - 1, MirrorPermutation::standard());
+    let mut index = MotionIndex::standard();
+    let doc = index.add_motion("m", &m).unwrap();
+    assert_eq!(index.documents()[&doc].step, 4);
+    assert_eq!(index.documents()[&doc].n_frames_30, 7);
+    let s = index.searcher();
+    let q = Query::from_example(s.layout(), &[f17], FeatureMask(f17), Mode::Adaptive).unwrap();
+    let hits = s.search(&q).unwrap();
+    assert_eq!(hits.len(), 1);
+    assert_eq!((hits[0].start_frame, hits[0].end_frame), (2, 4));
+    assert_eq!(
+        (hits[0].native_start_frame, hits[0].native_end_frame),
+        (8, 19)
+    );
+    // the last segment is clipped at the native end
+    let q = Query::from_example(s.layout(), &[0], FeatureMask(f17), Mode::Adaptive).unwrap();
+    let last = s
+        .search(&q)
+        .unwrap()
+        .into_iter()
+        .max_by_key(|h| h.start_frame)
+        .unwrap();
+    assert_eq!((last.native_start_frame, last.native_end_frame), (20, 25));
+}
+
+// ---------------------------------------------------------------------------
+// the shared corpus
+
+#[test]
+fn real_data_queries_equal_the_scan() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let set = FeatureSet::standard();
+    let mut index = MotionIndex::standard();
+    let mut docs: Vec<(DocId, Vec<u64>)> = Vec::new();
+    for row in common::motions(&data) {
+        let st = relmo::mocap::io::load_standard(&row.path, row.skeleton.as_deref(), None)
+            .unwrap_or_else(|e| panic!("{}: {e}", row.rel));
+        let m = set.compute(&st);
+        let doc = index.add_motion(&row.rel, &m).unwrap();
+        docs.push((doc, m.decimate_to(30.0).rows().to_vec()));
+    }
+    let layout = index.layout();
+    let searcher = index.searcher();
+    let mut masks: Vec<(String, FeatureMask)> = BodyPart::ALL
+        .iter()
+        .map(|&p| (p.name().to_string(), FeatureMask::body_part(p)))
+        .collect();
+    for s in SubIndex::ALL {
+        masks.push((s.name().into(), FeatureMask::sub_index(s)));
+    }
+    masks.push((
+        "kick F17,18,20,21".into(),
+        FeatureMask::from_ids(&[17, 18, 20, 21]).unwrap(),
+    ));
+    masks.push((
+        "jump F3,4,25,26".into(),
+        FeatureMask::from_ids(&[3, 4, 25, 26]).unwrap(),
+    ));
+    masks.push(("all".into(), FeatureMask::ALL));
+    let (mut n_queries, mut n_hits) = (0, 0);
+    // every 7th motion, a 2 s clip from its middle, as the example
+    for (doc, rows) in docs.iter().step_by(7) {
+        let mid = rows.len() / 2;
+        let clip = &rows[mid.saturating_sub(30)..(mid + 30).min(rows.len())];
+        for (name, mask) in &masks {
+            for mode in [
+                Mode::Exact,
+                Mode::Fuzzy,
+                Mode::Adaptive,
+                Mode::Mismatch { k: 1 },
+                Mode::Mismatch { k: 3 },
+            ] {
+                let Ok(q) = Query::from_example(&layout, clip, *mask, mode) else {
+                    continue;
+                };
+                let hits = searcher.search(&q).unwrap();
+                let got: BTreeSet<_> = hits
+                    .iter()
+                    .map(|h| (h.doc, h.start_frame, h.end_frame))
+                    .collect();
+                let want = oracle(&docs, &layout, &q);
+                assert_eq!(got, want, "doc {doc}, mask {name}, mode {mode:?}");
+                if mode == Mode::Adaptive && mask.0 != FeatureMask::ALL.0 {
+                    // the example's own position is found
+                    let a = (mid.saturating_sub(30)) as u32;
+                    assert!(
+                        got.iter().any(|&(d, s, e)| d == *doc
+                            && s <= a
+                            && e + 1 >= a + clip.len() as u32),
+                        "doc {doc}, mask {name}: the example itself is not a hit"
+                    );
+                }
+                n_queries += 1;
+                n_hits += hits.len();
+            }
+        }
+    }
+    assert!(n_queries > 100);
+    eprintln!(
+        "real data: {} documents, {n_queries} queries, {n_hits} hits, all equal to the scan",
+        docs.len()
+    );
+}
+
+#[test]
+fn fuzzy_query_durations_must_fit() {
+    let q = FuzzyQuery::exact(&[1, 2]);
+    assert!(q.clone().with_durations(vec![1]).is_none());
+    assert!(q.clone().with_durations(vec![1, 0]).is_none());
+    assert!(q.with_durations(vec![1, 2]).is_some());
+}
