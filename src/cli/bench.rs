@@ -14,6 +14,8 @@ pub enum BenchCommand {
     Parse(CorpusArgs),
     /// The 39 features on trajectories, and the whole parse → FK → features path (frames/s per core).
     Features(CorpusArgs),
+    /// Motion templates: subsequence-DTW cells/s per core, prefilter fraction and recall.
+    Templates(super::templates::BenchTemplatesArgs),
 }
 
 /// Where the corpus is.
@@ -32,6 +34,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Parse(a) => bench_parse(a),
         BenchCommand::Features(a) => bench_features(a),
+        BenchCommand::Templates(a) => super::templates::run_bench(a),
     }
 }
 

@@ -14,6 +14,7 @@ macro_rules! outln {
 mod bench;
 pub mod features;
 mod positions;
+mod templates;
 
 use clap::{Parser, Subcommand};
 
@@ -36,6 +37,18 @@ enum Command {
     /// Measure throughput on a corpus.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Motion templates: learn a class MT from example clips.
+    #[command(subcommand)]
+    Template(templates::TemplateCommand),
+    /// Rank all class MTs of a folder for one motion (JSON, best first).
+    Classify(templates::ClassifyArgs),
+    /// Annotate a motion with the class MTs of a folder (Δ curves and hits, JSON).
+    Annotate(templates::AnnotateArgs),
+    /// Find all hits of one class MT in many motions (JSON, by cost).
+    Retrieve(templates::RetrieveArgs),
+    /// Leave-one-actor-out evaluation of MT classification and retrieval.
+    #[command(subcommand)]
+    Eval(templates::EvalCommand),
 }
 
 /// Runs the command line and maps errors to exit codes (1: the work failed, 2: usage).
@@ -46,6 +59,11 @@ pub fn main() -> std::process::ExitCode {
         Command::Features(a) => features::run(a),
         Command::LearnThreshold(a) => features::run_learn_threshold(a),
         Command::Bench(b) => bench::run(b),
+        Command::Template(c) => templates::run_template(c),
+        Command::Classify(a) => templates::run_classify(a),
+        Command::Annotate(a) => templates::run_annotate(a),
+        Command::Retrieve(a) => templates::run_retrieve(a),
+        Command::Eval(c) => templates::run_eval(c),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

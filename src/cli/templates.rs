@@ -1,0 +1,668 @@
+//! Motion-template commands (issue 5, items 6–7; algorithms.md §7):
+//!
+//! ```text
+//! relmo template learn --name NAME [--skeleton S.asf] CLIPS… --out NAME.mt.json
+//! relmo template learn --name NAME --manifest clips.csv --out NAME.mt.json   # CSV path,skeleton
+//! relmo classify --templates DIR [--skeleton S.asf] MOTION
+//! relmo annotate --templates DIR [--skeleton S.asf] MOTION [--tau 0.1]
+//! relmo retrieve --template T.mt.json [--skeleton S.asf] MOTIONS… [--tau 0.1]
+//! relmo eval classify --manifest labels.csv
+//! relmo eval retrieve --manifest labels.csv [--tau 0.05,0.1]
+//! relmo bench templates [--data ../shared/data]
+//! ```
+//!
+//! Every motion is reduced to its 30 Hz boolean feature matrix (the 39
+//! features of Table 1, every k-th frame, k = round(fps / 30)). Frames in
+//! the JSON output are 0-based 30 Hz frames.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use rayon::prelude::*;
+use serde_json::json;
+
+use super::MotionInput;
+use crate::features::{FeatureMatrix, FeatureSet};
+use crate::mocap::io::load_files;
+use crate::mocap::load::{standard_trajectories, LoadOptions};
+use crate::templates::annotate::{annotate, classify, retrieve, retrieve_prefiltered};
+use crate::templates::eval::{evaluate_classification, evaluate_retrieval, Clip, EvalOptions};
+use crate::templates::prefilter::PrefilterParams;
+use crate::templates::{
+    learn_template, HitParams, LearnOptions, Matcher, MotionTemplate, DEFAULT_DELTA, TEMPLATE_FPS,
+};
+
+/// `relmo template …`.
+#[derive(Debug, clap::Subcommand)]
+pub enum TemplateCommand {
+    /// Learn a class MT from example clips (reference-based iterative warping, §7.2).
+    Learn(LearnArgs),
+}
+
+/// Arguments of `relmo template learn`.
+#[derive(Debug, clap::Args)]
+pub struct LearnArgs {
+    /// Class name stored in the template.
+    #[arg(long)]
+    pub name: String,
+    /// The training clips (.amc with --skeleton, or .bvh).
+    pub clips: Vec<PathBuf>,
+    /// A CSV manifest `path,skeleton` (paths relative to the manifest; a
+    /// header line starting with `path` is skipped) instead of CLIPS.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// The ASF skeleton of AMC clips (when not given by the manifest).
+    #[arg(long, short = 's')]
+    pub skeleton: Option<PathBuf>,
+    /// Frame rate of AMC clips (default: the file's, else 120).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Also learn from the left/right mirrored clips.
+    #[arg(long)]
+    pub mirror: bool,
+    /// Output file (JSON).
+    #[arg(long, short = 'o')]
+    pub out: PathBuf,
+}
+
+/// Arguments of `relmo classify`.
+#[derive(Debug, clap::Args)]
+pub struct ClassifyArgs {
+    /// Folder of `*.json` templates (one class each).
+    #[arg(long)]
+    pub templates: PathBuf,
+    /// The motion.
+    #[command(flatten)]
+    pub input: MotionInput,
+    /// Quantisation threshold δ.
+    #[arg(long, default_value_t = DEFAULT_DELTA)]
+    pub delta: f64,
+}
+
+/// Arguments of `relmo annotate`.
+#[derive(Debug, clap::Args)]
+pub struct AnnotateArgs {
+    /// Folder of `*.json` templates (one class each).
+    #[arg(long)]
+    pub templates: PathBuf,
+    /// The motion.
+    #[command(flatten)]
+    pub input: MotionInput,
+    /// Hit threshold τ on Δ_C.
+    #[arg(long, default_value_t = 0.1)]
+    pub tau: f64,
+    /// Quantisation threshold δ.
+    #[arg(long, default_value_t = DEFAULT_DELTA)]
+    pub delta: f64,
+    /// Leave the Δ curves out of the output.
+    #[arg(long)]
+    pub no_curves: bool,
+}
+
+/// Arguments of `relmo retrieve`.
+#[derive(Debug, clap::Args)]
+pub struct RetrieveArgs {
+    /// The class template (JSON).
+    #[arg(long)]
+    pub template: PathBuf,
+    /// The motions to search.
+    pub motions: Vec<PathBuf>,
+    /// A manifest in the `labels.csv` format (path,format,skeleton,…) instead of MOTIONS.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// The ASF skeleton of AMC motions (when not given by the manifest).
+    #[arg(long, short = 's')]
+    pub skeleton: Option<PathBuf>,
+    /// Hit threshold τ on Δ_C.
+    #[arg(long, default_value_t = 0.1)]
+    pub tau: f64,
+    /// Quantisation threshold δ.
+    #[arg(long, default_value_t = DEFAULT_DELTA)]
+    pub delta: f64,
+    /// Run the DP only where the lower bound allows a hit (same hits, fewer cells).
+    #[arg(long)]
+    pub prefilter: bool,
+}
+
+/// `relmo eval …`.
+#[derive(Debug, clap::Subcommand)]
+pub enum EvalCommand {
+    /// Leave-one-actor-out classification (MTs and a 1-NN DTW baseline).
+    Classify(EvalArgs),
+    /// Leave-one-actor-out retrieval: precision and recall per class at τ.
+    Retrieve(EvalArgs),
+}
+
+/// Arguments of `relmo eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// Labelled manifest in the `labels.csv` format; only rows whose file name
+    /// starts with `HDM_<actor>_` are used, grouped by actor.
+    #[arg(long, default_value = "../shared/data/labels.csv")]
+    pub manifest: PathBuf,
+    /// Thresholds τ for retrieval (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "0.05,0.1")]
+    pub tau: Vec<f64>,
+    /// Quantisation threshold δ.
+    #[arg(long, default_value_t = DEFAULT_DELTA)]
+    pub delta: f64,
+    /// Also learn from mirrored clips.
+    #[arg(long)]
+    pub mirror: bool,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `relmo bench templates`.
+#[derive(Debug, clap::Args)]
+pub struct BenchTemplatesArgs {
+    /// Corpus folder with `labels.csv` and the HDM05 clips.
+    #[arg(long, default_value = "../shared/data", env = "RELMO_DATA_DIR")]
+    pub data: PathBuf,
+    /// Times the database is repeated (a larger corpus).
+    #[arg(long, default_value_t = 20)]
+    pub copies: usize,
+    /// Hit threshold τ.
+    #[arg(long, default_value_t = 0.1)]
+    pub tau: f64,
+    /// Prefilter block size (frames).
+    #[arg(long, default_value_t = 8)]
+    pub block: usize,
+}
+
+/// The 30 Hz feature matrix of a loaded motion.
+fn features_30(motion: &crate::mocap::Motion, opts: &LoadOptions) -> anyhow::Result<FeatureMatrix> {
+    let traj = standard_trajectories(motion, opts.joint_map.as_ref())?;
+    Ok(FeatureSet::standard()
+        .compute(&traj)
+        .decimate_to(TEMPLATE_FPS))
+}
+
+fn load_features(
+    path: &Path,
+    skeleton: Option<&Path>,
+    fps: Option<f64>,
+) -> anyhow::Result<FeatureMatrix> {
+    let opts = LoadOptions {
+        fps,
+        ..LoadOptions::default()
+    };
+    let m = load_files(path, skeleton, &opts).with_context(|| path.display().to_string())?;
+    features_30(&m.value, &opts).with_context(|| path.display().to_string())
+}
+
+/// Rows of a `path,skeleton[,…]` manifest, paths resolved against its folder.
+fn read_manifest(path: &Path) -> anyhow::Result<Vec<Vec<String>>> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    Ok(text
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with("path,") && !l.starts_with('#'))
+        .map(|l| l.split(',').map(|c| c.trim().to_string()).collect())
+        .collect())
+}
+
+fn resolve(base: &Path, p: &str) -> Option<PathBuf> {
+    (!p.is_empty()).then(|| base.join(p))
+}
+
+fn is_asf(p: &Path) -> bool {
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("asf"))
+}
+
+/// Runs `relmo template …`.
+pub fn run_template(cmd: &TemplateCommand) -> anyhow::Result<()> {
+    match cmd {
+        TemplateCommand::Learn(a) => run_learn(a),
+    }
+}
+
+fn run_learn(a: &LearnArgs) -> anyhow::Result<()> {
+    let mut inputs: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
+    if let Some(m) = &a.manifest {
+        let base = m.parent().unwrap_or(Path::new("."));
+        for row in read_manifest(m)? {
+            let p = resolve(base, &row[0]).context("manifest row without a path")?;
+            // labels.csv rows have the skeleton in column 3; path,skeleton in column 2.
+            let skel = row
+                .iter()
+                .skip(1)
+                .map(|c| base.join(c))
+                .find(|c| is_asf(c))
+                .or_else(|| a.skeleton.clone());
+            inputs.push((p, skel));
+        }
+    }
+    inputs.extend(a.clips.iter().map(|c| (c.clone(), a.skeleton.clone())));
+    if inputs.is_empty() {
+        bail!("no training clips: give CLIPS or --manifest");
+    }
+    let clips: Vec<FeatureMatrix> = inputs
+        .par_iter()
+        .map(|(p, s)| load_features(p, s.as_deref(), a.fps))
+        .collect::<anyhow::Result<_>>()?;
+    let opts = LearnOptions {
+        add_mirrored: a.mirror,
+        ..LearnOptions::default()
+    };
+    let (t, report) = learn_template(&a.name, &clips, &opts)?;
+    std::fs::write(&a.out, t.to_json_string() + "\n")
+        .with_context(|| a.out.display().to_string())?;
+    eprintln!(
+        "{}: {} columns from {} inputs, {} iterations, max error {:.5}",
+        a.name,
+        t.len(),
+        report.n_inputs,
+        report.iterations,
+        report.max_errors.last().copied().unwrap_or(0.0)
+    );
+    Ok(())
+}
+
+/// Reads every `*.json` template of a folder, sorted by file name.
+pub fn read_templates(dir: &Path) -> anyhow::Result<Vec<MotionTemplate>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| dir.display().to_string())?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("{}: no *.json templates", dir.display());
+    }
+    files
+        .iter()
+        .map(|f| {
+            let text = std::fs::read_to_string(f).with_context(|| f.display().to_string())?;
+            MotionTemplate::from_json_str(&text).with_context(|| f.display().to_string())
+        })
+        .collect()
+}
+
+fn matchers(dir: &Path, delta: f64) -> anyhow::Result<Vec<Matcher>> {
+    check_delta(delta)?;
+    Ok(read_templates(dir)?
+        .iter()
+        .map(|t| Matcher::new(&t.quantize(delta)))
+        .collect())
+}
+
+fn check_delta(delta: f64) -> anyhow::Result<()> {
+    if !(0.0..0.5).contains(&delta) {
+        bail!("--delta {delta}: expected a number in [0, 0.5)");
+    }
+    Ok(())
+}
+
+fn check_tau(tau: f64) -> anyhow::Result<()> {
+    if !(tau.is_finite() && tau >= 0.0) {
+        bail!("--tau {tau}: expected a finite number ≥ 0");
+    }
+    Ok(())
+}
+
+fn print_json(v: &serde_json::Value) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer(&mut out, v)?;
+    writeln!(out)?;
+    Ok(())
+}
+
+/// JSON number for a cost (+∞ becomes null).
+fn num(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        json!(x)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+/// Runs `relmo classify`: prints `{"ranking": [{"label", "cost"}]}`, best first.
+pub fn run_classify(a: &ClassifyArgs) -> anyhow::Result<()> {
+    let ms = matchers(&a.templates, a.delta)?;
+    let (motion, opts) = a.input.load()?;
+    let f = features_30(&motion, &opts)?;
+    let ranking: Vec<serde_json::Value> = classify(&ms, f.rows())
+        .into_iter()
+        .map(|s| json!({"label": s.label, "cost": num(s.cost)}))
+        .collect();
+    print_json(&json!({ "ranking": ranking }))
+}
+
+/// Runs `relmo annotate`: prints `{"fps", "curves", "hits", "segments"}`.
+pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
+    check_tau(a.tau)?;
+    let ms = matchers(&a.templates, a.delta)?;
+    let (motion, opts) = a.input.load()?;
+    let f = features_30(&motion, &opts)?;
+    let ann = annotate(&ms, f.rows(), f.fps(), &HitParams::with_tau(a.tau));
+    let mut curves = serde_json::Map::new();
+    if !a.no_curves {
+        for (name, c) in &ann.curves {
+            curves.insert(
+                name.clone(),
+                c.values.iter().map(|&v| num(v)).collect::<Vec<_>>().into(),
+            );
+        }
+    }
+    let hit = |h: &crate::templates::annotate::LabelledHit| json!({"label": h.label, "start_frame": h.start_frame, "end_frame": h.end_frame, "cost": h.cost});
+    print_json(&json!({
+        "fps": TEMPLATE_FPS,
+        "curves": curves,
+        "hits": ann.hits.iter().map(hit).collect::<Vec<_>>(),
+        "segments": ann.segments.iter().map(hit).collect::<Vec<_>>(),
+    }))
+}
+
+/// Runs `relmo retrieve`: prints `{"hits": [{"file", "start_frame", "end_frame", "cost"}]}` by cost.
+pub fn run_retrieve(a: &RetrieveArgs) -> anyhow::Result<()> {
+    check_tau(a.tau)?;
+    check_delta(a.delta)?;
+    let text =
+        std::fs::read_to_string(&a.template).with_context(|| a.template.display().to_string())?;
+    let t =
+        MotionTemplate::from_json_str(&text).with_context(|| a.template.display().to_string())?;
+    let m = Matcher::new(&t.quantize(a.delta));
+    let mut files: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
+    if let Some(man) = &a.manifest {
+        let base = man.parent().unwrap_or(Path::new("."));
+        for row in read_manifest(man)? {
+            let fmt = row.get(1).map(String::as_str).unwrap_or("");
+            if fmt == "asf" || fmt == "c3d" {
+                continue;
+            }
+            let skel = row
+                .iter()
+                .skip(1)
+                .map(|c| base.join(c))
+                .find(|c| is_asf(c))
+                .or_else(|| a.skeleton.clone());
+            files.push((
+                resolve(base, &row[0]).context("manifest row without a path")?,
+                skel,
+            ));
+        }
+    }
+    files.extend(a.motions.iter().map(|p| (p.clone(), a.skeleton.clone())));
+    let feats: Vec<FeatureMatrix> = files
+        .par_iter()
+        .map(|(p, s)| load_features(p, s.as_deref(), None))
+        .collect::<anyhow::Result<_>>()?;
+    let docs: Vec<&[u64]> = feats.iter().map(|f| f.rows()).collect();
+    let params = HitParams::with_tau(a.tau);
+    let hits = if a.prefilter {
+        let (h, stats) = retrieve_prefiltered(&m, &docs, &params, &PrefilterParams::default());
+        eprintln!(
+            "prefilter: {} of {} DP cells ({:.1} %)",
+            stats.cells_computed,
+            stats.cells_total,
+            100.0 * stats.fraction()
+        );
+        h
+    } else {
+        retrieve(&m, &docs, &params)
+    };
+    let out: Vec<serde_json::Value> = hits
+        .iter()
+        .map(|h| {
+            json!({"file": files[h.doc].0.display().to_string(), "start_frame": h.hit.start_frame,
+                   "end_frame": h.hit.end_frame, "cost": h.hit.cost})
+        })
+        .collect();
+    print_json(&json!({ "hits": out }))
+}
+
+/// The labelled HDM05 clips of a manifest (rows with a label whose file
+/// name starts with `HDM_<actor>_`), as 30 Hz features, grouped by actor.
+pub fn load_labelled_hdm05(manifest: &Path) -> anyhow::Result<Vec<Clip>> {
+    let base = manifest.parent().unwrap_or(Path::new("."));
+    let rows: Vec<(PathBuf, Option<PathBuf>, String, String, Option<f64>)> =
+        read_manifest(manifest)?
+            .into_iter()
+            .filter_map(|r| {
+                if r.len() < 6 || r[5].is_empty() {
+                    return None;
+                }
+                let file = Path::new(&r[0]).file_name()?.to_str()?.to_string();
+                let actor = file.strip_prefix("HDM_")?.split('_').next()?.to_string();
+                let skel = (r[1] == "amc").then(|| base.join(&r[2]));
+                Some((
+                    base.join(&r[0]),
+                    skel,
+                    r[5].clone(),
+                    actor,
+                    r[3].parse().ok(),
+                ))
+            })
+            .collect();
+    if rows.is_empty() {
+        bail!("{}: no labelled HDM_<actor>_ clips", manifest.display());
+    }
+    rows.par_iter()
+        .map(|(p, s, label, actor, fps)| {
+            Ok(Clip {
+                name: p.display().to_string(),
+                label: label.clone(),
+                group: actor.clone(),
+                features: load_features(p, s.as_deref(), *fps)?,
+            })
+        })
+        .collect()
+}
+
+/// Runs `relmo eval …`.
+pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
+    let (EvalCommand::Classify(a) | EvalCommand::Retrieve(a)) = cmd;
+    check_delta(a.delta)?;
+    for &t in &a.tau {
+        check_tau(t)?;
+    }
+    let clips = load_labelled_hdm05(&a.manifest)?;
+    let opts = EvalOptions {
+        learn: LearnOptions {
+            add_mirrored: a.mirror,
+            ..LearnOptions::default()
+        },
+        delta: a.delta,
+    };
+    let mut out = std::io::stdout().lock();
+    match cmd {
+        EvalCommand::Classify(_) => {
+            let (mt, nn) = evaluate_classification(&clips, &opts)?;
+            if a.json {
+                let j = |r: &crate::templates::eval::ClassificationResult| {
+                    json!({"accuracy": r.accuracy(), "correct": r.correct, "total": r.total,
+                           "classes": r.classes, "confusion": r.confusion,
+                           "errors": r.predictions.iter().filter(|p| p.1 != p.2)
+                               .map(|p| json!({"clip": p.0, "label": p.1, "predicted": p.2})).collect::<Vec<_>>()})
+                };
+                serde_json::to_writer(
+                    &mut out,
+                    &json!({"motion_templates": j(&mt), "nearest_neighbour_dtw": j(&nn)}),
+                )?;
+                writeln!(out)?;
+                return Ok(());
+            }
+            writeln!(
+                out,
+                "leave-one-actor-out classification, {} clips, {} classes",
+                mt.total,
+                mt.classes.len()
+            )?;
+            for (name, r) in [
+                ("motion templates (min Δ_C)", &mt),
+                ("1-NN classic DTW", &nn),
+            ] {
+                writeln!(
+                    out,
+                    "\n{name}: {}/{} correct, accuracy {:.3}",
+                    r.correct,
+                    r.total,
+                    r.accuracy()
+                )?;
+                writeln!(
+                    out,
+                    "confusion (rows: true class, columns: predicted, in the order below):"
+                )?;
+                for (i, c) in r.classes.iter().enumerate() {
+                    let cells: Vec<String> =
+                        r.confusion[i].iter().map(|x| format!("{x:2}")).collect();
+                    writeln!(out, "  {} {c}", cells.join(" "))?;
+                }
+                for p in r.predictions.iter().filter(|p| p.1 != p.2) {
+                    writeln!(out, "  wrong: {} ({} → {})", p.0, p.1, p.2)?;
+                }
+            }
+        }
+        EvalCommand::Retrieve(_) => {
+            let results = evaluate_retrieval(&clips, &a.tau, &opts)?;
+            if a.json {
+                let v: Vec<serde_json::Value> = results
+                    .iter()
+                    .map(|r| {
+                        json!({"tau": r.tau, "macro_precision": r.macro_precision(), "macro_recall": r.macro_recall(),
+                               "classes": r.classes.iter().map(|c| json!({"class": c.class, "hits": c.hits,
+                                   "relevant_hits": c.relevant_hits, "relevant_clips": c.relevant_clips,
+                                   "found_clips": c.found_clips, "precision": c.precision(), "recall": c.recall()}))
+                                   .collect::<Vec<_>>()})
+                    })
+                    .collect();
+                serde_json::to_writer(&mut out, &v)?;
+                writeln!(out)?;
+                return Ok(());
+            }
+            writeln!(out, "leave-one-actor-out retrieval, {} clips", clips.len())?;
+            for r in &results {
+                writeln!(
+                    out,
+                    "\nτ = {}: macro precision {:.3}, macro recall {:.3}",
+                    r.tau,
+                    r.macro_precision(),
+                    r.macro_recall()
+                )?;
+                writeln!(
+                    out,
+                    "  {:<30} {:>5} {:>8} {:>9} {:>6}",
+                    "class", "hits", "relevant", "precision", "recall"
+                )?;
+                for c in &r.classes {
+                    writeln!(
+                        out,
+                        "  {:<30} {:>5} {:>8} {:>9.3} {:>6.3}",
+                        c.class,
+                        c.hits,
+                        c.relevant_hits,
+                        c.precision(),
+                        c.recall()
+                    )?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs `relmo bench templates`: DP throughput on one core, and the
+/// preselection's fraction of DP cells and recall against the full DP.
+pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
+    let clips = load_labelled_hdm05(&a.data.join("labels.csv"))?;
+    let mut classes: Vec<String> = clips.iter().map(|c| c.label.clone()).collect();
+    classes.sort();
+    classes.dedup();
+    // Templates learnt on all clips of each class (bd, bk, dg), as in the golden set.
+    let ms: Vec<Matcher> = classes
+        .par_iter()
+        .map(|c| {
+            let train: Vec<FeatureMatrix> = clips
+                .iter()
+                .filter(|x| &x.label == c)
+                .map(|x| x.features.clone())
+                .collect();
+            learn_template(c, &train, &LearnOptions::default())
+                .map(|(t, _)| Matcher::new(&t.quantize(DEFAULT_DELTA)))
+        })
+        .collect::<Result<_, _>>()?;
+    let docs: Vec<&[u64]> = (0..a.copies.max(1))
+        .flat_map(|_| clips.iter().map(|c| c.features.rows()))
+        .collect();
+    let frames: usize = docs.iter().map(|d| d.len()).sum();
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "database: {} documents, {frames} frames at 30 Hz ({:.1} min); {} class MTs",
+        docs.len(),
+        frames as f64 / 30.0 / 60.0,
+        ms.len()
+    )?;
+    // Single-core DP throughput.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let mut cells = 0u64;
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        let mut check = 0.0;
+        cells = 0;
+        for m in &ms {
+            let mut scratch = crate::templates::matching::Scratch::default();
+            let mut curve = crate::templates::DistanceCurve::default();
+            for d in &docs {
+                m.curve_with(d, &mut scratch, &mut curve);
+                check += curve.values.last().copied().unwrap_or(0.0).min(1e9);
+                cells += (d.len() * m.len()) as u64;
+            }
+        }
+        std::hint::black_box(check);
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    writeln!(
+        out,
+        "subsequence DTW (Δ_C only): {cells} cells in {best:.3} s: {:.2e} cells/s per core",
+        cells as f64 / best
+    )?;
+    // Full retrieval vs preselected retrieval, one core.
+    let params = HitParams::with_tau(a.tau);
+    let pre = PrefilterParams { block: a.block };
+    let (mut t_full, mut t_pre) = (0.0, 0.0);
+    let (mut total, mut computed) = (0u64, 0u64);
+    let (mut hits_full, mut hits_same) = (0usize, 0usize);
+    let mut lines = Vec::new();
+    pool.install(|| {
+        for m in &ms {
+            let t0 = Instant::now();
+            let full = retrieve(m, &docs, &params);
+            t_full += t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let (fast, stats) = retrieve_prefiltered(m, &docs, &params, &pre);
+            t_pre += t1.elapsed().as_secs_f64();
+            total += stats.cells_total;
+            computed += stats.cells_computed;
+            let kept = full.iter().filter(|h| fast.contains(h)).count();
+            hits_full += full.len();
+            hits_same += kept;
+            lines.push(format!(
+                "  {:<30} K = {:>3}: {:>4} hits, prefilter computes {:>5.1} % of the cells, keeps {kept}/{} hits",
+                m.name(),
+                m.len(),
+                full.len(),
+                100.0 * stats.fraction(),
+                full.len()
+            ));
+        }
+    });
+    for l in lines {
+        writeln!(out, "{l}")?;
+    }
+    writeln!(
+        out,
+        "retrieval at τ = {} over all classes, one core: full DP {t_full:.3} s; with the lower-bound prefilter (block {}) {t_pre:.3} s, {:.1} % of the DP cells, recall of the full DP's hits {hits_same}/{hits_full}",
+        a.tau,
+        a.block,
+        100.0 * computed as f64 / total.max(1) as f64
+    )?;
+    Ok(())
+}
