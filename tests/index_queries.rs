@@ -131,8 +131,13 @@ proptest! {
         let got = s.exact(&v, &durations);
         check(&db, &got, scan_with(&seqs, |d| scan::exact(d, &v)))?;
         for h in &got {
-            let lens = (h.first_segment..=h.last_segment).map(|i| db.seg(h.doc, i).len);
-            prop_assert_eq!(h.score, length_score(&durations, lens));
+            // exp(−mean |ln(ℓ′/ℓ)|), written out
+            let mean: f64 = (h.first_segment..=h.last_segment)
+                .zip(&durations)
+                .map(|(i, &l)| (db.seg(h.doc, i).len as f64 / l as f64).ln().abs())
+                .sum::<f64>()
+                / durations.len() as f64;
+            prop_assert!((h.score - (-mean).exp()).abs() < 1e-12);
         }
     }
 

@@ -305,7 +305,7 @@ impl Searcher {
                 hits.iter_mut().for_each(score);
             }
         }
-        hits.sort_by(|a, b| {
+        hits.sort_unstable_by(|a, b| {
             b.score
                 .total_cmp(&a.score)
                 .then(a.doc.cmp(&b.doc))

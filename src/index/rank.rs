@@ -23,9 +23,22 @@ pub fn length_score(query: &[u32], hit: impl IntoIterator<Item = u32>) -> f64 {
     }
     let mut sum = 0.0;
     for (&l, h) in query.iter().zip(hit) {
-        sum += (h.max(1) as f64 / l.max(1) as f64).ln().abs();
+        sum += (ln(h.max(1)) - ln(l.max(1))).abs();
     }
     (-sum / query.len() as f64).exp()
+}
+
+/// ln(x), tabulated for the short durations that dominate (ranking scores
+/// every hit, so this is on the hot path).
+#[inline]
+fn ln(x: u32) -> f64 {
+    const N: usize = 1024;
+    static TABLE: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
+    let t = TABLE.get_or_init(|| (0..N).map(|i| (i.max(1) as f64).ln()).collect());
+    match t.get(x as usize) {
+        Some(&v) => v,
+        None => (x as f64).ln(),
+    }
 }
 
 /// The normalised DTW cost of two frame sequences on the bits of `mask`

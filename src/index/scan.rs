@@ -36,11 +36,15 @@ pub fn mismatch(docs: &[(DocId, &[u32])], q: &[CodeSet], k: usize) -> Vec<ScanHi
             continue;
         }
         for start in 0..=w.len() - q.len() {
-            let misses = q
-                .iter()
-                .zip(&w[start..])
-                .filter(|(set, &c)| !set.contains(c))
-                .count();
+            let mut misses = 0;
+            for (set, &c) in q.iter().zip(&w[start..]) {
+                if !set.contains(c) {
+                    misses += 1;
+                    if misses > k {
+                        break;
+                    }
+                }
+            }
             if misses <= k {
                 out.push((doc, start as u32, (start + q.len() - 1) as u32));
             }

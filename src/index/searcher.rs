@@ -264,8 +264,9 @@ impl SubIndexSearcher {
 
     /// Fuzzy hits, algorithms.md §6.3: H(V) = ⋂ₙ (L(Vₙ) − n) with
     /// L(Vₙ) = ⋃_{v∈Vₙ} L(v); database segment k + n has a code in Vₙ for
-    /// every n. Evaluated from the smallest fuzzy list; the other positions
-    /// are tested by lookup, most selective first.
+    /// every n. Evaluated from the smallest fuzzy list, one list L(v) at a
+    /// time (no k-way merge); the other positions are tested by lookup, most
+    /// selective first, and the surviving ids are sorted at the end.
     pub fn fuzzy(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
         let pos = q.positions();
         if pos.is_empty() {
@@ -273,19 +274,25 @@ impl SubIndexSearcher {
         }
         let order = self.selectivity_order(pos);
         let p = order[0];
-        let mut out = Vec::new();
-        for x in self.fuzzy_list(&pos[p]) {
-            let Some(k) = x.checked_sub(p as u32) else {
-                continue;
-            };
-            if order[1..]
-                .iter()
-                .all(|&n| self.member(k + n as u32, &pos[n]))
-            {
-                out.push(self.hit(k, k + pos.len() as u32 - 1, self.sync_score(q, k)));
+        let mut ids = Vec::new();
+        self.for_each_list(&pos[p], |i| {
+            for &x in self.list_at(i) {
+                let Some(k) = x.checked_sub(p as u32) else {
+                    continue;
+                };
+                if order[1..]
+                    .iter()
+                    .all(|&n| self.member(k + n as u32, &pos[n]))
+                {
+                    ids.push(k);
+                }
             }
-        }
-        out
+        });
+        ids.sort_unstable();
+        let last = pos.len() as u32 - 1;
+        ids.iter()
+            .map(|&k| self.hit(k, k + last, self.sync_score(q, k)))
+            .collect()
     }
 
     /// k-mismatch fuzzy hits (algorithms.md §6.5): windows of N + 1
@@ -303,36 +310,37 @@ impl SubIndexSearcher {
             return Vec::new();
         }
         let order = self.selectivity_order(pos);
-        let mut cand: Vec<u32> = Vec::new();
+        let mut ids: Vec<u32> = Vec::new();
         for &n in &order[..=k] {
             self.for_each_list(&pos[n], |i| {
-                cand.extend(
-                    self.list_at(i)
-                        .iter()
-                        .filter_map(|&x| x.checked_sub(n as u32)),
-                )
+                'cand: for &x in self.list_at(i) {
+                    let Some(start) = x.checked_sub(n as u32) else {
+                        continue;
+                    };
+                    let mut misses = 0;
+                    for (m, set) in pos.iter().enumerate() {
+                        let c = self.code(start + m as u32);
+                        if c == GAP {
+                            continue 'cand;
+                        }
+                        if !set.contains(c) {
+                            misses += 1;
+                            if misses > k {
+                                continue 'cand;
+                            }
+                        }
+                    }
+                    ids.push(start);
+                }
             });
         }
-        cand.sort_unstable();
-        cand.dedup();
-        let mut out = Vec::new();
-        'cand: for &start in &cand {
-            let mut misses = 0;
-            for (n, set) in pos.iter().enumerate() {
-                let c = self.code(start + n as u32);
-                if c == GAP {
-                    continue 'cand;
-                }
-                if !set.contains(c) {
-                    misses += 1;
-                    if misses > k {
-                        continue 'cand;
-                    }
-                }
-            }
-            out.push(self.hit(start, start + n_pos as u32 - 1, self.sync_score(q, start)));
-        }
-        out
+        // a window matching several of the k + 1 positions is found once per match
+        ids.sort_unstable();
+        ids.dedup();
+        let last = n_pos as u32 - 1;
+        ids.iter()
+            .map(|&k| self.hit(k, k + last, self.sync_score(q, k)))
+            .collect()
     }
 
     /// Adaptive fuzzy hits (algorithms.md §6.4, [25], [26]): segment indices
@@ -353,9 +361,10 @@ impl SubIndexSearcher {
     ///
     /// Algorithm: take the position p with the smallest fuzzy list; its
     /// maximal intervals of consecutive ids are the candidate blocks
-    /// (step 2 of §6.4); extend each to the left for p − 1 … 0 and to the
-    /// right for p + 1 … N, each block a maximal run found by lookup (the
-    /// linear merge of step 4, done from the pivot in both directions).
+    /// (step 2 of §6.4), found from the ids whose predecessor is not in V_p,
+    /// without sorting the union; extend each to the left for p − 1 … 0 and
+    /// to the right for p + 1 … N, each block a maximal run found by lookup
+    /// (the linear merge of step 4, done from the pivot in both directions).
     pub fn adaptive(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
         let pos = q.positions();
         if pos.is_empty() {
@@ -363,22 +372,25 @@ impl SubIndexSearcher {
         }
         let order = self.selectivity_order(pos);
         let p = order[0];
-        let u = self.fuzzy_list(&pos[p]);
+        let set = &pos[p];
         let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
         let mut out = Vec::new();
-        let mut i = 0;
-        while i < u.len() {
-            let a = u[i];
-            let mut b = a;
-            while i + 1 < u.len() && u[i + 1] == b + 1 {
-                i += 1;
-                b += 1;
+        // every maximal run of V_p exactly once: from the ids of L(V_p) that
+        // start a run (their predecessor is not in V_p), in any order
+        self.for_each_list(set, |i| {
+            for &a in self.list_at(i) {
+                if a > 0 && self.member(a - 1, set) {
+                    continue;
+                }
+                let mut b = a;
+                while self.member(b + 1, set) {
+                    b += 1;
+                }
+                if let Some((first, last)) = self.chain(pos, p, a, b, &mut bounds) {
+                    out.push(self.hit(first, last, self.adaptive_score(q, &bounds)));
+                }
             }
-            i += 1;
-            if let Some((first, last)) = self.chain(pos, p, a, b, &mut bounds) {
-                out.push(self.hit(first, last, self.adaptive_score(q, &bounds)));
-            }
-        }
+        });
         out.sort_unstable_by_key(|h| (h.doc, h.first_segment));
         out
     }
