@@ -16,6 +16,8 @@ pub enum BenchCommand {
     Features(CorpusArgs),
     /// Motion templates: subsequence-DTW cells/s per core, prefilter fraction and recall.
     Templates(super::templates::BenchTemplatesArgs),
+    /// The inverted-list index on an augmented corpus: build time, size, query latency vs a linear scan.
+    Index(super::index::BenchIndexArgs),
 }
 
 /// Where the corpus is.
@@ -35,6 +37,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Parse(a) => bench_parse(a),
         BenchCommand::Features(a) => bench_features(a),
         BenchCommand::Templates(a) => super::templates::run_bench(a),
+        BenchCommand::Index(a) => super::index::bench_index(a),
     }
 }
 

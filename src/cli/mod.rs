@@ -13,6 +13,7 @@ macro_rules! outln {
 
 mod bench;
 pub mod features;
+mod index;
 mod positions;
 mod templates;
 
@@ -37,6 +38,11 @@ enum Command {
     /// Measure throughput on a corpus.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Build an inverted-list index of motion files.
+    #[command(subcommand)]
+    Index(index::IndexCommand),
+    /// Query an index by example (JSON hits).
+    Query(index::QueryArgs),
     /// Motion templates: learn a class MT from example clips.
     #[command(subcommand)]
     Template(templates::TemplateCommand),
@@ -59,6 +65,8 @@ pub fn main() -> std::process::ExitCode {
         Command::Features(a) => features::run(a),
         Command::LearnThreshold(a) => features::run_learn_threshold(a),
         Command::Bench(b) => bench::run(b),
+        Command::Index(c) => index::run(c),
+        Command::Query(a) => index::run_query(a),
         Command::Template(c) => templates::run_template(c),
         Command::Classify(a) => templates::run_classify(a),
         Command::Annotate(a) => templates::run_annotate(a),
