@@ -603,7 +603,7 @@ pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let mut cells = 0u64;
     let mut best = f64::INFINITY;
-    for _ in 0..3 {
+    for _ in 0..7 {
         let t0 = Instant::now();
         let mut check = 0.0;
         cells = 0;

@@ -191,7 +191,8 @@ pub struct Matcher {
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
     d: [Vec<f64>; 3],
-    s: [Vec<u32>; 3],
+    s: [Vec<u64>; 3],
+    cost: Vec<f64>,
 }
 
 impl Matcher {
@@ -290,6 +291,15 @@ impl Matcher {
 fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
     #[cfg(target_arch = "x86_64")]
     {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the features were detected at run time.
+            unsafe { dp_avx512(m, rows, sc, vals, starts) };
+            return;
+        }
         if std::arch::is_x86_feature_detected!("avx2")
             && std::arch::is_x86_feature_detected!("popcnt")
             && std::arch::is_x86_feature_detected!("fma")
@@ -300,6 +310,18 @@ fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], st
         }
     }
     dp_kernel(m, rows, sc, vals, starts);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vpopcntdq,avx512dq,avx512vl,avx512bw,popcnt,fma,bmi2")]
+unsafe fn dp_avx512(
+    m: &Matcher,
+    rows: &[u64],
+    sc: &mut Scratch,
+    vals: &mut [f64],
+    starts: &mut [u32],
+) {
+    dp_kernel(m, rows, sc, vals, starts)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -319,54 +341,94 @@ unsafe fn dp_avx2(
 #[inline(always)]
 fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
     let n = m.len();
-    let ones = &m.ones[..n];
-    let care = &m.care[..n];
-    let factor = &m.factor[..n];
-    let q = &m.q;
     let [d0, d1, d2] = &mut sc.d;
     let [s0, s1, s2] = &mut sc.s;
     let (mut cur, mut p1, mut p2) = (d0, d1, d2);
     let (mut scur, mut sp1, mut sp2) = (s0, s1, s2);
     p1.fill(f64::INFINITY);
     p2.fill(f64::INFINITY);
+    let cost = &mut sc.cost;
+    cost.clear();
+    cost.resize(n, 0.0);
     for (j, &f) in rows.iter().enumerate() {
-        {
-            let cur = &mut cur[..n + 1];
-            let scur = &mut scur[..n + 1];
-            let p1 = &p1[..n + 1];
-            let p2 = &p2[..n + 1];
-            let sp1 = &sp1[..n + 1];
-            let sp2 = &sp2[..n + 1];
-            cur[0] = f64::INFINITY;
-            cur[1] = q[(((ones[0] ^ f) & care[0]).count_ones() & 127) as usize] * factor[0];
-            scur[1] = j as u32;
-            for i in 1..n {
-                let c = q[(((ones[i] ^ f) & care[i]).count_ones() & 127) as usize] * factor[i];
-                let (a, sa) = (p1[i], sp1[i]);
-                let (b, sb) = (p2[i], sp2[i]);
-                let (e, se) = (p1[i - 1], sp1[i - 1]);
-                let (mut best, mut s) = (a, sa);
-                if b < best {
-                    best = b;
-                    s = sb;
-                }
-                let w = if e < best {
-                    best = e;
-                    s = se;
-                    2.0
-                } else {
-                    1.0
-                };
-                cur[i + 1] = best + w * c;
-                scur[i + 1] = s;
-            }
-            vals[j] = cur[n];
-            starts[j] = scur[n];
-        }
+        column_costs(
+            &m.ones[..n],
+            &m.care[..n],
+            &m.factor[..n],
+            &m.q,
+            f,
+            cost,
+        );
+        column_step(
+            cost,
+            &p1[..n + 1],
+            &p2[..n + 1],
+            &sp1[..n + 1],
+            &sp2[..n + 1],
+            &mut cur[..n + 1],
+            &mut scur[..n + 1],
+            j as u64,
+        );
+        vals[j] = cur[n];
+        starts[j] = scur[n] as u32;
         std::mem::swap(&mut p2, &mut p1);
         std::mem::swap(&mut p1, &mut cur);
         std::mem::swap(&mut sp2, &mut sp1);
         std::mem::swap(&mut sp1, &mut scur);
+    }
+}
+
+/// c^Q(i, frame f) for every template column i.
+#[inline(always)]
+fn column_costs(
+    ones: &[u64],
+    care: &[u64],
+    factor: &[f64],
+    q: &[f64; 128],
+    f: u64,
+    out: &mut [f64],
+) {
+    let n = out.len();
+    let (ones, care, factor) = (&ones[..n], &care[..n], &factor[..n]);
+    for i in 0..n {
+        let k = (((ones[i] ^ f) & care[i]).count_ones() & 127) as usize;
+        out[i] = q[k] * factor[i];
+    }
+}
+
+/// One DP column: `cur[i + 1]` from the two previous columns (index 0 of
+/// each is the +∞ pad). Branch-free so that it vectorises.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn column_step(
+    cost: &[f64],
+    p1: &[f64],
+    p2: &[f64],
+    sp1: &[u64],
+    sp2: &[u64],
+    cur: &mut [f64],
+    scur: &mut [u64],
+    j: u64,
+) {
+    let n = cost.len();
+    let (p1, p2, sp1, sp2) = (&p1[..n + 1], &p2[..n + 1], &sp1[..n + 1], &sp2[..n + 1]);
+    let (cur, scur) = (&mut cur[..n + 1], &mut scur[..n + 1]);
+    cur[0] = f64::INFINITY;
+    cur[1] = cost[0];
+    scur[1] = j;
+    for i in 1..n {
+        let (a, sa) = (p1[i], sp1[i]);
+        let (b, sb) = (p2[i], sp2[i]);
+        let (e, se) = (p1[i - 1], sp1[i - 1]);
+        let take_b = b < a;
+        let best = if take_b { b } else { a };
+        let s = if take_b { sb } else { sa };
+        let take_e = e < best;
+        let best = if take_e { e } else { best };
+        let s = if take_e { se } else { s };
+        let w = if take_e { 2.0 } else { 1.0 };
+        cur[i + 1] = best + w * cost[i];
+        scur[i + 1] = s;
     }
 }
 
