@@ -115,7 +115,8 @@ mod tests {
         let q: Vec<CodeSet> = [0, 9, 2].map(CodeSet::single).to_vec();
         assert_eq!(mismatch(&[(5, &w)], &q, 0), vec![]);
         assert_eq!(mismatch(&[(5, &w)], &q, 1), vec![(5, 0, 2)]);
-        assert_eq!(mismatch(&[(5, &w)], &q, 2).len(), 2);
+        // window 1..=3 = (1, 2, 3) fails at all three positions
+        assert_eq!(mismatch(&[(5, &w)], &q, 2), vec![(5, 0, 2)]);
         assert_eq!(mismatch(&[(5, &w[..2])], &q, 2), vec![]);
     }
 }
