@@ -569,3 +569,40 @@ fn fuzzy_query_durations_must_fit() {
     assert!(q.clone().with_durations(vec![1, 0]).is_none());
     assert!(q.with_durations(vec![1, 2]).is_some());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(100))]
+
+    /// DTW re-ranking keeps the hit set and scores each hit by DTW between
+    /// the example and the hit's own rows (taken here from the raw rows, so
+    /// the index's reconstruction of frames from segments is checked too).
+    #[test]
+    fn dtw_rerank_scores_hits_by_their_raw_rows(
+        docs in rows_strategy(),
+        pick in (0usize..5, 0usize..80, 1usize..20),
+        mask_bits in 1u64..64,
+    ) {
+        let (index, rows) = build(&docs);
+        let layout = index.layout();
+        let (_, src) = &rows[pick.0 % rows.len()];
+        if src.is_empty() {
+            return Ok(());
+        }
+        let a = pick.1 % src.len();
+        let example = src[a..(a + pick.2).min(src.len())].to_vec();
+        let ids: Vec<u32> = SOME.iter().enumerate().filter(|(i, _)| mask_bits >> i & 1 == 1).map(|(_, &f)| f).collect();
+        let mask = FeatureMask::from_ids(&ids).unwrap();
+        let q = Query::from_example(&layout, &example, mask, Mode::Adaptive).unwrap();
+        let plain = search_set(&index, &q);
+        let q = q.with_dtw_rerank(example.clone(), mask);
+        let hits = index.searcher().search(&q).unwrap();
+        let set: BTreeSet<_> = hits.iter().map(|h| (h.doc, h.start_frame, h.end_frame)).collect();
+        prop_assert_eq!(set, plain);
+        prop_assert!(hits.windows(2).all(|w| w[0].score >= w[1].score));
+        for h in &hits {
+            let raw = &rows.iter().find(|(d, _)| *d == h.doc).unwrap().1;
+            let seg = &raw[h.start_frame as usize..=h.end_frame as usize];
+            prop_assert_eq!(h.score, relmo::index::rank::dtw_score(&example, seg, mask.0));
+        }
+    }
+}
