@@ -305,12 +305,15 @@ impl Searcher {
                 hits.iter_mut().for_each(score);
             }
         }
-        hits.sort_unstable_by(|a, b| {
-            b.score
-                .total_cmp(&a.score)
-                .then(a.doc.cmp(&b.doc))
-                .then(a.start_frame.cmp(&b.start_frame))
-                .then(a.end_frame.cmp(&b.end_frame))
+        // scores are ≥ 0, so their bits order like the values; integer keys
+        // compare much faster than a chain of float comparisons
+        hits.sort_unstable_by_key(|h| {
+            (
+                u64::MAX - h.score.max(0.0).to_bits(),
+                h.doc,
+                h.start_frame,
+                h.end_frame,
+            )
         });
         Ok(hits)
     }
