@@ -2,8 +2,12 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod config;
+pub mod engine;
 pub mod features;
+pub mod http;
 pub mod index;
 pub mod mocap;
 pub mod segment;
+pub mod store;
 pub mod templates;

@@ -15,6 +15,7 @@ mod bench;
 pub mod features;
 mod index;
 mod positions;
+mod serve;
 mod templates;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +30,10 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the HTTP server (embedded sled store under ./data by default).
+    Serve(serve::ServeArgs),
+    /// Print the server's OpenAPI document (JSON).
+    Openapi,
     /// Print the joint positions of a motion as JSON (forward kinematics).
     Positions(positions::PositionsArgs),
     /// Print the 39 relational features of a motion as CSV (frame,F1,…,F39).
@@ -61,6 +66,8 @@ enum Command {
 pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Serve(a) => serve::run(a),
+        Command::Openapi => serve::print_openapi(),
         Command::Positions(a) => positions::run(a),
         Command::Features(a) => features::run(a),
         Command::LearnThreshold(a) => features::run_learn_threshold(a),

@@ -1,0 +1,165 @@
+//! Server configuration, layered: the compiled-in `config/default.toml` →
+//! an optional file → `RELMO__SECTION__KEY` environment variables → flags
+//! (applied by the caller). Every key is documented in `config/default.toml`.
+
+use std::path::{Path, PathBuf};
+
+use figment::providers::{Env, Format, Toml};
+use figment::Figment;
+use serde::{Deserialize, Serialize};
+
+/// The defaults, compiled in.
+pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+
+/// All settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// HTTP server.
+    pub server: ServerConfig,
+    /// Storage.
+    pub store: StoreConfig,
+    /// Upload processing.
+    pub ingest: IngestConfig,
+    /// Logging.
+    pub log: LogConfig,
+}
+
+/// `[server]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServerConfig {
+    /// Listen address, `HOST:PORT`.
+    pub addr: String,
+    /// Largest request body in MiB.
+    pub body_limit_mb: u64,
+    /// Request timeout in seconds.
+    pub request_timeout_s: u64,
+    /// CORS origins; empty = CORS off.
+    pub cors_origins: Vec<String>,
+    /// API key for writes; empty = none.
+    pub api_key: String,
+}
+
+/// `[store]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoreConfig {
+    /// Data directory (sled store + raw uploads).
+    pub data_dir: PathBuf,
+}
+
+/// `[ingest]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IngestConfig {
+    /// CPU pool threads; 0 = one per core.
+    pub threads: usize,
+    /// Most motion files per upload request.
+    pub max_files_per_request: usize,
+}
+
+/// `[log]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogConfig {
+    /// `text` or `json`.
+    pub format: String,
+    /// tracing filter directive.
+    pub filter: String,
+}
+
+/// A configuration that could not be read.
+#[derive(Debug, thiserror::Error)]
+#[error("configuration: {0}")]
+pub struct ConfigError(String);
+
+impl Config {
+    /// The compiled-in defaults, then `file` (if any), then the
+    /// `RELMO__SECTION__KEY` environment variables.
+    pub fn load(file: Option<&Path>) -> Result<Config, ConfigError> {
+        let mut fig = Figment::from(Toml::string(DEFAULT_TOML));
+        if let Some(f) = file {
+            if !f.is_file() {
+                return Err(ConfigError(format!("{}: no such file", f.display())));
+            }
+            fig = fig.merge(Toml::file(f));
+        }
+        fig = fig.merge(Env::prefixed("RELMO__").split("__"));
+        Config::from_figment(fig)
+    }
+
+    /// The compiled-in defaults alone.
+    pub fn defaults() -> Config {
+        Config::from_figment(Figment::from(Toml::string(DEFAULT_TOML)))
+            .expect("config/default.toml is valid")
+    }
+
+    fn from_figment(fig: Figment) -> Result<Config, ConfigError> {
+        let c: Config = fig.extract().map_err(|e| ConfigError(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks values that the types alone do not.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.server.addr.parse::<std::net::SocketAddr>().is_err() {
+            return Err(ConfigError(format!(
+                "server.addr \"{}\" is not HOST:PORT",
+                self.server.addr
+            )));
+        }
+        if self.server.body_limit_mb == 0 {
+            return Err(ConfigError(
+                "server.body_limit_mb must be at least 1".into(),
+            ));
+        }
+        if self.server.request_timeout_s == 0 {
+            return Err(ConfigError(
+                "server.request_timeout_s must be at least 1".into(),
+            ));
+        }
+        if !matches!(self.log.format.as_str(), "text" | "json") {
+            return Err(ConfigError(format!(
+                "log.format \"{}\" is not \"text\" or \"json\"",
+                self.log.format
+            )));
+        }
+        if self.ingest.max_files_per_request == 0 {
+            return Err(ConfigError(
+                "ingest.max_files_per_request must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_parse_and_layers_override_in_order() {
+        let d = Config::defaults();
+        assert_eq!(d.server.addr, "127.0.0.1:8080");
+        assert_eq!(d.store.data_dir, PathBuf::from("./data"));
+        figment::Jail::expect_with(|jail| {
+            jail.create_file(
+                "c.toml",
+                "[server]\naddr = \"127.0.0.1:9000\"\nbody_limit_mb = 7\n",
+            )?;
+            jail.set_env("RELMO__SERVER__ADDR", "127.0.0.1:9100");
+            let c = Config::load(Some(Path::new("c.toml"))).unwrap();
+            assert_eq!(c.server.addr, "127.0.0.1:9100");
+            assert_eq!(c.server.body_limit_mb, 7);
+            jail.set_env("RELMO__LOG__FORMAT", "xml");
+            let e = Config::load(None).unwrap_err();
+            assert!(e.to_string().contains("log.format"), "{e}");
+            jail.set_env("RELMO__LOG__FORMAT", "json");
+            jail.set_env("RELMO__SERVER__NOSUCHKEY", "1");
+            assert!(Config::load(None).is_err());
+            Ok(())
+        });
+        assert!(Config::load(Some(Path::new("/nonexistent/relmo.toml"))).is_err());
+    }
+}

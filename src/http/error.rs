@@ -1,0 +1,139 @@
+//! The one place that turns errors into HTTP responses.
+//!
+//! Every error body is `{"code", "message", "details"}` ([`ErrorBody`]) with a
+//! stable `code`. 5xx errors are logged with their cause and answered with a
+//! generic message.
+
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::engine::Error;
+
+/// The JSON body of every error response.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ErrorBody {
+    /// Stable machine-readable code, e.g. `parse_error`, `not_found`.
+    pub code: String,
+    /// What went wrong, for people.
+    pub message: String,
+    /// Structured details (e.g. per-file parse errors with line numbers), or null.
+    pub details: Option<serde_json::Value>,
+}
+
+/// An error on its way to becoming a response.
+#[derive(Debug)]
+pub struct ApiError {
+    /// The status.
+    pub status: StatusCode,
+    /// The body.
+    pub body: ErrorBody,
+}
+
+impl ApiError {
+    /// An error with no details.
+    pub fn new(status: StatusCode, code: &str, message: impl Into<String>) -> ApiError {
+        ApiError {
+            status,
+            body: ErrorBody {
+                code: code.into(),
+                message: message.into(),
+                details: None,
+            },
+        }
+    }
+
+    /// Adds details.
+    pub fn with_details(mut self, details: serde_json::Value) -> ApiError {
+        self.body.details = Some(details);
+        self
+    }
+}
+
+impl From<Error> for ApiError {
+    fn from(e: Error) -> ApiError {
+        use crate::mocap::Error as M;
+        match e {
+            Error::Mocap(ref m) => {
+                let fe = crate::engine::FileError::from_mocap("", m);
+                let status = match m {
+                    M::JointMap { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+                    _ => StatusCode::BAD_REQUEST,
+                };
+                ApiError::new(status, &fe.code, e.to_string())
+                    .with_details(serde_json::json!({ "line": fe.line }))
+            }
+            Error::Uploads(files) => {
+                let first = files.first().map(|f| f.message.clone()).unwrap_or_default();
+                let code = if files.iter().all(|f| f.code == files[0].code) {
+                    files[0].code.clone()
+                } else {
+                    "invalid_upload".into()
+                };
+                ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    &code,
+                    format!("{} file(s) could not be read: {first}", files.len()),
+                )
+                .with_details(serde_json::json!({ "files": files }))
+            }
+            Error::BadRequest { code, message } => {
+                let status = if code == "invalid_field" {
+                    StatusCode::UNPROCESSABLE_ENTITY
+                } else {
+                    StatusCode::BAD_REQUEST
+                };
+                ApiError::new(status, code, message)
+            }
+            Error::NotFound { .. } => {
+                ApiError::new(StatusCode::NOT_FOUND, "not_found", e.to_string())
+            }
+            Error::Conflict(m) => ApiError::new(StatusCode::CONFLICT, "conflict", m),
+            Error::Store(_) | Error::Internal(_) => {
+                tracing::error!(error = %e, "internal error");
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "internal",
+                    "internal error; see the server log",
+                )
+            }
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.status, Json(self.body)).into_response()
+    }
+}
+
+/// Result type of the handlers.
+pub type ApiResult<T> = Result<T, ApiError>;
+
+/// The error responses every route can give, for the OpenAPI spec.
+#[derive(utoipa::IntoResponses)]
+pub enum CommonErrors {
+    /// The request is malformed (bad JSON, a file that does not parse: see `details`).
+    #[response(status = 400)]
+    BadRequest(#[to_schema] ErrorBody),
+    /// A write without the configured API key.
+    #[response(status = 401)]
+    Unauthorized(ErrorBody),
+    /// No such resource.
+    #[response(status = 404)]
+    NotFound(ErrorBody),
+    /// The body is larger than `server.body_limit_mb`.
+    #[response(status = 413)]
+    TooLarge(ErrorBody),
+    /// The body's content type is not the one this route takes.
+    #[response(status = 415)]
+    UnsupportedMediaType(ErrorBody),
+    /// A field has an invalid value.
+    #[response(status = 422)]
+    Unprocessable(ErrorBody),
+    /// An internal failure (logged).
+    #[response(status = 500)]
+    Internal(ErrorBody),
+}

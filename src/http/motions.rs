@@ -1,0 +1,340 @@
+//! `/v1/motions`: upload (202 + task), list, read, delete, features, trajectories.
+
+use axum::extract::{Multipart, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::IntoResponse;
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+
+use super::error::{ApiError, ApiResult, CommonErrors};
+use super::extract::{Json, Path, Query};
+use super::AppState;
+use crate::engine::{MotionPage, NamedFile, TaskView, Upload};
+use crate::store::MotionRecord;
+
+/// The multipart form of `POST /v1/motions`.
+#[derive(Debug, ToSchema)]
+#[allow(dead_code)]
+pub struct UploadForm {
+    /// One or more motion files (.amc or .bvh); repeat the field for several.
+    #[schema(value_type = Vec<String>, format = Binary)]
+    motion: Vec<Vec<u8>>,
+    /// The ASF skeleton of the AMC files.
+    #[schema(value_type = Option<String>, format = Binary)]
+    skeleton: Option<Vec<u8>>,
+    /// Or the id of a stored skeleton.
+    skeleton_id: Option<String>,
+    /// Display name (single-motion uploads only; default: the file name).
+    name: Option<String>,
+    /// Class label for every motion of the upload.
+    label: Option<String>,
+    /// Frame rate override (AMC files carry none; default 120 Hz).
+    fps: Option<f64>,
+    /// A joint map (TOML or JSON) naming the standard joints of a BVH skeleton.
+    joint_map: Option<String>,
+    /// BVH length unit: m, cm, mm, in, ft or metres per unit (default: guessed).
+    unit: Option<String>,
+}
+
+fn field_err(code: &str, msg: impl Into<String>) -> ApiError {
+    let status = if code == "invalid_field" {
+        StatusCode::UNPROCESSABLE_ENTITY
+    } else {
+        StatusCode::BAD_REQUEST
+    };
+    ApiError::new(status, code, msg)
+}
+
+fn multipart_err(e: axum::extract::multipart::MultipartError) -> ApiError {
+    let status = e.status();
+    let code = if status == StatusCode::PAYLOAD_TOO_LARGE {
+        "payload_too_large"
+    } else {
+        "invalid_multipart"
+    };
+    ApiError::new(status, code, e.body_text())
+}
+
+/// Upload motions.
+///
+/// Parses every file while the request waits: a file that does not parse
+/// fails the whole request with 400 (its line in `details`) and nothing is
+/// stored. Otherwise answers 202 with a task that computes kinematics and
+/// features and stores the motions; follow it at `/v1/tasks/{id}`.
+/// Identical uploads are stored once (the task lists them as `duplicates`).
+#[utoipa::path(
+    post,
+    path = "/v1/motions",
+    tag = "motions",
+    request_body(content = UploadForm, content_type = "multipart/form-data"),
+    responses(
+        (status = 202, description = "Accepted: the task storing the motions", body = TaskView),
+        CommonErrors
+    )
+)]
+pub async fn upload_motions(
+    State(engine): State<AppState>,
+    headers: HeaderMap,
+    multipart: Result<Multipart, axum::extract::multipart::MultipartRejection>,
+) -> ApiResult<impl IntoResponse> {
+    let ct = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    if !ct.to_ascii_lowercase().starts_with("multipart/form-data") {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported_media_type",
+            "uploads are multipart/form-data with a `motion` file field",
+        ));
+    }
+    let mut multipart =
+        multipart.map_err(|r| ApiError::new(r.status(), "invalid_multipart", r.body_text()))?;
+    let mut up = Upload::default();
+    while let Some(field) = multipart.next_field().await.map_err(multipart_err)? {
+        let name = field.name().unwrap_or("").to_string();
+        let file_name = field.file_name().map(|s| s.to_string());
+        let bytes = field.bytes().await.map_err(multipart_err)?.to_vec();
+        let text = || {
+            String::from_utf8(bytes.clone()).map_err(|_| {
+                field_err("invalid_field", format!("field `{name}` is not UTF-8 text"))
+            })
+        };
+        match name.as_str() {
+            "motion" => up.motions.push(NamedFile {
+                name: file_name.unwrap_or_else(|| "motion".into()),
+                bytes,
+            }),
+            "skeleton" => {
+                up.skeleton = Some(NamedFile {
+                    name: file_name.unwrap_or_else(|| "skeleton.asf".into()),
+                    bytes,
+                })
+            }
+            "skeleton_id" => up.skeleton_id = Some(text()?.trim().to_string()),
+            "name" => up.name = Some(text()?.trim().to_string()),
+            "label" => up.label = Some(text()?.trim().to_string()),
+            "joint_map" => up.joint_map = Some(text()?),
+            "fps" => {
+                let t = text()?;
+                up.fps = Some(t.trim().parse().map_err(|_| {
+                    field_err(
+                        "invalid_field",
+                        format!("fps \"{}\" is not a number", t.trim()),
+                    )
+                })?);
+            }
+            "unit" => {
+                let t = text()?;
+                let t = t.trim();
+                let f = crate::mocap::unit_factor(t).or_else(|| t.parse::<f64>().ok());
+                up.unit = Some(f.ok_or_else(|| {
+                    field_err(
+                        "invalid_field",
+                        format!("unit \"{t}\" is not m, cm, mm, in, ft or a number"),
+                    )
+                })?);
+            }
+            other => {
+                return Err(field_err(
+                    "unknown_field",
+                    format!("unknown form field `{other}`"),
+                ))
+            }
+        }
+    }
+    let task = engine.ingest(up).await?;
+    Ok((StatusCode::ACCEPTED, Json(task)))
+}
+
+/// Paging and filtering of `GET /v1/motions`.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ListParams {
+    /// Skip this many motions (default 0).
+    #[serde(default)]
+    offset: usize,
+    /// Page size (default 50, at most 1000).
+    limit: Option<usize>,
+    /// Only motions with this label.
+    label: Option<String>,
+}
+
+/// List motions (paged, optionally by label).
+#[utoipa::path(get, path = "/v1/motions", tag = "motions", params(ListParams),
+    responses((status = 200, description = "A page of motions", body = MotionPage), CommonErrors))]
+pub async fn list_motions(
+    State(engine): State<AppState>,
+    Query(p): Query<ListParams>,
+) -> ApiResult<Json<MotionPage>> {
+    let limit = p.limit.unwrap_or(50).clamp(1, 1000);
+    let e = engine.clone();
+    let page = engine
+        .blocking(move || e.list_motions(p.offset, limit, p.label.as_deref()))
+        .await??;
+    Ok(Json(page))
+}
+
+/// One motion's catalogue record.
+#[utoipa::path(get, path = "/v1/motions/{id}", tag = "motions", params(("id" = String, Path, description = "Motion id")),
+    responses((status = 200, description = "The motion", body = MotionRecord), CommonErrors))]
+pub async fn get_motion(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<Json<MotionRecord>> {
+    Ok(Json(engine.motion(&id)?))
+}
+
+/// Delete a motion (its record, features and, unless shared, its file).
+#[utoipa::path(delete, path = "/v1/motions/{id}", tag = "motions", params(("id" = String, Path, description = "Motion id")),
+    responses((status = 204, description = "Deleted"), CommonErrors))]
+pub async fn delete_motion(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<StatusCode> {
+    let e = engine.clone();
+    engine.blocking(move || e.delete_motion(&id)).await??;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Options of `GET /v1/motions/{id}/features`.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct FeatureParams {
+    /// `native` (the file's rate, default) or `30` (the 30 Hz matrix of the index and templates).
+    rate: Option<String>,
+    /// `rows` (default: one integer per frame, bit i − 1 = Fi) or `matrix` (0/1 per feature per frame).
+    format: Option<String>,
+}
+
+/// A motion's relational features.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct FeaturesView {
+    /// The motion.
+    pub motion_id: String,
+    /// Frames per second of the rows.
+    pub fps: f64,
+    /// Number of frames.
+    pub n_frames: usize,
+    /// Feature ids (Table 1 numbering), in bit order.
+    pub features: Vec<u8>,
+    /// One integer per frame: bit i − 1 set = feature Fi on (when `format=rows`).
+    pub rows: Option<Vec<u64>>,
+    /// One 0/1 array per frame, in `features` order (when `format=matrix`).
+    pub matrix: Option<Vec<Vec<u8>>>,
+}
+
+/// The 39 relational features of a motion, per frame.
+#[utoipa::path(get, path = "/v1/motions/{id}/features", tag = "motions",
+    params(("id" = String, Path, description = "Motion id"), FeatureParams),
+    responses((status = 200, description = "The feature matrix", body = FeaturesView), CommonErrors))]
+pub async fn get_features(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Query(p): Query<FeatureParams>,
+) -> ApiResult<Json<FeaturesView>> {
+    let rate = match p.rate.as_deref() {
+        None | Some("native") => None,
+        Some("30") => Some(30.0),
+        Some(other) => {
+            return Err(field_err(
+                "invalid_field",
+                format!("rate \"{other}\": expected native or 30"),
+            ))
+        }
+    };
+    let matrix = match p.format.as_deref() {
+        None | Some("rows") => false,
+        Some("matrix") => true,
+        Some(other) => {
+            return Err(field_err(
+                "invalid_field",
+                format!("format \"{other}\": expected rows or matrix"),
+            ))
+        }
+    };
+    let e = engine.clone();
+    let id2 = id.clone();
+    let m = engine.blocking(move || e.features(&id2, rate)).await??;
+    let ids: Vec<u8> = m.feature_ids().collect();
+    let (rows, mat) = if matrix {
+        (
+            None,
+            Some(
+                m.rows()
+                    .iter()
+                    .map(|r| ids.iter().map(|&f| ((r >> (f - 1)) & 1) as u8).collect())
+                    .collect(),
+            ),
+        )
+    } else {
+        (Some(m.rows().to_vec()), None)
+    };
+    Ok(Json(FeaturesView {
+        motion_id: id,
+        fps: m.fps(),
+        n_frames: m.n_frames(),
+        features: ids,
+        rows,
+        matrix: mat,
+    }))
+}
+
+/// Options of `GET /v1/motions/{id}/trajectories`.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct TrajectoryParams {
+    /// `standard` (the 22 standard joints, default) or `all` (plus every bone / joint).
+    joints: Option<String>,
+}
+
+/// Joint positions over time (metres, Y up).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TrajectoriesView {
+    /// Frames per second.
+    pub fps: f64,
+    /// Point names.
+    pub joints: Vec<String>,
+    /// `[frame][joint][x, y, z]`.
+    pub positions: Vec<Vec<[f32; 3]>>,
+}
+
+/// A motion's joint positions (forward kinematics of the stored file).
+#[utoipa::path(get, path = "/v1/motions/{id}/trajectories", tag = "motions",
+    params(("id" = String, Path, description = "Motion id"), TrajectoryParams),
+    responses((status = 200, description = "Joint positions", body = TrajectoriesView), CommonErrors))]
+pub async fn get_trajectories(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Query(p): Query<TrajectoryParams>,
+) -> ApiResult<axum::response::Response> {
+    let all = match p.joints.as_deref() {
+        None | Some("standard") => false,
+        Some("all") => true,
+        Some(other) => {
+            return Err(field_err(
+                "invalid_field",
+                format!("joints \"{other}\": expected standard or all"),
+            ))
+        }
+    };
+    let rec = engine.motion(&id)?;
+    let e = engine.clone();
+    let body = engine
+        .cpu(move || -> Result<Vec<u8>, crate::engine::Error> {
+            let m = e.reload(&rec)?;
+            let jm = rec
+                .joint_map
+                .as_deref()
+                .map(|t| crate::mocap::JointMap::parse(t, "joint_map"))
+                .transpose()?;
+            let tr = if all {
+                crate::mocap::load::all_trajectories(&m, jm.as_ref())?
+            } else {
+                crate::mocap::load::standard_trajectories(&m, jm.as_ref())?.into_trajectories()
+            };
+            Ok(serde_json::to_vec(&tr).expect("trajectories serialise"))
+        })
+        .await??;
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+}

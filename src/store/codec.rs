@@ -1,0 +1,75 @@
+//! Byte encodings of derived records.
+//!
+//! Feature matrix, version 1: `b"RFM1"`, fps (f64 LE), feature mask (u64
+//! LE), frame count (u32 LE), then one u64 LE per frame (bit i − 1 = Fi).
+
+use super::StoreError;
+
+/// A feature matrix as stored: native rate, rows and the defined-feature mask.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredFeatures {
+    /// Frames per second.
+    pub fps: f64,
+    /// Bits of the defined features.
+    pub mask: u64,
+    /// One row per frame.
+    pub rows: Vec<u64>,
+}
+
+const MAGIC: &[u8; 4] = b"RFM1";
+
+/// Encodes a feature matrix.
+pub fn encode_features(f: &StoredFeatures) -> Vec<u8> {
+    let mut out = Vec::with_capacity(24 + 8 * f.rows.len());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&f.fps.to_le_bytes());
+    out.extend_from_slice(&f.mask.to_le_bytes());
+    out.extend_from_slice(&(f.rows.len() as u32).to_le_bytes());
+    for r in &f.rows {
+        out.extend_from_slice(&r.to_le_bytes());
+    }
+    out
+}
+
+/// Decodes a feature matrix; corrupt bytes give an error, never a panic.
+pub fn decode_features(b: &[u8]) -> Result<StoredFeatures, StoreError> {
+    let bad = |why: &str| StoreError::Corrupt(format!("feature matrix: {why}"));
+    if b.len() < 24 || &b[..4] != MAGIC {
+        return Err(bad("bad header"));
+    }
+    let fps = f64::from_le_bytes(b[4..12].try_into().expect("8 bytes"));
+    let mask = u64::from_le_bytes(b[12..20].try_into().expect("8 bytes"));
+    let n = u32::from_le_bytes(b[20..24].try_into().expect("4 bytes")) as usize;
+    if b.len() != 24 + 8 * n {
+        return Err(bad("length does not match the frame count"));
+    }
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(bad("frame rate"));
+    }
+    let rows = b[24..]
+        .chunks_exact(8)
+        .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    Ok(StoredFeatures { fps, mask, rows })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_and_rejects_corruption() {
+        let f = StoredFeatures {
+            fps: 120.0,
+            mask: (1 << 39) - 1,
+            rows: vec![0, 5, (1 << 39) - 1],
+        };
+        let b = encode_features(&f);
+        assert_eq!(decode_features(&b).unwrap(), f);
+        assert!(decode_features(&b[..b.len() - 1]).is_err());
+        assert!(decode_features(b"RFM2").is_err());
+        let mut bad = b.clone();
+        bad[4..12].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert!(decode_features(&bad).is_err());
+    }
+}

@@ -1,0 +1,577 @@
+//! Black-box tests of the HTTP API: in-process through `http::app` (tower
+//! `oneshot`), one on a real socket (127.0.0.1:0), and the server binary
+//! killed and restarted.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use serde_json::Value;
+use tower::ServiceExt;
+
+use relmo::config::Config;
+use relmo::engine::Engine;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+struct TestApp {
+    engine: Arc<Engine>,
+    _dir: tempfile::TempDir,
+}
+
+/// A multipart body: (field, file name or None for text, bytes).
+fn multipart(parts: &[(&str, Option<&str>, Vec<u8>)]) -> (String, Vec<u8>) {
+    let boundary = "relmo-test-boundary-7d1f";
+    let mut body = Vec::new();
+    for (field, file, bytes) in parts {
+        body.extend_from_slice(format!("--{boundary}\r\n").as_bytes());
+        match file {
+            Some(f) => body.extend_from_slice(
+                format!("Content-Disposition: form-data; name=\"{field}\"; filename=\"{f}\"\r\nContent-Type: application/octet-stream\r\n\r\n").as_bytes(),
+            ),
+            None => body.extend_from_slice(format!("Content-Disposition: form-data; name=\"{field}\"\r\n\r\n").as_bytes()),
+        }
+        body.extend_from_slice(bytes);
+        body.extend_from_slice(b"\r\n");
+    }
+    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
+    (format!("multipart/form-data; boundary={boundary}"), body)
+}
+
+impl TestApp {
+    fn spawn_with(edit: impl FnOnce(&mut Config)) -> TestApp {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = Config::defaults();
+        cfg.store.data_dir = dir.path().to_path_buf();
+        cfg.ingest.threads = 2;
+        edit(&mut cfg);
+        TestApp {
+            engine: Engine::open(cfg).unwrap(),
+            _dir: dir,
+        }
+    }
+
+    fn spawn() -> TestApp {
+        TestApp::spawn_with(|_| {})
+    }
+
+    async fn send(&self, req: Request<Body>) -> (StatusCode, Value) {
+        let res = relmo::http::app(self.engine.clone())
+            .oneshot(req)
+            .await
+            .unwrap();
+        let status = res.status();
+        let bytes = axum::body::to_bytes(res.into_body(), usize::MAX)
+            .await
+            .unwrap();
+        let v = if bytes.is_empty() {
+            Value::Null
+        } else {
+            serde_json::from_slice(&bytes)
+                .unwrap_or(Value::String(String::from_utf8_lossy(&bytes).into_owned()))
+        };
+        (status, v)
+    }
+
+    async fn get(&self, uri: &str) -> (StatusCode, Value) {
+        self.send(Request::get(uri).body(Body::empty()).unwrap())
+            .await
+    }
+
+    async fn delete(&self, uri: &str) -> (StatusCode, Value) {
+        self.send(Request::delete(uri).body(Body::empty()).unwrap())
+            .await
+    }
+
+    async fn upload(&self, parts: &[(&str, Option<&str>, Vec<u8>)]) -> (StatusCode, Value) {
+        let (ct, body) = multipart(parts);
+        self.send(
+            Request::post("/v1/motions")
+                .header("content-type", ct)
+                .body(Body::from(body))
+                .unwrap(),
+        )
+        .await
+    }
+
+    async fn wait_task(&self, id: &str) -> Value {
+        let start = Instant::now();
+        loop {
+            let (s, t) = self.get(&format!("/v1/tasks/{id}")).await;
+            assert_eq!(s, StatusCode::OK, "{t}");
+            if t["state"] == "succeeded" || t["state"] == "failed" {
+                return t;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "task {id} did not finish: {t}"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    async fn n_motions(&self) -> u64 {
+        self.get("/v1/motions").await.1["total"].as_u64().unwrap()
+    }
+}
+
+fn stick_parts() -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
+    vec![
+        (
+            "motion",
+            Some("stick.amc"),
+            std::fs::read(fixture("stick.amc")).unwrap(),
+        ),
+        (
+            "skeleton",
+            Some("stick.asf"),
+            std::fs::read(fixture("stick.asf")).unwrap(),
+        ),
+        ("label", None, b"synthetic".to_vec()),
+    ]
+}
+
+fn local_stick() -> relmo::mocap::Motion {
+    relmo::mocap::io::load_files(
+        &fixture("stick.amc"),
+        Some(&fixture("stick.asf")),
+        &Default::default(),
+    )
+    .unwrap()
+    .value
+}
+
+#[tokio::test]
+async fn upload_list_read_and_delete_a_motion() {
+    let app = TestApp::spawn();
+    let (s, task) = app.upload(&stick_parts()).await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{task}");
+    let task = app.wait_task(task["id"].as_str().unwrap()).await;
+    assert_eq!(task["state"], "succeeded", "{task}");
+    assert_eq!(task["progress"]["frames"], 12);
+    let id = task["motion_ids"][0].as_str().unwrap().to_string();
+
+    let (s, page) = app.get("/v1/motions?label=synthetic").await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(page["total"], 1);
+    assert_eq!(page["results"][0]["name"], "stick.amc");
+    assert_eq!(page["results"][0]["n_frames"], 12);
+    assert_eq!(page["results"][0]["fps"], 120.0);
+    assert_eq!(app.get("/v1/motions?label=other").await.1["total"], 0);
+
+    // Features equal a local computation of the same file.
+    let st = relmo::mocap::load::standard_trajectories(&local_stick(), None).unwrap();
+    let want = relmo::features::FeatureSet::standard().compute(&st);
+    let (s, f) = app.get(&format!("/v1/motions/{id}/features")).await;
+    assert_eq!(s, StatusCode::OK, "{f}");
+    let rows: Vec<u64> = f["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_u64().unwrap())
+        .collect();
+    assert_eq!(rows, want.rows());
+    assert_eq!(f["features"].as_array().unwrap().len(), 39);
+    let (_, f30) = app
+        .get(&format!("/v1/motions/{id}/features?rate=30&format=matrix"))
+        .await;
+    assert_eq!(f30["n_frames"], 3);
+    assert_eq!(f30["matrix"][1].as_array().unwrap().len(), 39);
+    let bit = |t: usize, k: usize| ((want.rows()[t] >> k) & 1) as u64;
+    for k in 0..39 {
+        assert_eq!(f30["matrix"][1][k].as_u64().unwrap(), bit(4, k));
+    }
+
+    // Trajectories equal local forward kinematics.
+    let (s, tr) = app.get(&format!("/v1/motions/{id}/trajectories")).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(tr["joints"].as_array().unwrap().len(), 22);
+    let p = &tr["positions"][5][3];
+    let q = st.as_trajectories().get(5, 3);
+    for k in 0..3 {
+        assert_eq!(p[k].as_f64().unwrap() as f32, q[k]);
+    }
+    let (_, all) = app
+        .get(&format!("/v1/motions/{id}/trajectories?joints=all"))
+        .await;
+    assert_eq!(all["joints"].as_array().unwrap().len(), 46);
+
+    let (s, _) = app.delete(&format!("/v1/motions/{id}")).await;
+    assert_eq!(s, StatusCode::NO_CONTENT);
+    let (s, e) = app.get(&format!("/v1/motions/{id}")).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    assert_eq!(e["code"], "not_found");
+    assert_eq!(app.n_motions().await, 0);
+}
+
+#[tokio::test]
+async fn identical_uploads_are_stored_once_and_many_files_work() {
+    let app = TestApp::spawn();
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].clone();
+    let (_, t2) = app.upload(&stick_parts()).await;
+    let t2 = app.wait_task(t2["id"].as_str().unwrap()).await;
+    assert_eq!(t2["state"], "succeeded");
+    assert_eq!(t2["duplicates"][0], id);
+    assert_eq!(t2["motion_ids"].as_array().unwrap().len(), 0);
+    // Several motions in one request: the AMC with an extra frame-rate, and a BVH written from it.
+    let m = local_stick();
+    let bvh = relmo::mocap::bvh::write_bvh(&m).unwrap().into_bytes();
+    let amc = std::fs::read(fixture("stick.amc")).unwrap();
+    let trimmed = String::from_utf8(amc.clone()).unwrap();
+    let cut = trimmed.rfind("\n12\n").unwrap();
+    let parts = vec![
+        (
+            "motion",
+            Some("a.amc"),
+            trimmed[..cut + 1].as_bytes().to_vec(),
+        ),
+        ("motion", Some("b.bvh"), bvh),
+        (
+            "skeleton",
+            Some("stick.asf"),
+            std::fs::read(fixture("stick.asf")).unwrap(),
+        ),
+        (
+            "joint_map",
+            None,
+            std::fs::read(fixture("stick-bvh.jointmap.toml")).unwrap(),
+        ),
+    ];
+    let (s, t3) = app.upload(&parts).await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{t3}");
+    let t3 = app.wait_task(t3["id"].as_str().unwrap()).await;
+    assert_eq!(t3["motion_ids"].as_array().unwrap().len(), 2, "{t3}");
+    assert_eq!(app.n_motions().await, 3);
+}
+
+#[tokio::test]
+async fn bad_uploads_get_the_right_4xx_and_store_nothing() {
+    let app = TestApp::spawn_with(|c| c.server.body_limit_mb = 1);
+    let asf = std::fs::read(fixture("stick.asf")).unwrap();
+    let amc = String::from_utf8(std::fs::read(fixture("stick.amc")).unwrap()).unwrap();
+
+    // Garbage.
+    let (s, e) = app
+        .upload(&[(
+            "motion",
+            Some("x.bvh"),
+            b"HIERARCHY\nROOT a\n{\n OFFSET 0 zero 0\n".to_vec(),
+        )])
+        .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{e}");
+    assert_eq!(e["code"], "parse_error");
+    assert_eq!(e["details"]["files"][0]["line"], 4);
+    assert_eq!(e["details"]["files"][0]["file"], "x.bvh");
+
+    // AMC without its skeleton.
+    let (s, e) = app
+        .upload(&[("motion", Some("stick.amc"), amc.clone().into_bytes())])
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::BAD_REQUEST, Some("missing_skeleton")),
+        "{e}"
+    );
+
+    // A frame missing a bone (not the last): rejected with its line.
+    let broken = amc.replacen("ltibia 50\r\n", "", 1);
+    let (s, e) = app
+        .upload(&[
+            ("motion", Some("b.amc"), broken.into_bytes()),
+            ("skeleton", Some("s.asf"), asf.clone()),
+        ])
+        .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{e}");
+    assert!(
+        e["details"]["files"][0]["message"]
+            .as_str()
+            .unwrap()
+            .contains("ltibia"),
+        "{e}"
+    );
+
+    // One bad file among good ones fails the whole request.
+    let (s, _) = app
+        .upload(&[
+            ("motion", Some("good.amc"), amc.clone().into_bytes()),
+            ("motion", Some("bad.amc"), b"1\nroot 0 0\n".to_vec()),
+            ("skeleton", Some("s.asf"), asf.clone()),
+        ])
+        .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+
+    // Not multipart.
+    let (s, e) = app
+        .send(
+            Request::post("/v1/motions")
+                .header("content-type", "application/json")
+                .body(Body::from("{}"))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            Some("unsupported_media_type")
+        )
+    );
+
+    // Larger than the body limit (1 MiB here).
+    let big = vec![b' '; 2 << 20];
+    let (s, e) = app.upload(&[("motion", Some("big.bvh"), big)]).await;
+    assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE, "{e}");
+    assert_eq!(e["code"], "payload_too_large");
+
+    // Unknown field, invalid value.
+    let (s, e) = app.upload(&[("motoin", Some("x.bvh"), vec![])]).await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::BAD_REQUEST, Some("unknown_field"))
+    );
+    let (s, e) = app
+        .upload(&[
+            ("motion", Some("stick.amc"), amc.into_bytes()),
+            ("skeleton", Some("s.asf"), asf),
+            ("fps", None, b"fast".to_vec()),
+        ])
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field"))
+    );
+
+    assert_eq!(app.n_motions().await, 0);
+    assert_eq!(
+        app.get("/v1/tasks").await.1.as_array().unwrap().len(),
+        0,
+        "no task was started"
+    );
+}
+
+#[tokio::test]
+async fn errors_are_json_everywhere() {
+    let app = TestApp::spawn();
+    let (s, e) = app.get("/v1/nowhere").await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::NOT_FOUND, Some("not_found"))
+    );
+    let (s, e) = app
+        .send(Request::put("/v1/motions").body(Body::empty()).unwrap())
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::METHOD_NOT_ALLOWED, Some("method_not_allowed"))
+    );
+    let (s, e) = app.get("/v1/motions?limit=lots").await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::BAD_REQUEST, Some("invalid_query"))
+    );
+    let (s, e) = app.get("/v1/tasks/t0000000099").await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::NOT_FOUND, Some("not_found"))
+    );
+    let (s, f) = app.get("/v1/features").await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(f["n_features"], 39);
+    assert_eq!(f["features"][16]["id"], 17);
+    assert_eq!(f["features"][16]["sub_index"], "lower");
+    let (s, h) = app.get("/readyz").await;
+    assert_eq!((s, h["status"].as_str()), (StatusCode::OK, Some("ready")));
+}
+
+#[tokio::test]
+async fn writes_need_the_api_key_when_one_is_configured() {
+    let app = TestApp::spawn_with(|c| c.server.api_key = "s3cret".into());
+    let (s, e) = app.upload(&stick_parts()).await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNAUTHORIZED, Some("unauthorized"))
+    );
+    let (ct, body) = multipart(&stick_parts());
+    let (s, _) = app
+        .send(
+            Request::post("/v1/motions")
+                .header("content-type", ct)
+                .header("x-api-key", "s3cret")
+                .body(Body::from(body))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(s, StatusCode::ACCEPTED);
+    assert_eq!(
+        app.get("/v1/motions").await.0,
+        StatusCode::OK,
+        "reads stay open"
+    );
+}
+
+#[tokio::test]
+async fn motions_survive_reopening_the_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = Config::defaults();
+    cfg.store.data_dir = dir.path().to_path_buf();
+    let id = {
+        let app = TestApp {
+            engine: Engine::open(cfg.clone()).unwrap(),
+            _dir: tempfile::tempdir().unwrap(),
+        };
+        let (_, t) = app.upload(&stick_parts()).await;
+        let t = app.wait_task(t["id"].as_str().unwrap()).await;
+        app.engine.shutdown().unwrap();
+        t["motion_ids"][0].as_str().unwrap().to_string()
+    };
+    let app = TestApp {
+        engine: Engine::open(cfg).unwrap(),
+        _dir: dir,
+    };
+    let (s, m) = app.get(&format!("/v1/motions/{id}")).await;
+    assert_eq!(s, StatusCode::OK, "{m}");
+    assert_eq!(m["n_frames"], 12);
+}
+
+/// A real socket: the shared corpus uploaded over HTTP, features checked against golden files.
+#[tokio::test]
+async fn real_files_over_a_real_socket() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let app = TestApp::spawn();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let router = relmo::http::app(app.engine.clone());
+    tokio::spawn(async move { axum::serve(listener, router).await.unwrap() });
+    let client = reqwest::Client::new();
+    let base = format!("http://{addr}");
+
+    let squat = data.join("hdm05/squat1Reps");
+    let mut form = reqwest::multipart::Form::new()
+        .part(
+            "skeleton",
+            reqwest::multipart::Part::bytes(std::fs::read(data.join("hdm05/HDM_bd.asf")).unwrap())
+                .file_name("HDM_bd.asf"),
+        )
+        .text("label", "squat1Reps");
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(&squat).unwrap() {
+        let p = e.unwrap().path();
+        let n = p.file_name().unwrap().to_string_lossy().to_string();
+        if n.starts_with("HDM_bd_") {
+            form = form.part(
+                "motion",
+                reqwest::multipart::Part::bytes(std::fs::read(&p).unwrap()).file_name(n.clone()),
+            );
+            names.push(n);
+        }
+    }
+    let res = client
+        .post(format!("{base}/v1/motions"))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(res.status().as_u16(), 202);
+    let task: Value = res.json().await.unwrap();
+    let task = app.wait_task(task["id"].as_str().unwrap()).await;
+    assert_eq!(
+        task["motion_ids"].as_array().unwrap().len(),
+        names.len(),
+        "{task}"
+    );
+    let bvh = data.join("bvh/bandai-namco-1/dataset-1_walk_normal_001.bvh");
+    let form = reqwest::multipart::Form::new().part(
+        "motion",
+        reqwest::multipart::Part::bytes(std::fs::read(&bvh).unwrap())
+            .file_name("dataset-1_walk_normal_001.bvh"),
+    );
+    let task: Value = client
+        .post(format!("{base}/v1/motions"))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let task = app.wait_task(task["id"].as_str().unwrap()).await;
+    let bvh_id = task["motion_ids"][0].as_str().unwrap().to_string();
+
+    // The BVH features equal the golden file, over the wire (gzip negotiated by reqwest off; plain JSON).
+    let f: Value = client
+        .get(format!("{base}/v1/motions/{bvh_id}/features?format=matrix"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let golden = std::fs::read_to_string(
+        common::golden_dir(&data)
+            .join("features/bvh/bandai-namco-1/dataset-1_walk_normal_001.bvh.csv"),
+    )
+    .unwrap();
+    let want: Vec<Vec<u64>> = golden
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let got: Vec<Vec<u64>> = f["matrix"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap())
+                .collect()
+        })
+        .collect();
+    assert_eq!(got, want);
+    let page: Value = client
+        .get(format!("{base}/v1/motions?limit=2"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(page["total"].as_u64().unwrap() as usize, names.len() + 1);
+    assert_eq!(page["results"].as_array().unwrap().len(), 2);
+    let metrics = client
+        .get(format!("{base}/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        metrics.contains(&format!("relmo_motions {}", names.len() + 1)),
+        "{metrics}"
+    );
+    let docs = client.get(format!("{base}/docs/")).send().await.unwrap();
+    assert_eq!(docs.status().as_u16(), 200);
+    let spec: Value = client
+        .get(format!("{base}/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(spec["paths"]["/v1/motions"]["post"].is_object());
+}
