@@ -219,8 +219,10 @@ pub struct FeaturesView {
     /// Feature ids (Table 1 numbering), in bit order.
     pub features: Vec<u8>,
     /// One integer per frame: bit i − 1 set = feature Fi on (when `format=rows`).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub rows: Option<Vec<u64>>,
     /// One 0/1 array per frame, in `features` order (when `format=matrix`).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub matrix: Option<Vec<Vec<u8>>>,
 }
 
