@@ -421,25 +421,25 @@ pub fn run_retrieve(a: &RetrieveArgs) -> anyhow::Result<()> {
 /// name starts with `HDM_<actor>_`), as 30 Hz features, grouped by actor.
 pub fn load_labelled_hdm05(manifest: &Path) -> anyhow::Result<Vec<Clip>> {
     let base = manifest.parent().unwrap_or(Path::new("."));
-    let rows: Vec<(PathBuf, Option<PathBuf>, String, String, Option<f64>)> =
-        read_manifest(manifest)?
-            .into_iter()
-            .filter_map(|r| {
-                if r.len() < 6 || r[5].is_empty() {
-                    return None;
-                }
-                let file = Path::new(&r[0]).file_name()?.to_str()?.to_string();
-                let actor = file.strip_prefix("HDM_")?.split('_').next()?.to_string();
-                let skel = (r[1] == "amc").then(|| base.join(&r[2]));
-                Some((
-                    base.join(&r[0]),
-                    skel,
-                    r[5].clone(),
-                    actor,
-                    r[3].parse().ok(),
-                ))
-            })
-            .collect();
+    type Row = (PathBuf, Option<PathBuf>, String, String, Option<f64>);
+    let rows: Vec<Row> = read_manifest(manifest)?
+        .into_iter()
+        .filter_map(|r| {
+            if r.len() < 6 || r[5].is_empty() {
+                return None;
+            }
+            let file = Path::new(&r[0]).file_name()?.to_str()?.to_string();
+            let actor = file.strip_prefix("HDM_")?.split('_').next()?.to_string();
+            let skel = (r[1] == "amc").then(|| base.join(&r[2]));
+            Some((
+                base.join(&r[0]),
+                skel,
+                r[5].clone(),
+                actor,
+                r[3].parse().ok(),
+            ))
+        })
+        .collect();
     if rows.is_empty() {
         bail!("{}: no labelled HDM_<actor>_ clips", manifest.display());
     }

@@ -99,9 +99,11 @@ pub fn annotate(matchers: &[Matcher], rows: &[u64], fps: f64, params: &HitParams
     }
 }
 
-/// Competing classes resolved by lowest cost (algorithms.md §7.7): hits are
-/// accepted in increasing cost; a hit sharing any frame with an accepted
-/// one is dropped. The result is sorted by start frame.
+/// Competing classes resolved by lowest cost (algorithms.md §7.7; the
+/// overlap rule is ours): hits are accepted in increasing cost; a hit is
+/// dropped when it shares more than a quarter of the shorter interval's
+/// frames with an accepted one (DTW paths often reach a few frames into the
+/// neighbouring motion). The result is sorted by start frame.
 pub fn resolve_overlaps(hits: &[LabelledHit]) -> Vec<LabelledHit> {
     let mut order: Vec<&LabelledHit> = hits.iter().collect();
     order.sort_by(|a, b| {
@@ -111,10 +113,13 @@ pub fn resolve_overlaps(hits: &[LabelledHit]) -> Vec<LabelledHit> {
     });
     let mut kept: Vec<LabelledHit> = Vec::new();
     for h in order {
-        if kept
-            .iter()
-            .all(|k| h.end_frame < k.start_frame || h.start_frame > k.end_frame)
-        {
+        let clash = kept.iter().any(|k| {
+            let lo = h.start_frame.max(k.start_frame);
+            let hi = h.end_frame.min(k.end_frame);
+            let shorter = (h.end_frame - h.start_frame).min(k.end_frame - k.start_frame) + 1;
+            hi >= lo && 4 * (hi - lo + 1) > shorter
+        });
+        if !clash {
             kept.push(h.clone());
         }
     }

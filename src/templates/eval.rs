@@ -37,6 +37,9 @@ pub struct Clip {
     pub features: FeatureMatrix,
 }
 
+/// (clip name, true label, predicted label).
+pub type Prediction = (String, String, String);
+
 /// Classification results of one method.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClassificationResult {
@@ -191,7 +194,7 @@ pub fn evaluate_classification(
         let matchers = fold_matchers(clips, g, &classes, opts)?;
         let train: Vec<&Clip> = clips.iter().filter(|c| &c.group != g).collect();
         let test: Vec<&Clip> = clips.iter().filter(|c| &c.group == g).collect();
-        let out: Vec<((String, String, String), (String, String, String))> = test
+        let out: Vec<(Prediction, Prediction)> = test
             .par_iter()
             .map(|c| {
                 let ranking = classify(&matchers, c.features.rows());

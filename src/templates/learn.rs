@@ -500,7 +500,8 @@ mod tests {
     fn contract_matches_the_toolbox_example() {
         // contractWeightedVectorSequence.m's own example: weights
         // [1 0.5 0.125 0.125 1 0.25 0.4] → [1 0.75 1.65].
-        let t = seq(&[&[1.0]; 7], &[1.0, 0.5, 0.125, 0.125, 1.0, 0.25, 0.4]);
+        let one: &[f64] = &[1.0];
+        let t = seq(&[one; 7], &[1.0, 0.5, 0.125, 0.125, 1.0, 0.25, 0.4]);
         let c = contract(&t, 1);
         assert_eq!(c.weights, vec![1.0, 0.75, 1.65]);
         assert_eq!(c.values, vec![1.0, 1.0, 1.0]);

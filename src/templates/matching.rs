@@ -351,14 +351,7 @@ fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], star
     cost.clear();
     cost.resize(n, 0.0);
     for (j, &f) in rows.iter().enumerate() {
-        column_costs(
-            &m.ones[..n],
-            &m.care[..n],
-            &m.factor[..n],
-            &m.q,
-            f,
-            cost,
-        );
+        column_costs(&m.ones[..n], &m.care[..n], &m.factor[..n], &m.q, f, cost);
         column_step(
             cost,
             &p1[..n + 1],
