@@ -657,6 +657,32 @@ pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
     for l in lines {
         writeln!(out, "{l}")?;
     }
+    // The same material as one long stream (a recording session).
+    let stream: Vec<u64> = docs.iter().flat_map(|d| d.iter().copied()).collect();
+    let one: Vec<&[u64]> = vec![&stream];
+    let (mut s_full, mut s_pre, mut s_total, mut s_comp, mut s_hits, mut s_kept) =
+        (0.0, 0.0, 0u64, 0u64, 0usize, 0usize);
+    pool.install(|| {
+        for m in &ms {
+            let t0 = Instant::now();
+            let full = retrieve(m, &one, &params);
+            s_full += t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let (fast, stats) = retrieve_prefiltered(m, &one, &params, &pre);
+            s_pre += t1.elapsed().as_secs_f64();
+            s_total += stats.cells_total;
+            s_comp += stats.cells_computed;
+            s_hits += full.len();
+            s_kept += full.iter().filter(|h| fast.contains(h)).count();
+        }
+    });
+    writeln!(
+        out,
+        "one long stream ({} frames), τ = {}, one core: full DP {s_full:.3} s; prefilter {s_pre:.3} s, {:.1} % of the DP cells, recall {s_kept}/{s_hits}",
+        stream.len(),
+        a.tau,
+        100.0 * s_comp as f64 / s_total.max(1) as f64
+    )?;
     writeln!(
         out,
         "retrieval at τ = {} over all classes, one core: full DP {t_full:.3} s; with the lower-bound prefilter (block {}) {t_pre:.3} s, {:.1} % of the DP cells, recall of the full DP's hits {hits_same}/{hits_full}",

@@ -30,6 +30,18 @@
 //! assert_eq!(q.get(1, 1), Some(Quantized::One));
 //! ```
 //!
+//! # Measured figures (shared HDM05 corpus: 66 clips, 11 classes, actors bd, bk, dg)
+//!
+//! * Learning reproduces the 11 golden templates of `shared/golden/templates`
+//!   to print precision (largest relative difference 4.9e-10, the CSV
+//!   rounding) with all 28,197 quantised cells equal.
+//! * Leave-one-actor-out (MTs learnt on 4 clips of two actors, tested on the
+//!   third; `relmo eval classify`): MT 64/66 correct (0.970), 1-NN classic
+//!   DTW 63/66 (0.955). Retrieval (`relmo eval retrieve`): τ = 0.1 macro
+//!   precision 0.744, recall 0.955; τ = 0.05 precision 0.909, recall 0.636.
+//! * `relmo bench templates`: about 1.0–1.2 × 10⁹ DP cells/s on one core
+//!   (AVX-512 kernel).
+//!
 //! **Architecture invariant**: the module does no IO; templates are
 //! read and written as JSON text by the caller.
 
