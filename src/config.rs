@@ -139,6 +139,8 @@ mod tests {
     use super::*;
 
     #[test]
+    // figment's Jail fixes the closure's error type (figment::Error, large).
+    #[allow(clippy::result_large_err)]
     fn defaults_parse_and_layers_override_in_order() {
         let d = Config::defaults();
         assert_eq!(d.server.addr, "127.0.0.1:8080");

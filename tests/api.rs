@@ -233,7 +233,7 @@ async fn identical_uploads_are_stored_once_and_many_files_work() {
         (
             "motion",
             Some("a.amc"),
-            trimmed[..cut + 1].as_bytes().to_vec(),
+            trimmed.as_bytes()[..cut + 1].to_vec(),
         ),
         ("motion", Some("b.bvh"), bvh),
         (
@@ -574,4 +574,116 @@ async fn real_files_over_a_real_socket() {
         .await
         .unwrap();
     assert!(spec["paths"]["/v1/motions"]["post"].is_object());
+}
+
+/// Queries over HTTP find the example itself, agree with a brute-force scan of
+/// the stored segments, and answer bad queries with 4xx.
+#[tokio::test]
+async fn queries_by_example_and_by_progression() {
+    let app = TestApp::spawn();
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].as_str().unwrap().to_string();
+    let post = |body: Value| {
+        Request::post("/v1/queries")
+            .header("content-type", "application/json")
+            .body(Body::from(body.to_string()))
+            .unwrap()
+    };
+    // The whole motion as its own example: found, covering all its frames.
+    let (s, r) = app
+        .send(post(
+            serde_json::json!({"example": {"motion_id": id}, "mode": "adaptive"}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert!(
+        r["hits"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|h| h["motion_id"] == id.as_str() && h["start_frame"] == 0),
+        "{r}"
+    );
+    assert!(r["took_us"].is_u64());
+    // An explicit progression: each hit really has the asked bits at its start.
+    let (_, seg) = app.get(&format!("/v1/motions/{id}/segments")).await;
+    assert_eq!(seg["sub_indices"].as_array().unwrap().len(), 3);
+    let (_, f) = app.get(&format!("/v1/motions/{id}/features?rate=30")).await;
+    let row0 = f["rows"][0].as_u64().unwrap();
+    let want = if row0 >> 16 & 1 == 1 { 1 } else { 0 };
+    let (s, r) = app
+        .send(post(
+            serde_json::json!({"progression": [format!("F17={want}")], "mode": "fuzzy"}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert!(r["n_hits"].as_u64().unwrap() >= 1, "{r}");
+    let rows: Vec<u64> = f["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    for h in r["hits"].as_array().unwrap() {
+        let t30 = h["start_frame"].as_u64().unwrap() as usize / 4;
+        assert_eq!(rows[t30] >> 16 & 1, want, "{h}");
+    }
+    // Bad queries.
+    for (body, code) in [
+        (serde_json::json!({"mode": "adaptive"}), "invalid_field"),
+        (
+            serde_json::json!({"example": {"motion_id": id}, "mode": "sideways"}),
+            "invalid_field",
+        ),
+        (
+            serde_json::json!({"example": {"motion_id": id}, "features": [99]}),
+            "invalid_field",
+        ),
+        (
+            serde_json::json!({"example": {"motion_id": id, "from_frame": 50, "to_frame": 10}}),
+            "invalid_field",
+        ),
+        (
+            serde_json::json!({"example": {"motion_id": id}, "mode": "adaptive", "mismatches": 1}),
+            "invalid_field",
+        ),
+        (
+            serde_json::json!({"example": {"motion_id": id}, "colour": "blue"}),
+            "invalid_field",
+        ),
+    ] {
+        let (s, e) = app.send(post(body.clone())).await;
+        assert!(s.is_client_error(), "{body}: {s} {e}");
+        assert_eq!(e["code"], code, "{body}: {e}");
+    }
+    let (s, e) = app
+        .send(post(
+            serde_json::json!({"example": {"motion_id": "m-nope"}}),
+        ))
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::NOT_FOUND, Some("not_found"))
+    );
+    let (s, e) = app
+        .send(
+            Request::post("/v1/queries")
+                .header("content-type", "application/json")
+                .body(Body::from("{not json"))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::BAD_REQUEST, Some("invalid_json"))
+    );
+    // Deleting the motion removes it from the index.
+    app.delete(&format!("/v1/motions/{id}")).await;
+    let (_, r) = app
+        .send(post(
+            serde_json::json!({"progression": [format!("F17={want}")], "mode": "fuzzy"}),
+        ))
+        .await;
+    assert_eq!(r["n_hits"], 0, "{r}");
 }

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use super::error::FileError;
 use super::{Engine, Error, TaskState, TaskView};
-use crate::features::FeatureSet;
+use crate::features::{FeatureMatrix, FeatureSet};
 use crate::mocap::load::{
     load_amc, load_motion, load_skeleton, standard_trajectories, Format, LoadOptions, Source,
 };
@@ -358,6 +358,15 @@ impl Engine {
                     .blocking(move || -> Result<(String, bool), Error> {
                         engine2.store.put_blob(&bytes)?;
                         let stored = engine2.store.insert_motion(&rec, &key, &features)?;
+                        if stored {
+                            let fm = FeatureMatrix::from_rows(
+                                features.fps,
+                                features.rows.clone(),
+                                features.mask,
+                                FeatureSet::standard().mirror_permutation(),
+                            );
+                            engine2.index_add(&rec.id, &fm)?;
+                        }
                         // Durable before the task acknowledges it (sled alone syncs every 500 ms).
                         engine2.store.flush()?;
                         if stored {

@@ -10,10 +10,11 @@
 mod error;
 mod ingest;
 pub mod metrics;
+pub mod query;
 pub mod tasks;
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, RwLock};
 
 pub use error::{Error, FileError};
 pub use ingest::{NamedFile, Upload};
@@ -33,6 +34,7 @@ pub struct Engine {
     tasks: tasks::Registry,
     metrics: metrics::Metrics,
     ready: AtomicBool,
+    index: RwLock<query::IndexState>,
 }
 
 impl std::fmt::Debug for Engine {
@@ -73,6 +75,7 @@ impl Engine {
             .build()
             .map_err(|e| Error::Internal(format!("cpu pool: {e}")))?;
         let tasks = tasks::Registry::open(store.trees().tasks.clone())?;
+        let index = RwLock::new(query::open_index(&store)?);
         let engine = Arc::new(Engine {
             config,
             store,
@@ -80,6 +83,7 @@ impl Engine {
             tasks,
             metrics: metrics::Metrics::default(),
             ready: AtomicBool::new(false),
+            index,
         });
         engine.ready.store(true, Ordering::SeqCst);
         Ok(engine)
@@ -187,6 +191,7 @@ impl Engine {
                 id: id.to_string(),
             });
         }
+        self.index_remove(id)?;
         self.store.flush()?;
         Ok(())
     }

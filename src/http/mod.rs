@@ -9,6 +9,7 @@ pub mod error;
 mod extract;
 pub mod meta;
 pub mod motions;
+pub mod queries;
 pub mod tasks;
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -48,6 +49,7 @@ pub type AppState = Arc<Engine>;
     tags(
         (name = "motions", description = "Upload, list, read and delete motions"),
         (name = "tasks", description = "Long-running work started by uploads"),
+        (name = "queries", description = "Query by example or by feature progression (inverted-list index)"),
         (name = "meta", description = "The feature set, health and metrics")
     )
 )]
@@ -60,6 +62,8 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(motions::get_motion, motions::delete_motion))
         .routes(routes!(motions::get_features))
         .routes(routes!(motions::get_trajectories))
+        .routes(routes!(motions::get_segments))
+        .routes(routes!(queries::run_query))
         .routes(routes!(tasks::get_task))
         .routes(routes!(tasks::list_tasks))
         .routes(routes!(meta::feature_set))

@@ -340,3 +340,61 @@ pub async fn get_trajectories(
         .await??;
     Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
+
+/// One sub-index's segmentation of a motion.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct SubIndexSegments {
+    /// `upper`, `lower` or `mix`.
+    pub sub_index: String,
+    /// Feature ids of the sub-index; bit i of a code is the i-th of these.
+    pub features: Vec<u8>,
+    /// `[code, start_frame, length]` per segment, 30 Hz frames.
+    pub segments: Vec<[u32; 3]>,
+}
+
+/// A motion's F-segmentation per sub-index (§5.1).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct SegmentsView {
+    /// The motion.
+    pub motion_id: String,
+    /// Frames per second of the segmentation (30).
+    pub fps: f64,
+    /// One entry per sub-index.
+    pub sub_indices: Vec<SubIndexSegments>,
+}
+
+/// The F-segments of a motion in each sub-index (30 Hz): maximal runs of equal feature vectors.
+#[utoipa::path(get, path = "/v1/motions/{id}/segments", tag = "motions",
+    params(("id" = String, Path, description = "Motion id")),
+    responses((status = 200, description = "Segments per sub-index", body = SegmentsView), CommonErrors))]
+pub async fn get_segments(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<Json<SegmentsView>> {
+    use crate::features::SubIndex;
+    let e = engine.clone();
+    let id2 = id.clone();
+    let m = engine
+        .blocking(move || e.features(&id2, Some(30.0)))
+        .await??;
+    let sub_indices = SubIndex::ALL
+        .iter()
+        .map(|s| {
+            let p = crate::segment::BitProjection::sub_index(*s);
+            let segs = crate::segment::segment_rows(m.rows(), &p);
+            SubIndexSegments {
+                sub_index: s.name().to_string(),
+                features: (0..64u8)
+                    .filter(|b| p.mask() >> b & 1 == 1)
+                    .map(|b| b + 1)
+                    .collect(),
+                segments: segs.iter().map(|g| [g.code, g.start, g.len]).collect(),
+            }
+        })
+        .collect();
+    Ok(Json(SegmentsView {
+        motion_id: id,
+        fps: m.fps(),
+        sub_indices,
+    }))
+}

@@ -1,0 +1,297 @@
+//! The engine's view of the inverted-list index: kept in memory, persisted in
+//! the store (`meta/index`), rebuilt from the stored feature matrices when
+//! missing or out of step with the catalogue, and queried by example or by
+//! an explicit feature progression.
+//!
+//! Index documents are named by motion id, so the mapping between the two
+//! lives in the index itself.
+
+use std::collections::HashMap;
+use std::sync::{Arc, RwLock};
+
+use super::{Engine, Error};
+use crate::features::{FeatureMatrix, FeatureSet};
+use crate::index::{DocId, FeatureMask, Mode, MotionIndex, PartialVector, Query, Searcher};
+use crate::store::StoreError;
+
+const INDEX_KEY: &str = "index";
+
+/// The in-memory index and its query snapshot.
+pub(super) struct IndexState {
+    index: MotionIndex,
+    doc_of: HashMap<String, DocId>,
+    searcher: Option<Arc<Searcher>>,
+}
+
+impl IndexState {
+    fn from_index(index: MotionIndex) -> IndexState {
+        let doc_of = index
+            .documents()
+            .iter()
+            .map(|(d, info)| (info.name.clone(), *d))
+            .collect();
+        IndexState {
+            index,
+            doc_of,
+            searcher: None,
+        }
+    }
+}
+
+/// What the example of a query is.
+#[derive(Debug, Clone)]
+pub enum Example {
+    /// A stored motion, native frames `from..=to` (whole motion when `None`).
+    Stored {
+        /// The motion.
+        motion_id: String,
+        /// First native frame.
+        from: Option<usize>,
+        /// Last native frame (inclusive).
+        to: Option<usize>,
+    },
+    /// An uploaded clip's native-rate features, frames `from..=to`.
+    Clip {
+        /// Its feature matrix.
+        features: FeatureMatrix,
+        /// First native frame.
+        from: Option<usize>,
+        /// Last native frame (inclusive).
+        to: Option<usize>,
+    },
+}
+
+/// A query as the engine takes it.
+#[derive(Debug, Clone)]
+pub struct QueryRequest {
+    /// By example, or `None` for an explicit progression.
+    pub example: Option<Example>,
+    /// The explicit progression (partial feature vectors), when no example.
+    pub progression: Vec<PartialVector>,
+    /// The features compared.
+    pub mask: FeatureMask,
+    /// Exact, fuzzy, adaptive or k-mismatch.
+    pub mode: Mode,
+    /// Re-rank by frame-level DTW on the selected features.
+    pub dtw_rerank: bool,
+    /// Most hits returned (best first).
+    pub limit: usize,
+}
+
+/// One hit of a query.
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+pub struct QueryHit {
+    /// The motion.
+    pub motion_id: String,
+    /// Its name.
+    pub name: String,
+    /// First frame at the motion's native rate.
+    pub start_frame: u32,
+    /// Last frame (inclusive) at the native rate.
+    pub end_frame: u32,
+    /// Start time in seconds.
+    pub start_s: f64,
+    /// End time in seconds (end of the last frame).
+    pub end_s: f64,
+    /// Score: higher is better (segment-length agreement, or 1 − DTW cost).
+    pub score: f64,
+}
+
+/// The answer to a query.
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+pub struct QueryResult {
+    /// Hits, best first, at most `limit`.
+    pub hits: Vec<QueryHit>,
+    /// Hits before the limit.
+    pub n_hits: usize,
+    /// Server-side time in microseconds.
+    pub took_us: u64,
+}
+
+pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Error> {
+    let motions = store.motions()?;
+    if let Some(bytes) = store
+        .trees()
+        .meta
+        .get(INDEX_KEY)
+        .map_err(StoreError::from)?
+    {
+        if let Ok(index) = MotionIndex::from_bytes(&bytes) {
+            let state = IndexState::from_index(index);
+            let same = state.doc_of.len() == motions.len()
+                && motions.iter().all(|m| state.doc_of.contains_key(&m.id));
+            if same {
+                return Ok(state);
+            }
+            tracing::warn!("the stored index is out of step with the catalogue; rebuilding it");
+        } else {
+            tracing::warn!("the stored index does not decode; rebuilding it");
+        }
+    }
+    let mut index = MotionIndex::standard();
+    for m in &motions {
+        let f = store
+            .features(&m.id)?
+            .ok_or_else(|| StoreError::Corrupt(format!("motion {} has no features", m.id)))?;
+        let fm = FeatureMatrix::from_rows(
+            f.fps,
+            f.rows,
+            f.mask,
+            FeatureSet::standard().mirror_permutation(),
+        );
+        index
+            .add_motion(&m.id, &fm)
+            .map_err(|e| Error::Internal(e.to_string()))?;
+    }
+    store
+        .trees()
+        .meta
+        .insert(INDEX_KEY, index.to_bytes())
+        .map_err(StoreError::from)?;
+    Ok(IndexState::from_index(index))
+}
+
+impl Engine {
+    fn index_lock(&self) -> &RwLock<IndexState> {
+        &self.index
+    }
+
+    /// Adds a stored motion to the index (and persists the index).
+    pub(super) fn index_add(&self, motion_id: &str, features: &FeatureMatrix) -> Result<(), Error> {
+        let mut st = self.index_lock().write().expect("index lock");
+        if st.doc_of.contains_key(motion_id) {
+            return Ok(());
+        }
+        let doc = st
+            .index
+            .add_motion(motion_id, features)
+            .map_err(|e| Error::Internal(e.to_string()))?;
+        st.doc_of.insert(motion_id.to_string(), doc);
+        st.searcher = None;
+        self.store
+            .trees()
+            .meta
+            .insert(INDEX_KEY, st.index.to_bytes())
+            .map_err(StoreError::from)?;
+        Ok(())
+    }
+
+    /// Drops a motion from the index (and persists the index).
+    pub(super) fn index_remove(&self, motion_id: &str) -> Result<(), Error> {
+        let mut st = self.index_lock().write().expect("index lock");
+        if let Some(doc) = st.doc_of.remove(motion_id) {
+            st.index.remove(doc);
+            st.searcher = None;
+            self.store
+                .trees()
+                .meta
+                .insert(INDEX_KEY, st.index.to_bytes())
+                .map_err(StoreError::from)?;
+        }
+        Ok(())
+    }
+
+    /// The current query snapshot (built on first use after a change).
+    pub fn searcher(&self) -> Arc<Searcher> {
+        if let Some(s) = &self.index_lock().read().expect("index lock").searcher {
+            return s.clone();
+        }
+        let mut st = self.index_lock().write().expect("index lock");
+        if st.searcher.is_none() {
+            st.searcher = Some(Arc::new(st.index.searcher()));
+        }
+        st.searcher.clone().expect("just built")
+    }
+
+    /// Answers a query (CPU work: call from the pool).
+    pub fn query(&self, q: &QueryRequest) -> Result<QueryResult, Error> {
+        let t0 = std::time::Instant::now();
+        let searcher = self.searcher();
+        let bad = |e: crate::index::QueryError| Error::BadRequest {
+            code: "invalid_query",
+            message: e.to_string(),
+        };
+        let layout = searcher.layout().to_vec();
+        let (query, example_rows) = match &q.example {
+            Some(ex) => {
+                let (fm, from, to) = match ex {
+                    Example::Stored {
+                        motion_id,
+                        from,
+                        to,
+                    } => (self.features(motion_id, None)?, *from, *to),
+                    Example::Clip { features, from, to } => (features.clone(), *from, *to),
+                };
+                let n = fm.n_frames();
+                let from = from.unwrap_or(0);
+                let to = to.unwrap_or(n.saturating_sub(1));
+                if n == 0 || from > to || to >= n {
+                    return Err(Error::BadRequest {
+                        code: "invalid_field",
+                        message: format!(
+                            "frame range {from}..={to} is outside the example's {n} frames"
+                        ),
+                    });
+                }
+                let clip = FeatureMatrix::from_rows(
+                    fm.fps(),
+                    fm.rows()[from..=to].to_vec(),
+                    fm.feature_mask(),
+                    FeatureSet::standard().mirror_permutation(),
+                );
+                let rows = clip.decimate_to(30.0).rows().to_vec();
+                (
+                    Query::from_example(&layout, &rows, q.mask, q.mode).map_err(bad)?,
+                    Some(rows),
+                )
+            }
+            None => (
+                Query::explicit(&layout, &q.progression, q.mode).map_err(bad)?,
+                None,
+            ),
+        };
+        let query = match (q.dtw_rerank, example_rows) {
+            (true, Some(rows)) => query.with_dtw_rerank(rows, q.mask),
+            (true, None) => {
+                return Err(Error::BadRequest {
+                    code: "invalid_field",
+                    message: "DTW re-ranking needs an example".into(),
+                })
+            }
+            (false, _) => query,
+        };
+        let hits = searcher.search(&query).map_err(bad)?;
+        let n_hits = hits.len();
+        let docs = searcher.documents();
+        let hits = hits
+            .iter()
+            .take(q.limit)
+            .filter_map(|h| {
+                let d = docs.get(&h.doc)?;
+                let name = self
+                    .store
+                    .motion(&d.name)
+                    .ok()
+                    .flatten()
+                    .map(|m| m.name)
+                    .unwrap_or_default();
+                Some(QueryHit {
+                    motion_id: d.name.clone(),
+                    name,
+                    start_frame: h.native_start_frame,
+                    end_frame: h.native_end_frame,
+                    start_s: h.native_start_frame as f64 / d.fps,
+                    end_s: (h.native_end_frame as f64 + 1.0) / d.fps,
+                    score: h.score,
+                })
+            })
+            .collect();
+        let took_us = t0.elapsed().as_micros() as u64;
+        self.metrics.query(took_us);
+        Ok(QueryResult {
+            hits,
+            n_hits,
+            took_us,
+        })
+    }
+}

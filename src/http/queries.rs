@@ -1,0 +1,233 @@
+//! `POST /v1/queries`: query by example (a stored motion's frame or time
+//! range, or an uploaded clip) or by an explicit feature progression.
+
+use axum::extract::State;
+use base64::Engine as _;
+use serde::Deserialize;
+use utoipa::ToSchema;
+
+use super::error::{ApiError, ApiResult, CommonErrors};
+use super::extract::Json;
+use super::AppState;
+use crate::engine::query::{Example, QueryRequest, QueryResult};
+use crate::engine::Error;
+use crate::index::{FeatureMask, Mode, PartialVector};
+
+/// A clip sent with the query instead of a stored motion.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ClipBody {
+    /// File name (its extension tells the format: .bvh, or .amc with `skeleton_id`).
+    pub file_name: String,
+    /// The file's bytes, base64.
+    pub content_base64: String,
+    /// The stored ASF skeleton of an AMC clip.
+    pub skeleton_id: Option<String>,
+    /// Joint map (TOML or JSON) of a BVH clip.
+    pub joint_map: Option<String>,
+    /// Frame-rate override.
+    pub fps: Option<f64>,
+}
+
+/// The example of a query by example.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExampleBody {
+    /// A stored motion…
+    pub motion_id: Option<String>,
+    /// …or an uploaded clip.
+    pub clip: Option<ClipBody>,
+    /// First native frame of the example (default 0).
+    pub from_frame: Option<usize>,
+    /// Last native frame, inclusive (default: the last).
+    pub to_frame: Option<usize>,
+    /// Or the start time in seconds.
+    pub from_s: Option<f64>,
+    /// And the end time in seconds.
+    pub to_s: Option<f64>,
+}
+
+/// A query.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct QueryBody {
+    /// Query by example…
+    pub example: Option<ExampleBody>,
+    /// …or by an explicit progression of partial feature vectors, each like
+    /// `"F17=1,F20=0"` (unlisted features are don't-care).
+    pub progression: Option<Vec<String>>,
+    /// Features compared (Table 1 ids); default all 39.
+    pub features: Option<Vec<u32>>,
+    /// Or a body part / sub-index: left-arm, right-arm, arms, left-leg,
+    /// right-leg, legs, torso, upper, lower, mix, all (joined with `+`).
+    pub body_part: Option<String>,
+    /// `exact`, `fuzzy` or `adaptive` (default).
+    pub mode: Option<String>,
+    /// Query positions allowed to fail (exact and fuzzy modes).
+    pub mismatches: Option<usize>,
+    /// `length` (segment-length agreement, default) or `dtw` (frame-level DTW on the selected features).
+    pub rank: Option<String>,
+    /// Most hits returned (default 50, at most 10000).
+    pub limit: Option<usize>,
+}
+
+fn invalid(msg: impl Into<String>) -> ApiError {
+    ApiError::from(Error::BadRequest {
+        code: "invalid_field",
+        message: msg.into(),
+    })
+}
+
+/// Run a query.
+///
+/// Example: `{"example": {"motion_id": "m…", "from_s": 1.0, "to_s": 2.5},
+/// "body_part": "legs", "mode": "adaptive"}`. Hits carry the motion, native
+/// frames, seconds and a score (higher is better), best first.
+#[utoipa::path(post, path = "/v1/queries", tag = "queries", request_body = QueryBody,
+    responses((status = 200, description = "Hits, best first", body = QueryResult), CommonErrors))]
+pub async fn run_query(
+    State(engine): State<AppState>,
+    Json(body): Json<QueryBody>,
+) -> ApiResult<Json<QueryResult>> {
+    let mask = match (&body.features, &body.body_part) {
+        (Some(_), Some(_)) => return Err(invalid("give `features` or `body_part`, not both")),
+        (Some(ids), None) => FeatureMask::from_ids(ids).map_err(|e| invalid(e.to_string()))?,
+        (None, Some(p)) => FeatureMask::parse(p).map_err(|e| invalid(e.to_string()))?,
+        (None, None) => FeatureMask::ALL,
+    };
+    let k = body.mismatches.unwrap_or(0);
+    let mode = match (body.mode.as_deref().unwrap_or("adaptive"), k) {
+        ("exact", 0) => Mode::Exact,
+        ("fuzzy", 0) => Mode::Fuzzy,
+        ("exact" | "fuzzy", k) => Mode::Mismatch { k },
+        ("adaptive", 0) => Mode::Adaptive,
+        ("adaptive", _) => {
+            return Err(invalid(
+                "mismatches apply to exact and fuzzy queries, not adaptive ones",
+            ))
+        }
+        (other, _) => {
+            return Err(invalid(format!(
+                "mode \"{other}\": expected exact, fuzzy or adaptive"
+            )))
+        }
+    };
+    let dtw_rerank = match body.rank.as_deref() {
+        None | Some("length") => false,
+        Some("dtw") => true,
+        Some(other) => return Err(invalid(format!("rank \"{other}\": expected length or dtw"))),
+    };
+    let limit = body.limit.unwrap_or(50).clamp(1, 10_000);
+    let progression = match &body.progression {
+        Some(steps) => steps
+            .iter()
+            .map(|s| PartialVector::parse(s).map_err(|e| invalid(e.to_string())))
+            .collect::<Result<Vec<_>, _>>()?,
+        None => Vec::new(),
+    };
+    let example = match (body.example, progression.is_empty()) {
+        (Some(_), false) => return Err(invalid("give an `example` or a `progression`, not both")),
+        (None, true) => return Err(invalid("a query needs an `example` or a `progression`")),
+        (None, false) => None,
+        (Some(ex), true) => Some(example_of(&engine, ex).await?),
+    };
+    let req = QueryRequest {
+        example,
+        progression,
+        mask,
+        mode,
+        dtw_rerank,
+        limit,
+    };
+    let e = engine.clone();
+    let result = engine.cpu(move || e.query(&req)).await??;
+    Ok(Json(result))
+}
+
+async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
+    let (fps, n) = match (&ex.motion_id, &ex.clip) {
+        (Some(id), None) => {
+            let m = engine.motion(id)?;
+            (m.fps, m.n_frames)
+        }
+        (None, Some(_)) => (0.0, 0),
+        _ => return Err(invalid("an example is either a `motion_id` or a `clip`")),
+    };
+    let _ = n;
+    let mut from = ex.from_frame;
+    let mut to = ex.to_frame;
+    let secs = |s: f64, fps: f64| (s * fps).floor().max(0.0) as usize;
+    let clip_features = match ex.clip {
+        None => None,
+        Some(c) => {
+            let bytes = base64::engine::general_purpose::STANDARD
+                .decode(c.content_base64.as_bytes())
+                .map_err(|e| invalid(format!("clip.content_base64: {e}")))?;
+            let e = engine.clone();
+            let fm = engine
+                .cpu(move || -> Result<crate::features::FeatureMatrix, Error> {
+                    use crate::mocap::load::{
+                        load_amc, load_motion, load_skeleton, standard_trajectories, LoadOptions,
+                        Source,
+                    };
+                    let jm = c
+                        .joint_map
+                        .as_deref()
+                        .map(|t| crate::mocap::JointMap::parse(t, "joint_map"))
+                        .transpose()?;
+                    let src = Source {
+                        name: &c.file_name,
+                        bytes: &bytes,
+                    };
+                    let mut m = match &c.skeleton_id {
+                        Some(sid) => {
+                            let srec = e.store().skeleton(sid)?.ok_or_else(|| Error::NotFound {
+                                what: "skeleton",
+                                id: sid.clone(),
+                            })?;
+                            let sb = e.store().get_blob(&srec.blob)?;
+                            let skel = load_skeleton(Source {
+                                name: &srec.file_name,
+                                bytes: &sb,
+                            })?;
+                            load_amc(src, skel.value, Vec::new())?.value
+                        }
+                        None => {
+                            load_motion(
+                                src,
+                                None,
+                                &LoadOptions {
+                                    joint_map: jm.clone(),
+                                    ..Default::default()
+                                },
+                            )?
+                            .value
+                        }
+                    };
+                    if let Some(f) = c.fps {
+                        m.set_fps(f);
+                    }
+                    let st = standard_trajectories(&m, jm.as_ref())?;
+                    Ok(crate::features::FeatureSet::standard().compute(&st))
+                })
+                .await??;
+            Some(fm)
+        }
+    };
+    let fps = clip_features.as_ref().map(|f| f.fps()).unwrap_or(fps);
+    if let Some(s) = ex.from_s {
+        from = Some(secs(s, fps));
+    }
+    if let Some(s) = ex.to_s {
+        to = Some(((s * fps).ceil() as usize).saturating_sub(1));
+    }
+    Ok(match (ex.motion_id, clip_features) {
+        (Some(motion_id), _) => Example::Stored {
+            motion_id,
+            from,
+            to,
+        },
+        (None, Some(features)) => Example::Clip { features, from, to },
+        (None, None) => unreachable!("checked above"),
+    })
+}
