@@ -687,3 +687,224 @@ async fn queries_by_example_and_by_progression() {
         .await;
     assert_eq!(r["n_hits"], 0, "{r}");
 }
+
+/// Templates over HTTP: learn from one clip, find it with cost 0, classify,
+/// annotate, edit, retrieve, delete.
+#[tokio::test]
+async fn templates_learn_annotate_classify_retrieve() {
+    let app = TestApp::spawn();
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].as_str().unwrap().to_string();
+    let post = |uri: &str, body: Value| {
+        Request::post(uri)
+            .header("content-type", "application/json")
+            .body(Body::from(body.to_string()))
+            .unwrap()
+    };
+    let (s, tpl) = app
+        .send(post(
+            "/v1/templates",
+            serde_json::json!({"name": "stick", "examples": [{"motion_id": id}]}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::CREATED, "{tpl}");
+    let tid = tpl["id"].as_str().unwrap().to_string();
+    assert_eq!(tpl["template"]["fps"], 30.0);
+    assert_eq!(
+        tpl["template"]["matrix"].as_array().unwrap().len(),
+        3,
+        "12 frames at 120 Hz = 3 columns"
+    );
+
+    let (s, c) = app
+        .send(post(
+            "/v1/classifications",
+            serde_json::json!({"motion_id": id}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{c}");
+    assert_eq!(c["ranking"][0]["label"], "stick");
+    assert_eq!(
+        c["ranking"][0]["cost"], 0.0,
+        "a template learnt from one clip matches it exactly"
+    );
+
+    let (s, a) = app
+        .send(post(
+            "/v1/annotations",
+            serde_json::json!({"motion_id": id, "tau": 0.1}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{a}");
+    assert_eq!(a["curves"]["stick"].as_array().unwrap().len(), 3);
+    assert!(
+        a["hits"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|h| h["cost"] == 0.0 && h["start_frame"] == 0),
+        "{a}"
+    );
+
+    let (s, r) = app
+        .send(post(
+            &format!("/v1/templates/{tid}/retrieve"),
+            serde_json::json!({"tau": 0.05}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert_eq!(r["hits"][0]["motion_id"], id.as_str());
+
+    // Edit: a bad matrix is refused, a rename is kept.
+    let bad = serde_json::json!({"template": {"name": "x", "features": [1], "fps": 30.0, "matrix": [[2.0]], "weights": [1.0]}});
+    let (s, e) = app
+        .send(
+            Request::put(format!("/v1/templates/{tid}"))
+                .header("content-type", "application/json")
+                .body(Body::from(bad.to_string()))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
+        "{e}"
+    );
+    let (s, e) = app
+        .send(
+            Request::put(format!("/v1/templates/{tid}"))
+                .header("content-type", "application/json")
+                .body(Body::from(r#"{"name":"renamed","delta":0.2}"#))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(s, StatusCode::OK, "{e}");
+    assert_eq!(
+        app.get(&format!("/v1/templates/{tid}")).await.1["name"],
+        "renamed"
+    );
+    let (s, e) = app.send(post("/v1/templates", serde_json::json!({"name": "x", "examples": [{"motion_id": id, "from_frame": 9, "to_frame": 3}]}))).await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field"))
+    );
+    assert_eq!(
+        app.delete(&format!("/v1/templates/{tid}")).await.0,
+        StatusCode::NO_CONTENT
+    );
+    let (s, e) = app
+        .send(post(
+            "/v1/classifications",
+            serde_json::json!({"motion_id": id}),
+        ))
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
+        "no templates left"
+    );
+}
+
+/// Real HDM05 clips: templates learnt from two actors classify the third
+/// actor's clips mostly right (the library's leave-one-actor-out evaluation
+/// gets 64/66 over 11 classes; here 4 classes, 8 test clips, a floor of 7).
+#[tokio::test]
+async fn real_templates_classify_a_held_out_actor() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let app = TestApp::spawn();
+    let classes = [
+        "squat1Reps",
+        "kickLFront1Reps",
+        "rotateArmsBothBackward1Reps",
+        "lieDownFloor",
+    ];
+    let mut ids: std::collections::BTreeMap<(String, String), Vec<String>> = Default::default();
+    for actor in ["bd", "bk", "dg"] {
+        let asf = std::fs::read(data.join(format!("hdm05/HDM_{actor}.asf"))).unwrap();
+        for class in classes {
+            let mut parts = vec![
+                ("skeleton", Some("s.asf"), asf.clone()),
+                ("label", None, class.as_bytes().to_vec()),
+            ];
+            let mut names = Vec::new();
+            for e in std::fs::read_dir(data.join("hdm05").join(class)).unwrap() {
+                let p = e.unwrap().path();
+                let n = p.file_name().unwrap().to_string_lossy().to_string();
+                if n.starts_with(&format!("HDM_{actor}_")) {
+                    names.push(n);
+                    parts.push(("motion", None, std::fs::read(&p).unwrap()));
+                }
+            }
+            // Multipart file names: give each motion its name.
+            let named: Vec<(&str, Option<&str>, Vec<u8>)> = parts
+                .iter()
+                .scan(0usize, |k, (f, n, b)| {
+                    let name = if *f == "motion" {
+                        *k += 1;
+                        Some(names[*k - 1].as_str())
+                    } else {
+                        *n
+                    };
+                    Some((*f, name, b.clone()))
+                })
+                .collect();
+            let (s, t) = app.upload(&named).await;
+            assert_eq!(s, StatusCode::ACCEPTED, "{t}");
+            let t = app.wait_task(t["id"].as_str().unwrap()).await;
+            let v = t["motion_ids"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_str().unwrap().to_string())
+                .collect();
+            ids.insert((actor.to_string(), class.to_string()), v);
+        }
+    }
+    let post = |uri: &str, body: Value| {
+        Request::post(uri)
+            .header("content-type", "application/json")
+            .body(Body::from(body.to_string()))
+            .unwrap()
+    };
+    for class in classes {
+        let examples: Vec<Value> = ["bd", "bk"]
+            .iter()
+            .flat_map(|a| {
+                ids[&(a.to_string(), class.to_string())]
+                    .iter()
+                    .map(|m| serde_json::json!({"motion_id": m}))
+            })
+            .collect();
+        let (s, t) = app
+            .send(post(
+                "/v1/templates",
+                serde_json::json!({"name": class, "examples": examples}),
+            ))
+            .await;
+        assert_eq!(s, StatusCode::CREATED, "{t}");
+    }
+    let mut right = 0;
+    let mut total = 0;
+    for class in classes {
+        for m in &ids[&("dg".to_string(), class.to_string())] {
+            let (_, c) = app
+                .send(post(
+                    "/v1/classifications",
+                    serde_json::json!({"motion_id": m}),
+                ))
+                .await;
+            total += 1;
+            if c["ranking"][0]["label"] == class {
+                right += 1;
+            }
+        }
+    }
+    assert_eq!(total, 8);
+    assert!(
+        right >= 7,
+        "only {right} of {total} held-out clips classified right"
+    );
+}

@@ -12,6 +12,7 @@ mod ingest;
 pub mod metrics;
 pub mod query;
 pub mod tasks;
+pub mod templates;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, RwLock};

@@ -11,6 +11,7 @@ pub mod meta;
 pub mod motions;
 pub mod queries;
 pub mod tasks;
+pub mod templates;
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -50,6 +51,7 @@ pub type AppState = Arc<Engine>;
         (name = "motions", description = "Upload, list, read and delete motions"),
         (name = "tasks", description = "Long-running work started by uploads"),
         (name = "queries", description = "Query by example or by feature progression (inverted-list index)"),
+        (name = "templates", description = "Class motion templates: learn, edit, annotate, classify, retrieve"),
         (name = "meta", description = "The feature set, health and metrics")
     )
 )]
@@ -64,6 +66,11 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(motions::get_trajectories))
         .routes(routes!(motions::get_segments))
         .routes(routes!(queries::run_query))
+        .routes(routes!(templates::learn, templates::list))
+        .routes(routes!(templates::get, templates::edit, templates::delete))
+        .routes(routes!(templates::retrieve))
+        .routes(routes!(templates::annotate))
+        .routes(routes!(templates::classify))
         .routes(routes!(tasks::get_task))
         .routes(routes!(tasks::list_tasks))
         .routes(routes!(meta::feature_set))

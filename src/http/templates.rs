@@ -1,0 +1,203 @@
+//! `/v1/templates`, `/v1/annotations`, `/v1/classifications`: class motion
+//! templates learnt from stored motions, and matching them (§5.3–5.4).
+
+use axum::extract::State;
+use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::error::{ApiResult, CommonErrors};
+use super::extract::{Json, Path};
+use super::AppState;
+use crate::engine::templates::{
+    AnnotationResult, ClassRank, ExampleRef, TemplateHit, TemplateRecord,
+};
+use crate::templates::TemplateJson;
+
+/// Learn a class template.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LearnBody {
+    /// Class name.
+    pub name: String,
+    /// Example ranges of stored motions (two or more make a real template).
+    pub examples: Vec<ExampleRef>,
+    /// Quantisation δ for matching (default 0.1).
+    pub delta: Option<f64>,
+    /// Also learn from the left/right mirrored examples.
+    #[serde(default)]
+    pub mirrored: bool,
+}
+
+/// Learn a motion template from example ranges of stored motions (§7.2).
+#[utoipa::path(post, path = "/v1/templates", tag = "templates", request_body = LearnBody,
+    responses((status = 201, description = "The learnt template", body = TemplateRecord), CommonErrors))]
+pub async fn learn(
+    State(engine): State<AppState>,
+    Json(b): Json<LearnBody>,
+) -> ApiResult<(StatusCode, Json<TemplateRecord>)> {
+    let e = engine.clone();
+    let rec = engine
+        .cpu(move || e.learn_template(&b.name, b.examples, b.delta, b.mirrored))
+        .await??;
+    Ok((StatusCode::CREATED, Json(rec)))
+}
+
+/// Every template.
+#[utoipa::path(get, path = "/v1/templates", tag = "templates",
+    responses((status = 200, description = "Templates", body = Vec<TemplateRecord>), CommonErrors))]
+pub async fn list(State(engine): State<AppState>) -> ApiResult<Json<Vec<TemplateRecord>>> {
+    Ok(Json(engine.templates()?))
+}
+
+/// One template.
+#[utoipa::path(get, path = "/v1/templates/{id}", tag = "templates", params(("id" = String, Path, description = "Template id")),
+    responses((status = 200, description = "The template", body = TemplateRecord), CommonErrors))]
+pub async fn get(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<Json<TemplateRecord>> {
+    Ok(Json(engine.template(&id)?))
+}
+
+/// Edit a template.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EditBody {
+    /// New class name.
+    pub name: Option<String>,
+    /// New quantisation δ.
+    pub delta: Option<f64>,
+    /// New real-valued matrix and weights (`{"name", "features", "fps", "matrix", "weights"}`).
+    #[schema(value_type = Option<Object>)]
+    pub template: Option<TemplateJson>,
+}
+
+/// Edit a template's name, δ or matrix (validated).
+#[utoipa::path(put, path = "/v1/templates/{id}", tag = "templates", params(("id" = String, Path, description = "Template id")), request_body = EditBody,
+    responses((status = 200, description = "The edited template", body = TemplateRecord), CommonErrors))]
+pub async fn edit(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Json(b): Json<EditBody>,
+) -> ApiResult<Json<TemplateRecord>> {
+    Ok(Json(
+        engine.update_template(&id, b.name, b.delta, b.template)?,
+    ))
+}
+
+/// Delete a template.
+#[utoipa::path(delete, path = "/v1/templates/{id}", tag = "templates", params(("id" = String, Path, description = "Template id")),
+    responses((status = 204, description = "Deleted"), CommonErrors))]
+pub async fn delete(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<StatusCode> {
+    engine.delete_template(&id)?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Retrieval options.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RetrieveBody {
+    /// Cost threshold τ (default 0.1).
+    pub tau: Option<f64>,
+    /// Most hits (default 100).
+    pub limit: Option<usize>,
+}
+
+/// Hits of one template across all motions.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RetrieveResult {
+    /// Hits, lowest cost first.
+    pub hits: Vec<TemplateHit>,
+    /// Server-side time in microseconds.
+    pub took_us: u64,
+}
+
+/// Every hit of a template in the stored motions, by cost (§7.4–7.5).
+#[utoipa::path(post, path = "/v1/templates/{id}/retrieve", tag = "templates", params(("id" = String, Path, description = "Template id")), request_body = RetrieveBody,
+    responses((status = 200, description = "Hits, by cost", body = RetrieveResult), CommonErrors))]
+pub async fn retrieve(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Json(b): Json<RetrieveBody>,
+) -> ApiResult<Json<RetrieveResult>> {
+    let t0 = std::time::Instant::now();
+    let tau = b.tau.unwrap_or(0.1);
+    let limit = b.limit.unwrap_or(100).clamp(1, 100_000);
+    let e = engine.clone();
+    let hits = engine.cpu(move || e.retrieve(&id, tau, limit)).await??;
+    Ok(Json(RetrieveResult {
+        hits,
+        took_us: t0.elapsed().as_micros() as u64,
+    }))
+}
+
+/// Annotate a motion.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AnnotateBody {
+    /// The motion.
+    pub motion_id: String,
+    /// Templates to use (default: all).
+    pub template_ids: Option<Vec<String>>,
+    /// Cost threshold τ (default 0.1).
+    pub tau: Option<f64>,
+    /// Keep every n-th value of the curves (default 1 = every 30 Hz frame).
+    pub curve_step: Option<usize>,
+}
+
+/// Δ curves (JSON arrays) and hits of a motion against chosen or all templates.
+#[utoipa::path(post, path = "/v1/annotations", tag = "templates", request_body = AnnotateBody,
+    responses((status = 200, description = "Curves and hits", body = AnnotationResult), CommonErrors))]
+pub async fn annotate(
+    State(engine): State<AppState>,
+    Json(b): Json<AnnotateBody>,
+) -> ApiResult<Json<AnnotationResult>> {
+    let e = engine.clone();
+    let r = engine
+        .cpu(move || {
+            e.annotate(
+                &b.motion_id,
+                b.template_ids.as_deref(),
+                b.tau.unwrap_or(0.1),
+                b.curve_step.unwrap_or(1),
+            )
+        })
+        .await??;
+    Ok(Json(r))
+}
+
+/// Classify a motion (range).
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ClassifyBody {
+    /// The motion and frame range.
+    #[serde(flatten)]
+    pub example: ExampleRef,
+    /// Templates to rank (default: all).
+    pub template_ids: Option<Vec<String>>,
+}
+
+/// The ranking of classes for a clip.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ClassifyResult {
+    /// Best first.
+    pub ranking: Vec<ClassRank>,
+}
+
+/// The best class for a motion (range), with the ranking of all classes.
+#[utoipa::path(post, path = "/v1/classifications", tag = "templates", request_body = ClassifyBody,
+    responses((status = 200, description = "Ranking, best first", body = ClassifyResult), CommonErrors))]
+pub async fn classify(
+    State(engine): State<AppState>,
+    Json(b): Json<ClassifyBody>,
+) -> ApiResult<Json<ClassifyResult>> {
+    let e = engine.clone();
+    let ranking = engine
+        .cpu(move || e.classify(&b.example, b.template_ids.as_deref()))
+        .await??;
+    Ok(Json(ClassifyResult { ranking }))
+}
