@@ -908,3 +908,31 @@ async fn real_templates_classify_a_held_out_actor() {
         "only {right} of {total} held-out clips classified right"
     );
 }
+
+/// `reindex` recomputes every feature matrix from the stored files: a
+/// corrupted matrix comes back equal to the original.
+#[tokio::test]
+async fn reindex_rebuilds_derived_data_from_the_files() {
+    let app = TestApp::spawn();
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].as_str().unwrap().to_string();
+    let before = app.get(&format!("/v1/motions/{id}/features")).await.1;
+    let mut f = app.engine.store().features(&id).unwrap().unwrap();
+    f.rows.iter_mut().for_each(|r| *r = 0);
+    app.engine.store().put_features(&id, &f).unwrap();
+    assert_ne!(
+        app.get(&format!("/v1/motions/{id}/features")).await.1,
+        before
+    );
+    let e = app.engine.clone();
+    let r = tokio::task::spawn_blocking(move || e.reindex())
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!((r.motions, r.frames), (1, 12));
+    assert_eq!(
+        app.get(&format!("/v1/motions/{id}/features")).await.1,
+        before
+    );
+}

@@ -34,6 +34,8 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Print the server's OpenAPI document (JSON).
     Openapi,
+    /// Rebuild feature matrices and the index from the stored files (server stopped).
+    Reindex(serve::ReindexArgs),
     /// Print the joint positions of a motion as JSON (forward kinematics).
     Positions(positions::PositionsArgs),
     /// Print the 39 relational features of a motion as CSV (frame,F1,…,F39).
@@ -68,6 +70,7 @@ pub fn main() -> std::process::ExitCode {
     let result = match &cli.command {
         Command::Serve(a) => serve::run(a),
         Command::Openapi => serve::print_openapi(),
+        Command::Reindex(a) => serve::reindex(a),
         Command::Positions(a) => positions::run(a),
         Command::Features(a) => features::run(a),
         Command::LearnThreshold(a) => features::run_learn_threshold(a),

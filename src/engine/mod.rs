@@ -248,3 +248,64 @@ impl Engine {
         Ok(())
     }
 }
+
+/// What `reindex` did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReindexReport {
+    /// Motions whose features were recomputed from their files.
+    pub motions: usize,
+    /// Frames processed.
+    pub frames: usize,
+}
+
+impl Engine {
+    /// Rebuilds everything derived from the stored files: every motion's
+    /// feature matrix (parse → FK → features on the CPU pool) and the index.
+    pub fn reindex(&self) -> Result<ReindexReport, Error> {
+        use rayon::prelude::*;
+        let motions = self.store.motions()?;
+        let set = FeatureSet::standard();
+        let computed: Vec<Result<(String, StoredFeatures, usize), Error>> =
+            self.pool.install(|| {
+                motions
+                    .par_iter()
+                    .map(|rec| {
+                        let m = self.reload(rec)?;
+                        let jm = rec
+                            .joint_map
+                            .as_deref()
+                            .map(|t| JointMap::parse(t, "joint_map"))
+                            .transpose()?;
+                        let st = crate::mocap::load::standard_trajectories(&m, jm.as_ref())?;
+                        let f = set.compute(&st);
+                        Ok((
+                            rec.id.clone(),
+                            StoredFeatures {
+                                fps: f.fps(),
+                                mask: f.feature_mask(),
+                                rows: f.rows().to_vec(),
+                            },
+                            m.n_frames(),
+                        ))
+                    })
+                    .collect()
+            });
+        let mut frames = 0;
+        for c in computed {
+            let (id, f, n) = c?;
+            self.store.put_features(&id, &f)?;
+            frames += n;
+        }
+        self.store
+            .trees()
+            .meta
+            .remove("index")
+            .map_err(crate::store::StoreError::from)?;
+        *self.index.write().expect("index lock") = query::open_index(&self.store)?;
+        self.store.flush()?;
+        Ok(ReindexReport {
+            motions: motions.len(),
+            frames,
+        })
+    }
+}

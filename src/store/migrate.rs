@@ -34,3 +34,44 @@ pub fn run(store: &Store) -> Result<(), StoreError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_versionless_empty_store_is_stamped_and_newer_ones_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            // A store as written before format versions existed: no meta key.
+            let db = sled::open(dir.path().join("db")).unwrap();
+            db.open_tree("motions").unwrap();
+            db.flush().unwrap();
+        }
+        let s = Store::open(dir.path()).unwrap();
+        assert_eq!(s.format_version().unwrap(), FORMAT_VERSION);
+        s.set_format_version(FORMAT_VERSION + 1).unwrap();
+        s.flush().unwrap();
+        drop(s);
+        match Store::open(dir.path()) {
+            Err(StoreError::IncompatibleFormat { found, supported }) => {
+                assert_eq!((found, supported), (FORMAT_VERSION + 1, FORMAT_VERSION))
+            }
+            other => panic!("expected IncompatibleFormat, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_versionless_store_with_motions_is_refused_as_corrupt() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let db = sled::open(dir.path().join("db")).unwrap();
+            db.open_tree("motions").unwrap().insert("m1", "{}").unwrap();
+            db.flush().unwrap();
+        }
+        assert!(matches!(
+            Store::open(dir.path()),
+            Err(StoreError::Corrupt(_))
+        ));
+    }
+}
