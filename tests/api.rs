@@ -936,3 +936,96 @@ async fn reindex_rebuilds_derived_data_from_the_files() {
         before
     );
 }
+
+/// Queries keep answering, correctly, while uploads are being ingested.
+#[tokio::test]
+async fn concurrent_queries_during_ingest() {
+    let app = Arc::new(TestApp::spawn());
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].as_str().unwrap().to_string();
+    // Eight BVH copies of the stick motion at units 0.01·2^k m: distinct
+    // uploads whose features are bit-identical (power-of-two scaling is exact,
+    // and the features are scale-free), ingested while 40 queries run.
+    let bvh = relmo::mocap::bvh::write_bvh(&local_stick())
+        .unwrap()
+        .into_bytes();
+    let map = std::fs::read(fixture("stick-bvh.jointmap.toml")).unwrap();
+    let uploader = {
+        let app = app.clone();
+        tokio::spawn(async move {
+            let mut ids = Vec::new();
+            for k in 0..8 {
+                let parts = vec![
+                    ("motion", Some("stick.bvh"), bvh.clone()),
+                    ("joint_map", None, map.clone()),
+                    (
+                        "unit",
+                        None,
+                        format!("{}", 0.01 * f64::powi(2.0, k)).into_bytes(),
+                    ),
+                ];
+                let (s, t) = app.upload(&parts).await;
+                assert_eq!(s, StatusCode::ACCEPTED, "{t}");
+                let t = app.wait_task(t["id"].as_str().unwrap()).await;
+                assert_eq!(t["state"], "succeeded", "{t}");
+                ids.push(t["motion_ids"][0].as_str().unwrap().to_string());
+            }
+            ids
+        })
+    };
+    let mut queriers = Vec::new();
+    for _ in 0..4 {
+        let app = app.clone();
+        let id = id.clone();
+        queriers.push(tokio::spawn(async move {
+            for _ in 0..10 {
+                let body = serde_json::json!({"example": {"motion_id": id}, "mode": "adaptive"})
+                    .to_string();
+                let (s, r) = app
+                    .send(
+                        Request::post("/v1/queries")
+                            .header("content-type", "application/json")
+                            .body(Body::from(body))
+                            .unwrap(),
+                    )
+                    .await;
+                assert_eq!(s, StatusCode::OK, "{r}");
+                assert!(
+                    r["hits"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .any(|h| h["motion_id"] == id.as_str()),
+                    "{r}"
+                );
+            }
+        }));
+    }
+    let copies = uploader.await.unwrap();
+    for q in queriers {
+        q.await.unwrap();
+    }
+    assert_eq!(app.n_motions().await, 9);
+    // After the ingest, the first copy as example finds all eight copies.
+    let body =
+        serde_json::json!({"example": {"motion_id": copies[0]}, "mode": "adaptive", "limit": 100})
+            .to_string();
+    let (_, r) = app
+        .send(
+            Request::post("/v1/queries")
+                .header("content-type", "application/json")
+                .body(Body::from(body))
+                .unwrap(),
+        )
+        .await;
+    let found: std::collections::BTreeSet<&str> = r["hits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| h["motion_id"].as_str().unwrap())
+        .collect();
+    for c in &copies {
+        assert!(found.contains(c.as_str()), "copy {c} not found: {r}");
+    }
+}
