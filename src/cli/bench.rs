@@ -18,6 +18,8 @@ pub enum BenchCommand {
     Templates(super::templates::BenchTemplatesArgs),
     /// The inverted-list index on an augmented corpus: build time, size, query latency vs a linear scan.
     Index(super::index::BenchIndexArgs),
+    /// The server over HTTP on loopback: queries/s and latency with 1, 8, 64 clients vs /healthz.
+    Http(super::bench_http::BenchHttpArgs),
 }
 
 /// Where the corpus is.
@@ -38,6 +40,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Features(a) => bench_features(a),
         BenchCommand::Templates(a) => super::templates::run_bench(a),
         BenchCommand::Index(a) => super::index::bench_index(a),
+        BenchCommand::Http(a) => super::bench_http::run(a),
     }
 }
 

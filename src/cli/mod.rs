@@ -12,6 +12,7 @@ macro_rules! outln {
 }
 
 mod bench;
+mod bench_http;
 pub mod features;
 mod index;
 mod positions;

@@ -365,7 +365,7 @@ impl Engine {
                                 features.mask,
                                 FeatureSet::standard().mirror_permutation(),
                             );
-                            engine2.index_add(&rec.id, &fm)?;
+                            engine2.index_add(&rec.id, &rec.name, &fm)?;
                         }
                         // Durable before the task acknowledges it (sled alone syncs every 500 ms).
                         engine2.store.flush()?;

@@ -20,11 +20,13 @@ const INDEX_KEY: &str = "index";
 pub(super) struct IndexState {
     index: MotionIndex,
     doc_of: HashMap<String, DocId>,
+    /// Motion id → display name, so hits need no store look-up.
+    names: Arc<HashMap<String, String>>,
     searcher: Option<Arc<Searcher>>,
 }
 
 impl IndexState {
-    fn from_index(index: MotionIndex) -> IndexState {
+    fn from_index(index: MotionIndex, names: HashMap<String, String>) -> IndexState {
         let doc_of = index
             .documents()
             .iter()
@@ -33,6 +35,7 @@ impl IndexState {
         IndexState {
             index,
             doc_of,
+            names: Arc::new(names),
             searcher: None,
         }
     }
@@ -110,6 +113,10 @@ pub struct QueryResult {
 
 pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Error> {
     let motions = store.motions()?;
+    let names: HashMap<String, String> = motions
+        .iter()
+        .map(|m| (m.id.clone(), m.name.clone()))
+        .collect();
     if let Some(bytes) = store
         .trees()
         .meta
@@ -117,7 +124,7 @@ pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Erro
         .map_err(StoreError::from)?
     {
         if let Ok(index) = MotionIndex::from_bytes(&bytes) {
-            let state = IndexState::from_index(index);
+            let state = IndexState::from_index(index, names.clone());
             let same = state.doc_of.len() == motions.len()
                 && motions.iter().all(|m| state.doc_of.contains_key(&m.id));
             if same {
@@ -148,7 +155,7 @@ pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Erro
         .meta
         .insert(INDEX_KEY, index.to_bytes())
         .map_err(StoreError::from)?;
-    Ok(IndexState::from_index(index))
+    Ok(IndexState::from_index(index, names))
 }
 
 impl Engine {
@@ -157,7 +164,12 @@ impl Engine {
     }
 
     /// Adds a stored motion to the index (and persists the index).
-    pub(super) fn index_add(&self, motion_id: &str, features: &FeatureMatrix) -> Result<(), Error> {
+    pub(super) fn index_add(
+        &self,
+        motion_id: &str,
+        name: &str,
+        features: &FeatureMatrix,
+    ) -> Result<(), Error> {
         let mut st = self.index_lock().write().expect("index lock");
         if st.doc_of.contains_key(motion_id) {
             return Ok(());
@@ -167,6 +179,7 @@ impl Engine {
             .add_motion(motion_id, features)
             .map_err(|e| Error::Internal(e.to_string()))?;
         st.doc_of.insert(motion_id.to_string(), doc);
+        Arc::make_mut(&mut st.names).insert(motion_id.to_string(), name.to_string());
         st.searcher = None;
         self.store
             .trees()
@@ -181,6 +194,7 @@ impl Engine {
         let mut st = self.index_lock().write().expect("index lock");
         if let Some(doc) = st.doc_of.remove(motion_id) {
             st.index.remove(doc);
+            Arc::make_mut(&mut st.names).remove(motion_id);
             st.searcher = None;
             self.store
                 .trees()
@@ -191,22 +205,31 @@ impl Engine {
         Ok(())
     }
 
-    /// The current query snapshot (built on first use after a change).
-    pub fn searcher(&self) -> Arc<Searcher> {
-        if let Some(s) = &self.index_lock().read().expect("index lock").searcher {
-            return s.clone();
+    /// The current query snapshot (built on first use after a change) and
+    /// the motion names it refers to.
+    fn snapshot(&self) -> (Arc<Searcher>, Arc<HashMap<String, String>>) {
+        {
+            let st = self.index_lock().read().expect("index lock");
+            if let Some(s) = &st.searcher {
+                return (s.clone(), st.names.clone());
+            }
         }
         let mut st = self.index_lock().write().expect("index lock");
         if st.searcher.is_none() {
             st.searcher = Some(Arc::new(st.index.searcher()));
         }
-        st.searcher.clone().expect("just built")
+        (st.searcher.clone().expect("just built"), st.names.clone())
+    }
+
+    /// The current query snapshot (built on first use after a change).
+    pub fn searcher(&self) -> Arc<Searcher> {
+        self.snapshot().0
     }
 
     /// Answers a query (CPU work: call from the pool).
     pub fn query(&self, q: &QueryRequest) -> Result<QueryResult, Error> {
         let t0 = std::time::Instant::now();
-        let searcher = self.searcher();
+        let (searcher, names) = self.snapshot();
         let bad = |e: crate::index::QueryError| Error::BadRequest {
             code: "invalid_query",
             message: e.to_string(),
@@ -268,13 +291,7 @@ impl Engine {
             .take(q.limit)
             .filter_map(|h| {
                 let d = docs.get(&h.doc)?;
-                let name = self
-                    .store
-                    .motion(&d.name)
-                    .ok()
-                    .flatten()
-                    .map(|m| m.name)
-                    .unwrap_or_default();
+                let name = names.get(&d.name).cloned().unwrap_or_default();
                 Some(QueryHit {
                     motion_id: d.name.clone(),
                     name,
