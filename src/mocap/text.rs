@@ -167,108 +167,25 @@ const POW10: [f64; 23] = [
     1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
 ];
 
-/// Parses a decimal number exactly as `str::parse::<f64>` does.
-///
-/// Fast path (Clinger): when the decimal mantissa fits in 53 bits and the
-/// power of ten in ±22, one IEEE multiplication or division of two exact
-/// doubles is correctly rounded, so the result equals the full algorithm's.
-/// Everything else goes to the standard library. Returns `None` for anything
-/// that is not a number; NaN and infinities are returned as such (callers
-/// reject them with [`number`]).
+/// Parses a decimal number exactly as `str::parse::<f64>` does: plain
+/// decimals on the fast path of [`fast_decimal`], everything else (a `+`
+/// sign, more than 18 digits, exponents beyond ±22, `nan`, `inf`) by the
+/// standard library. Returns `None` for anything that is not a number; NaN
+/// and infinities are returned as such (callers reject them with [`number`]).
 #[inline]
 pub(crate) fn parse_f64(tok: &[u8]) -> Option<f64> {
-    let mut i = 0;
-    let n = tok.len();
-    let neg = match tok.first() {
-        Some(b'-') => {
-            i = 1;
-            true
-        }
-        Some(b'+') => {
-            i = 1;
-            false
-        }
-        _ => false,
-    };
-    let mut mant: u64 = 0;
-    let mut n_digits = 0u32;
-    let mut exp10: i32 = 0;
-    let mut any = false;
-    while i < n && tok[i].is_ascii_digit() {
-        any = true;
-        if n_digits < 19 {
-            mant = mant * 10 + (tok[i] - b'0') as u64;
-            if mant != 0 {
-                n_digits += 1;
-            }
-        } else {
-            return slow(tok);
-        }
-        i += 1;
+    match fast_decimal(tok, 0) {
+        Some((v, end)) if end == tok.len() => Some(v),
+        _ => slow(tok),
     }
-    if i < n && tok[i] == b'.' {
-        i += 1;
-        while i < n && tok[i].is_ascii_digit() {
-            any = true;
-            if n_digits < 19 {
-                mant = mant * 10 + (tok[i] - b'0') as u64;
-                if mant != 0 {
-                    n_digits += 1;
-                }
-                exp10 -= 1;
-            } else {
-                return slow(tok);
-            }
-            i += 1;
-        }
-    }
-    if !any {
-        return slow(tok);
-    }
-    if i < n && (tok[i] == b'e' || tok[i] == b'E') {
-        i += 1;
-        let eneg = match tok.get(i) {
-            Some(b'-') => {
-                i += 1;
-                true
-            }
-            Some(b'+') => {
-                i += 1;
-                false
-            }
-            _ => false,
-        };
-        let mut e: i32 = 0;
-        let start = i;
-        while i < n && tok[i].is_ascii_digit() {
-            if e < 10_000 {
-                e = e * 10 + (tok[i] - b'0') as i32;
-            }
-            i += 1;
-        }
-        if i == start {
-            return None;
-        }
-        exp10 += if eneg { -e } else { e };
-    }
-    if i != n {
-        return None;
-    }
-    if mant > (1u64 << 53) || !(-22..=22).contains(&exp10) {
-        return slow(tok);
-    }
-    let m = mant as f64;
-    let v = if exp10 >= 0 {
-        m * POW10[exp10 as usize]
-    } else {
-        m / POW10[(-exp10) as usize]
-    };
-    Some(if neg { -v } else { v })
 }
 
 /// Reads a plain decimal (`-12.345`, `7.6e-016`) starting at `bytes[i]` and
-/// ending at a blank or the end, on the exact fast path of [`parse_f64`]
-/// only. Returns the value and the index after it, or `None` when the token
+/// ending at a blank or the end, exactly as `str::parse::<f64>` would.
+///
+/// Clinger's fast path: when the decimal mantissa fits in 53 bits and the
+/// power of ten in ±22, one IEEE multiplication or division of two exact
+/// doubles is correctly rounded, so the result equals the full algorithm's. Returns the value and the index after it, or `None` when the token
 /// is anything else (the caller then takes the careful path).
 #[inline(always)]
 pub(crate) fn fast_decimal(bytes: &[u8], mut i: usize) -> Option<(f64, usize)> {
