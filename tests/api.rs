@@ -918,19 +918,18 @@ async fn reindex_rebuilds_derived_data_from_the_files() {
     let t = app.wait_task(t["id"].as_str().unwrap()).await;
     let id = t["motion_ids"][0].as_str().unwrap().to_string();
     let before = app.get(&format!("/v1/motions/{id}/features")).await.1;
-    let mut f = app.engine.store().features(&id).unwrap().unwrap();
+    let good = app.engine.store().features(&id).unwrap().unwrap();
+    let mut f = good.clone();
     f.rows.iter_mut().for_each(|r| *r = 0);
     app.engine.store().put_features(&id, &f).unwrap();
-    assert_ne!(
-        app.get(&format!("/v1/motions/{id}/features")).await.1,
-        before
-    );
+    assert_ne!(app.engine.store().features(&id).unwrap().unwrap(), good);
     let e = app.engine.clone();
     let r = tokio::task::spawn_blocking(move || e.reindex())
         .await
         .unwrap()
         .unwrap();
     assert_eq!((r.motions, r.frames), (1, 12));
+    assert_eq!(app.engine.store().features(&id).unwrap().unwrap(), good);
     assert_eq!(
         app.get(&format!("/v1/motions/{id}/features")).await.1,
         before

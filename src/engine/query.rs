@@ -256,13 +256,9 @@ impl Engine {
                         ),
                     });
                 }
-                let clip = FeatureMatrix::from_rows(
-                    fm.fps(),
-                    fm.rows()[from..=to].to_vec(),
-                    fm.feature_mask(),
-                    FeatureSet::standard().mirror_permutation(),
-                );
-                let rows = clip.decimate_to(30.0).rows().to_vec();
+                // The clip's 30 Hz rows: every k-th native row from `from` (§5.2).
+                let step = fm.decimation_step(30.0);
+                let rows: Vec<u64> = fm.rows()[from..=to].iter().step_by(step).copied().collect();
                 (
                     Query::from_example(&layout, &rows, q.mask, q.mode).map_err(bad)?,
                     Some(rows),

@@ -217,17 +217,22 @@ impl FeatureMatrix {
     /// is fps / k. 120 Hz → 30 Hz keeps rows 0, 4, 8, …; 60 Hz uses k = 2;
     /// 30 Hz (and anything slower) is returned unchanged.
     pub fn decimate_to(&self, target_fps: f64) -> FeatureMatrix {
-        let k = (self.fps / target_fps).round();
-        let k = if k.is_finite() && k >= 1.0 {
-            k as usize
-        } else {
-            1
-        };
+        let k = self.decimation_step(target_fps);
         FeatureMatrix {
             fps: self.fps / k as f64,
             rows: self.rows.iter().step_by(k).copied().collect(),
             mask: self.mask,
             mirror: self.mirror,
+        }
+    }
+
+    /// The k of [`FeatureMatrix::decimate_to`]: round(fps / target), at least 1.
+    pub fn decimation_step(&self, target_fps: f64) -> usize {
+        let k = (self.fps / target_fps).round();
+        if k.is_finite() && k >= 1.0 {
+            k as usize
+        } else {
+            1
         }
     }
 
