@@ -51,6 +51,8 @@ struct JointPlan {
     length: Option<usize>,
     stretch: DVec3,
     place: Place,
+    /// Whether any translation or length channel moves this joint.
+    moves: bool,
 }
 
 /// Precomputed, frame-independent part of forward kinematics.
@@ -124,6 +126,7 @@ impl FkPlan {
                     length: None,
                     stretch: DVec3::ZERO,
                     place: Place::Root,
+                    moves: false,
                 },
                 (SkeletonFormat::Asf, Some(p)) => {
                     // The root's Q is R_root itself (its C is folded into `pre`).
@@ -146,6 +149,7 @@ impl FkPlan {
                         length,
                         stretch: ct * dir,
                         place: Place::Own,
+                        moves: false,
                     }
                 }
                 (SkeletonFormat::Bvh, parent) => JointPlan {
@@ -160,8 +164,11 @@ impl FkPlan {
                     length: None,
                     stretch: DVec3::ZERO,
                     place: Place::Parent,
+                    moves: false,
                 },
             };
+            let mut plan = plan;
+            plan.moves = plan.trans.iter().any(Option::is_some) || plan.length.is_some();
             joints.push(plan);
         }
         FkPlan {
@@ -194,6 +201,7 @@ impl FkPlan {
             }
             let mut v = jp.base;
             match jp.place {
+                _ if !jp.moves => {}
                 Place::Root | Place::Own => {
                     for (a, ch) in jp.trans.iter().enumerate() {
                         if let Some(ch) = ch {
@@ -265,18 +273,16 @@ pub fn forward(motion: &Motion) -> Trajectories {
     let mut pts = vec![DVec3::ZERO; nj];
     let to_rad = motion.angle_unit().to_radians();
     let scale = skel.metres_per_unit;
-    for t in 0..n {
-        plan.pose(motion.frame(t), to_rad, &mut scratch, &mut pts);
-        for (j, p) in pts.iter().enumerate() {
-            tr.set(
-                t,
-                j,
-                [
-                    (p.x * scale) as f32,
-                    (p.y * scale) as f32,
-                    (p.z * scale) as f32,
-                ],
-            );
+    {
+        // One track per (point, axis), in point order: x, y, z of point 0, …
+        let mut tracks: Vec<&mut [f32]> = tr.tracks_mut().collect();
+        for t in 0..n {
+            plan.pose(motion.frame(t), to_rad, &mut scratch, &mut pts);
+            for (xyz, p) in tracks.chunks_exact_mut(3).zip(&pts) {
+                xyz[0][t] = (p.x * scale) as f32;
+                xyz[1][t] = (p.y * scale) as f32;
+                xyz[2][t] = (p.z * scale) as f32;
+            }
         }
     }
     tr

@@ -90,6 +90,12 @@ impl Trajectories {
         &mut self.data[start..start + self.n_frames]
     }
 
+    /// Every coordinate track, mutable, in storage order (x, y, z of point
+    /// 0, then of point 1, …), for writers that fill all points at once.
+    pub(crate) fn tracks_mut(&mut self) -> std::slice::ChunksExactMut<'_, f32> {
+        self.data.chunks_exact_mut(self.n_frames.max(1))
+    }
+
     /// The three coordinate tracks `[x, y, z]` of point `j`.
     #[inline]
     pub fn point_tracks(&self, j: usize) -> [&[f32]; 3] {
