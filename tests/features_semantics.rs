@@ -5,30 +5,15 @@
 //! Data: `RELMO_DATA_DIR` (default `<manifest>/../shared/data`). Missing
 //! data: a notice and a pass, unless `CI=true`.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 
 use relmo::features::{BodyUnits, FeatureMatrix, FeatureSet};
 use relmo::mocap::StandardTrajectories;
 
 /// A named rigid or similarity transform of positions.
 type Transform = Box<dyn Fn([f32; 3]) -> [f32; 3]>;
-
-fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("RELMO_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("CI=true but the data folder {} is missing", dir.display());
-    }
-    eprintln!(
-        "notice: data folder {} not found; skipping feature semantics tests",
-        dir.display()
-    );
-    None
-}
 
 /// The AMC and BVH motions of `labels.csv` whose path starts with `prefix`,
 /// loaded (AMC at the labelled rate), sorted by path.
@@ -147,7 +132,9 @@ fn law_clips(data: &Path) -> Vec<(String, StandardTrajectories)> {
 
 #[test]
 fn mirroring_a_motion_permutes_its_features() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     let set = FeatureSet::standard();
     let mut bad = Vec::new();
     for (name, m) in law_clips(&data) {
@@ -192,7 +179,9 @@ fn mirroring_a_motion_permutes_its_features() {
 
 #[test]
 fn rotating_about_y_translating_and_scaling_leave_features_unchanged() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     let mut bad = Vec::new();
     for (name, m) in law_clips(&data) {
         let want = features(&m);
@@ -246,7 +235,9 @@ fn rotating_about_y_translating_and_scaling_leave_features_unchanged() {
 
 #[test]
 fn knees_are_bent_mid_squat() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/squat1Reps/") {
         let f = features(&m);
         let mid = f.n_frames() / 2;
@@ -269,7 +260,9 @@ fn knees_are_bent_mid_squat() {
 
 #[test]
 fn left_front_kick_raises_the_left_foot_only() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/kickLFront1Reps/") {
         let f = features(&m);
         assert_eq!(
@@ -287,7 +280,9 @@ fn left_front_kick_raises_the_left_foot_only() {
 #[test]
 fn a_two_footed_hop_raises_neither_foot() {
     // correction 4: F17/F18 measure the toes against the lowest joint
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/hopBothLegs1hops/") {
         let f = features(&m);
         assert!(
@@ -303,7 +298,9 @@ fn a_two_footed_hop_raises_neither_foot() {
 
 #[test]
 fn both_hands_above_the_neck_while_rotating_the_arms() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/rotateArmsBothBackward1Reps/") {
         let f = features(&m);
         assert!(
@@ -315,7 +312,9 @@ fn both_hands_above_the_neck_while_rotating_the_arms() {
 
 #[test]
 fn feet_alternate_behind_each_other_while_jogging() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/jogLeftCircle4StepsRstart/") {
         let f = features(&m);
         assert!(
@@ -339,7 +338,9 @@ fn feet_alternate_behind_each_other_while_jogging() {
 
 #[test]
 fn lying_on_the_floor_at_the_end_of_lie_down() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/lieDownFloor/") {
         let f = features(&m);
         let last = f.n_frames() - 1;
@@ -360,7 +361,9 @@ fn lying_on_the_floor_at_the_end_of_lie_down() {
 
 #[test]
 fn grabbing_high_with_the_right_hand() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/grabHighR/") {
         let f = features(&m);
         assert!(
@@ -381,7 +384,9 @@ fn grabbing_high_with_the_right_hand() {
 
 #[test]
 fn depositing_on_the_floor_lowers_the_right_hand_and_bends_the_knees() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/depositFloorR/") {
         let f = features(&m);
         assert!(
@@ -398,7 +403,9 @@ fn depositing_on_the_floor_lowers_the_right_hand_and_bends_the_knees() {
 
 #[test]
 fn left_elbow_to_right_knee_rotates_the_shoulders_right() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/elbowToKnee1RepsLelbowStart/") {
         let f = features(&m);
         assert!(
@@ -418,7 +425,9 @@ fn left_elbow_to_right_knee_rotates_the_shoulders_right() {
 
 #[test]
 fn decimation_to_30_hz_keeps_every_fourth_row() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for (name, m) in motions(&data, "hdm05/squat1Reps/HDM_bd") {
         let f = features(&m);
         let d = f.decimate_to(30.0);

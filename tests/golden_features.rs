@@ -5,30 +5,15 @@
 //! Data: `RELMO_DATA_DIR` (default `<manifest>/../shared/data`), golden files
 //! in `<data>/../golden`. Missing data: a notice and a pass, unless `CI=true`.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use relmo::features::{FeatureMatrix, FeatureSet, RawFeatures, Test};
 use relmo::mocap::StandardTrajectories;
 
-fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("RELMO_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("CI=true but the data folder {} is missing", dir.display());
-    }
-    eprintln!(
-        "notice: data folder {} not found; skipping golden feature tests",
-        dir.display()
-    );
-    None
-}
-
 fn golden_dir() -> Option<PathBuf> {
-    let g = data_dir()?.join("../golden");
+    let g = common::golden_dir(&common::data_dir()?);
     if !g.is_dir() && std::env::var("CI").is_ok_and(|v| v == "true") {
         panic!("CI=true but the golden folder {} is missing", g.display());
     }
@@ -309,7 +294,7 @@ const TRUNCATED: &str = "cmu/golf/golf_01.amc";
 #[test]
 fn every_golden_feature_file_is_reproduced() {
     let Some(golden) = golden_dir() else { return };
-    let data = data_dir().unwrap();
+    let data = common::data_dir().unwrap();
     let mut files = Vec::new();
     golden_feature_files(&golden.join("features"), &mut files);
     files.sort();
