@@ -173,16 +173,8 @@ fn prepare(engine: &Engine, up: Upload) -> Result<Prepared, Error> {
                 Some((parsed.value, rec, Some(f.bytes.clone())))
             }
             (None, Some(id)) => {
-                let rec = engine.store.skeleton(id)?.ok_or_else(|| Error::NotFound {
-                    what: "skeleton",
-                    id: id.clone(),
-                })?;
-                let bytes = engine.store.get_blob(&rec.blob)?;
-                let parsed = load_skeleton(Source {
-                    name: &rec.file_name,
-                    bytes: &bytes,
-                })?;
-                Some((parsed.value, rec, None))
+                let (rec, skel) = engine.stored_skeleton(id)?;
+                Some((skel, rec, None))
             }
             (None, None) => None,
         };

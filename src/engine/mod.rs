@@ -197,6 +197,24 @@ impl Engine {
         Ok(())
     }
 
+    /// A stored ASF skeleton: its record and the parsed skeleton.
+    pub fn stored_skeleton(
+        &self,
+        id: &str,
+    ) -> Result<(crate::store::SkeletonRecord, Arc<crate::mocap::Skeleton>), Error> {
+        let rec = self.store.skeleton(id)?.ok_or_else(|| Error::NotFound {
+            what: "skeleton",
+            id: id.to_string(),
+        })?;
+        let bytes = self.store.get_blob(&rec.blob)?;
+        let skel = crate::mocap::load::load_skeleton(Source {
+            name: &rec.file_name,
+            bytes: &bytes,
+        })?
+        .value;
+        Ok((rec, skel))
+    }
+
     /// Re-reads a stored motion from its blobs (for trajectories and reindexing).
     pub fn reload(&self, rec: &MotionRecord) -> Result<Motion, Error> {
         let bytes = self.store.get_blob(&rec.motion_blob)?;
@@ -216,16 +234,8 @@ impl Engine {
         };
         let parsed = match &rec.skeleton_id {
             Some(sid) => {
-                let srec = self.store.skeleton(sid)?.ok_or_else(|| Error::NotFound {
-                    what: "skeleton",
-                    id: sid.clone(),
-                })?;
-                let sbytes = self.store.get_blob(&srec.blob)?;
-                let skel = crate::mocap::load::load_skeleton(Source {
-                    name: &srec.file_name,
-                    bytes: &sbytes,
-                })?;
-                let mut p = load_amc(src, skel.value, Vec::new())?;
+                let (_, skel) = self.stored_skeleton(sid)?;
+                let mut p = load_amc(src, skel, Vec::new())?;
                 if let Some(fps) = rec.fps_override {
                     p.value.set_fps(fps);
                 }

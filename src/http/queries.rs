@@ -167,8 +167,7 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
             let fm = engine
                 .cpu(move || -> Result<crate::features::FeatureMatrix, Error> {
                     use crate::mocap::load::{
-                        load_amc, load_motion, load_skeleton, standard_trajectories, LoadOptions,
-                        Source,
+                        load_amc, load_motion, standard_trajectories, LoadOptions, Source,
                     };
                     let jm = c
                         .joint_map
@@ -181,16 +180,8 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
                     };
                     let mut m = match &c.skeleton_id {
                         Some(sid) => {
-                            let srec = e.store().skeleton(sid)?.ok_or_else(|| Error::NotFound {
-                                what: "skeleton",
-                                id: sid.clone(),
-                            })?;
-                            let sb = e.store().get_blob(&srec.blob)?;
-                            let skel = load_skeleton(Source {
-                                name: &srec.file_name,
-                                bytes: &sb,
-                            })?;
-                            load_amc(src, skel.value, Vec::new())?.value
+                            let (_, skel) = e.stored_skeleton(sid)?;
+                            load_amc(src, skel, Vec::new())?.value
                         }
                         None => {
                             load_motion(
