@@ -158,3 +158,58 @@ fn a_long_stream_is_annotated_with_the_right_classes_at_the_right_places() {
         "{wrong_extra} false segments"
     );
 }
+
+/// Keyframe pre-selection (§7.6) on the real clips: a template made from
+/// one clip finds that clip with cost 0 among all 66 (its own keyframes
+/// match it exactly), computing only part of the DP cells; and every cost it
+/// reports is at least the full DP's Δ at that frame (its DP sees only the
+/// frames of its windows, a restriction of the full one).
+#[test]
+fn keyframe_retrieval_finds_a_clip_from_its_own_template_and_never_undercuts_the_full_dp() {
+    use relmo::index::MotionIndex;
+    use relmo::templates::keyframes::{retrieve_keyframes, KeyframeParams};
+    use relmo::templates::MotionTemplate;
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let clips = hdm05_clips(&data);
+    let mut index = MotionIndex::standard();
+    for c in &clips {
+        let rows = c.features.rows();
+        index
+            .add_rows_30hz(&c.name, 30.0, rows.len() as u32, 1, rows)
+            .unwrap();
+    }
+    let searcher = index.searcher();
+    let params = HitParams::with_tau(0.1);
+    let kp = KeyframeParams::default();
+    let (mut cells, mut total) = (0u64, 0u64);
+    // one clip per class: the first of each label
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, c) in clips.iter().enumerate() {
+        if !seen.insert(c.label.clone()) {
+            continue;
+        }
+        let t = MotionTemplate::from_feature_matrix(&c.name, &c.features).unwrap();
+        let m = Matcher::new(&t.quantize(0.1));
+        let (hits, stats) = retrieve_keyframes(&t, &m, &searcher, &params, &kp);
+        cells += stats.cells_computed;
+        total += stats.cells_total;
+        let own = hits
+            .iter()
+            .find(|h| h.doc as usize == i && h.hit.cost == 0.0)
+            .unwrap_or_else(|| panic!("{}: its own template does not find it", c.name));
+        assert!(own.hit.end_frame + 1 >= c.features.n_frames() * 3 / 4);
+        for h in &hits {
+            let full = m.curve(clips[h.doc as usize].features.rows());
+            assert!(
+                h.hit.cost >= full.values[h.hit.end_frame] - 1e-12,
+                "{}: a windowed cost below the full DP's",
+                c.name
+            );
+        }
+    }
+    assert_eq!(seen.len(), 11);
+    eprintln!("keyframes computed {cells} of {total} DP cells");
+    assert!(cells < total, "the pre-selection skipped nothing");
+}

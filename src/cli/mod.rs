@@ -13,6 +13,7 @@ macro_rules! outln {
 
 mod bench;
 mod bench_http;
+mod bench_keyframes;
 pub mod features;
 mod index;
 mod positions;

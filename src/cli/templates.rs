@@ -690,5 +690,6 @@ pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
         a.block,
         100.0 * computed as f64 / total.max(1) as f64
     )?;
+    super::bench_keyframes::run(&clips, &classes, a.copies, a.tau, &mut out)?;
     Ok(())
 }

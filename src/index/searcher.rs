@@ -175,6 +175,28 @@ impl SubIndexSearcher {
         }
     }
 
+    /// Every occurring code c with `keep(c)` and its sorted list L(c), by
+    /// increasing code. For admissible sets that are not patterns, e.g. the
+    /// "at most one feature wrong" sets of the keyframe pre-selection
+    /// ([`crate::templates::keyframes`]).
+    pub fn lists_where<'a>(
+        &'a self,
+        keep: impl Fn(u32) -> bool + 'a,
+    ) -> impl Iterator<Item = (u32, &'a [u32])> + 'a {
+        self.list_codes
+            .iter()
+            .enumerate()
+            .filter(move |(_, &c)| keep(c))
+            .map(move |(i, &c)| (c, self.list_at(i)))
+    }
+
+    /// The document, first 30 Hz frame and length of global segment id `id`
+    /// (`None` for gap ids).
+    pub fn locate(&self, id: u32) -> Option<(DocId, u32, u32)> {
+        let (start, len) = self.segment(id)?;
+        Some((self.doc_of(id).doc, start, len))
+    }
+
     /// |L(V)| = Σ_{v∈V} |L(v)|.
     pub fn fuzzy_list_len(&self, set: &CodeSet) -> usize {
         let mut n = 0;

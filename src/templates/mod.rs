@@ -16,7 +16,8 @@
 //! * Module [`annotate`]: [`annotate`](annotate::annotate) (one motion, many
 //!   MTs), [`classify`](annotate::classify) (the best class and the ranking)
 //!   and [`retrieve`](annotate::retrieve) (one MT, many motions), with an
-//!   optional lower-bound preselection ([`prefilter`]).
+//!   optional lower-bound preselection ([`prefilter`]) or keyframe
+//!   pre-selection through the inverted-list index ([`keyframes`], §7.6).
 //! * Module [`eval`]: leave-one-actor-out classification and retrieval
 //!   figures and a 1-nearest-neighbour DTW baseline.
 //!
@@ -47,6 +48,7 @@
 
 pub mod annotate;
 pub mod eval;
+pub mod keyframes;
 pub mod learn;
 pub mod matching;
 pub mod prefilter;
