@@ -16,10 +16,18 @@ use crate::store::StoreError;
 
 const INDEX_KEY: &str = "index";
 
+/// A query snapshot: the searcher, motion names, motion id → document.
+type Snapshot = (
+    Arc<Searcher>,
+    Arc<HashMap<String, String>>,
+    Arc<HashMap<String, DocId>>,
+);
+
 /// The in-memory index and its query snapshot.
 pub(super) struct IndexState {
     index: MotionIndex,
-    doc_of: HashMap<String, DocId>,
+    /// Motion id → index document.
+    doc_of: Arc<HashMap<String, DocId>>,
     /// Motion id → display name, so hits need no store look-up.
     names: Arc<HashMap<String, String>>,
     searcher: Option<Arc<Searcher>>,
@@ -34,7 +42,7 @@ impl IndexState {
             .collect();
         IndexState {
             index,
-            doc_of,
+            doc_of: Arc::new(doc_of),
             names: Arc::new(names),
             searcher: None,
         }
@@ -178,7 +186,7 @@ impl Engine {
             .index
             .add_motion(motion_id, features)
             .map_err(|e| Error::Internal(e.to_string()))?;
-        st.doc_of.insert(motion_id.to_string(), doc);
+        Arc::make_mut(&mut st.doc_of).insert(motion_id.to_string(), doc);
         Arc::make_mut(&mut st.names).insert(motion_id.to_string(), name.to_string());
         st.searcher = None;
         self.store
@@ -192,7 +200,7 @@ impl Engine {
     /// Drops a motion from the index (and persists the index).
     pub(super) fn index_remove(&self, motion_id: &str) -> Result<(), Error> {
         let mut st = self.index_lock().write().expect("index lock");
-        if let Some(doc) = st.doc_of.remove(motion_id) {
+        if let Some(doc) = Arc::make_mut(&mut st.doc_of).remove(motion_id) {
             st.index.remove(doc);
             Arc::make_mut(&mut st.names).remove(motion_id);
             st.searcher = None;
@@ -205,20 +213,24 @@ impl Engine {
         Ok(())
     }
 
-    /// The current query snapshot (built on first use after a change) and
-    /// the motion names it refers to.
-    fn snapshot(&self) -> (Arc<Searcher>, Arc<HashMap<String, String>>) {
+    /// The current query snapshot (built on first use after a change), the
+    /// motion names it refers to and the index document of each motion.
+    fn snapshot(&self) -> Snapshot {
         {
             let st = self.index_lock().read().expect("index lock");
             if let Some(s) = &st.searcher {
-                return (s.clone(), st.names.clone());
+                return (s.clone(), st.names.clone(), st.doc_of.clone());
             }
         }
         let mut st = self.index_lock().write().expect("index lock");
         if st.searcher.is_none() {
             st.searcher = Some(Arc::new(st.index.searcher()));
         }
-        (st.searcher.clone().expect("just built"), st.names.clone())
+        (
+            st.searcher.clone().expect("just built"),
+            st.names.clone(),
+            st.doc_of.clone(),
+        )
     }
 
     /// The current query snapshot (built on first use after a change).
@@ -229,7 +241,7 @@ impl Engine {
     /// Answers a query (CPU work: call from the pool).
     pub fn query(&self, q: &QueryRequest) -> Result<QueryResult, Error> {
         let t0 = std::time::Instant::now();
-        let (searcher, names) = self.snapshot();
+        let (searcher, names, doc_of) = self.snapshot();
         let bad = |e: crate::index::QueryError| Error::BadRequest {
             code: "invalid_query",
             message: e.to_string(),
@@ -237,28 +249,20 @@ impl Engine {
         let layout = searcher.layout().to_vec();
         let (query, example_rows) = match &q.example {
             Some(ex) => {
-                let (fm, from, to) = match ex {
+                let rows = match ex {
                     Example::Stored {
                         motion_id,
                         from,
                         to,
-                    } => (self.features(motion_id, None)?, *from, *to),
-                    Example::Clip { features, from, to } => (features.clone(), *from, *to),
+                    } => match doc_of.get(motion_id) {
+                        Some(&doc) => indexed_example(&searcher, doc, *from, *to)?,
+                        // not in the snapshot (yet): from the store
+                        None => example_rows_30hz(&self.features(motion_id, None)?, *from, *to)?,
+                    },
+                    Example::Clip { features, from, to } => {
+                        example_rows_30hz(features, *from, *to)?
+                    }
                 };
-                let n = fm.n_frames();
-                let from = from.unwrap_or(0);
-                let to = to.unwrap_or(n.saturating_sub(1));
-                if n == 0 || from > to || to >= n {
-                    return Err(Error::BadRequest {
-                        code: "invalid_field",
-                        message: format!(
-                            "frame range {from}..={to} is outside the example's {n} frames"
-                        ),
-                    });
-                }
-                // The clip's 30 Hz rows: every k-th native row from `from` (§5.2).
-                let step = fm.decimation_step(30.0);
-                let rows: Vec<u64> = fm.rows()[from..=to].iter().step_by(step).copied().collect();
                 (
                     Query::from_example(&layout, &rows, q.mask, q.mode).map_err(bad)?,
                     Some(rows),
@@ -306,5 +310,106 @@ impl Engine {
             n_hits,
             took_us,
         })
+    }
+}
+
+fn range_error(from: usize, to: usize, n: usize) -> Error {
+    Error::BadRequest {
+        code: "invalid_field",
+        message: format!("frame range {from}..={to} is outside the example's {n} frames"),
+    }
+}
+
+/// The native frame range `from..=to` (defaults: the whole motion) checked
+/// against `n` frames.
+fn native_range(from: Option<usize>, to: Option<usize>, n: usize) -> Result<(usize, usize), Error> {
+    let from = from.unwrap_or(0);
+    let to = to.unwrap_or(n.saturating_sub(1));
+    if n == 0 || from > to || to >= n {
+        return Err(range_error(from, to, n));
+    }
+    Ok((from, to))
+}
+
+/// The 30 Hz rows of an example's native frames `from..=to`, decimated in
+/// the phase the index uses for documents (§5.2): 30 Hz frame t is native
+/// frame t · step, and the example is the 30 Hz frames whose native frame
+/// lies in the range (at least one). A stored motion used as its own
+/// example therefore matches its own index segments exactly.
+fn example_rows_30hz(
+    fm: &FeatureMatrix,
+    from: Option<usize>,
+    to: Option<usize>,
+) -> Result<Vec<u64>, Error> {
+    let (from, to) = native_range(from, to, fm.n_frames())?;
+    let step = fm.decimation_step(30.0);
+    let first = from.div_ceil(step).min(to / step);
+    Ok(fm.rows()[first * step..=to]
+        .iter()
+        .step_by(step)
+        .copied()
+        .collect())
+}
+
+/// [`example_rows_30hz`] for an indexed motion, read from the index's own
+/// segments (no store read, no decoding).
+fn indexed_example(
+    searcher: &Searcher,
+    doc: DocId,
+    from: Option<usize>,
+    to: Option<usize>,
+) -> Result<Vec<u64>, Error> {
+    let info = searcher
+        .documents()
+        .get(&doc)
+        .ok_or_else(|| Error::Internal(format!("index document {doc} is missing")))?;
+    let (from, to) = native_range(from, to, info.n_frames as usize)?;
+    let step = info.step.max(1) as usize;
+    let first = from.div_ceil(step).min(to / step);
+    Ok(searcher.frame_rows(doc, first as u32, (to / step) as u32))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn indexed_examples_equal_the_decimated_feature_rows() {
+        let set = FeatureSet::standard();
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        // runs of random rows, so the segments are longer than one frame
+        let rows: Vec<u64> = (0..997)
+            .map(|t| {
+                if t % 7 == 0 {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                }
+                x & set.mask()
+            })
+            .collect();
+        for fps in [120.0, 100.0, 30.0, 25.0] {
+            let fm =
+                FeatureMatrix::from_rows(fps, rows.clone(), set.mask(), set.mirror_permutation());
+            let mut index = MotionIndex::standard();
+            let doc = index.add_motion("m", &fm).unwrap();
+            let s = index.searcher();
+            for (from, to) in [
+                (None, None),
+                (Some(0), Some(0)),
+                (Some(5), Some(6)),
+                (Some(13), Some(400)),
+                (Some(996), None),
+            ] {
+                let a = indexed_example(&s, doc, from, to).unwrap();
+                let b = example_rows_30hz(&fm, from, to).unwrap();
+                assert_eq!(a, b, "fps {fps}, {from:?}..={to:?}");
+                assert!(!a.is_empty());
+            }
+            for (from, to) in [(Some(10), Some(9)), (Some(0), Some(997))] {
+                assert!(indexed_example(&s, doc, from, to).is_err());
+                assert!(example_rows_30hz(&fm, from, to).is_err());
+            }
+        }
     }
 }
