@@ -755,6 +755,30 @@ async fn templates_learn_annotate_classify_retrieve() {
         .await;
     assert_eq!(s, StatusCode::OK, "{r}");
     assert_eq!(r["hits"][0]["motion_id"], id.as_str());
+    assert_eq!(r["cells_computed"], r["cells_total"]);
+    // keyframe pre-selection (§7.6) finds the same best hit, never with
+    // more work than the full DP; an unknown strategy is refused
+    let (s, k) = app
+        .send(post(
+            &format!("/v1/templates/{tid}/retrieve"),
+            serde_json::json!({"tau": 0.05, "preselect": "keyframes"}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{k}");
+    assert_eq!(k["hits"][0], r["hits"][0], "{k}");
+    assert!(k["cells_computed"].as_u64().unwrap() <= k["cells_total"].as_u64().unwrap());
+    assert_eq!(k["cells_total"], r["cells_total"]);
+    let (s, e) = app
+        .send(post(
+            &format!("/v1/templates/{tid}/retrieve"),
+            serde_json::json!({"preselect": "guess"}),
+        ))
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
+        "{e}"
+    );
 
     // Edit: a bad matrix is refused, a rename is kept.
     let bad = serde_json::json!({"template": {"name": "x", "features": [1], "fps": 30.0, "matrix": [[2.0]], "weights": [1.0]}});

@@ -387,14 +387,23 @@ impl Engine {
     }
 
     /// Every hit of one template across all stored motions, by cost.
-    pub fn retrieve(&self, id: &str, tau: f64, limit: usize) -> Result<Vec<TemplateHit>, Error> {
+    /// Every hit of template `id` in every stored motion (the full
+    /// subsequence DTW), lowest cost first, at most `limit`; also the DP
+    /// cells computed (twice: computed = total here, as in
+    /// [`Engine::retrieve_keyframes`]).
+    pub fn retrieve(
+        &self,
+        id: &str,
+        tau: f64,
+        limit: usize,
+    ) -> Result<(Vec<TemplateHit>, u64, u64), Error> {
         let ms = self.matchers(Some(&[id.to_string()]))?;
         let (rec, matcher) = &ms[0];
         let motions = self.store.motions()?;
         let mut hits: Vec<TemplateHit> = Vec::new();
         let params = HitParams::with_tau(tau);
         use rayon::prelude::*;
-        let per: Vec<Result<Vec<TemplateHit>, Error>> = motions
+        let per: Vec<Result<(Vec<TemplateHit>, u64), Error>> = motions
             .par_iter()
             .map(|m| {
                 let (rows, _) = self.rows_30(&ExampleRef {
@@ -402,15 +411,20 @@ impl Engine {
                     from_frame: None,
                     to_frame: None,
                 })?;
-                Ok(matcher
+                let cells = (rows.n_frames() * matcher.len()) as u64;
+                let found: Vec<TemplateHit> = matcher
                     .hits(rows.rows(), &params)
                     .into_iter()
                     .map(|h| Engine::hit(rec, &m.id, h.start_frame, h.end_frame, h.cost))
-                    .collect())
+                    .collect();
+                Ok((found, cells))
             })
             .collect();
+        let mut cells = 0u64;
         for p in per {
-            hits.extend(p?);
+            let (h, c) = p?;
+            hits.extend(h);
+            cells += c;
         }
         hits.sort_by(|a, b| {
             a.cost
@@ -419,6 +433,49 @@ impl Engine {
                 .then(a.start_frame.cmp(&b.start_frame))
         });
         hits.truncate(limit);
-        Ok(hits)
+        Ok((hits, cells, cells))
+    }
+
+    /// [`Engine::retrieve`] with keyframe pre-selection through the index
+    /// (algorithms.md §7.6, [`crate::templates::keyframes`]): the DP runs
+    /// only around ordered chains of keyframe matches, on rows rebuilt from
+    /// the index (no store reads). Faster on large stores; may miss
+    /// performances that lack a keyframe. Also returns the DP cells computed
+    /// and those of the full retrieval.
+    pub fn retrieve_keyframes(
+        &self,
+        id: &str,
+        tau: f64,
+        limit: usize,
+    ) -> Result<(Vec<TemplateHit>, u64, u64), Error> {
+        use crate::templates::keyframes::{retrieve_keyframes, KeyframeParams};
+        let rec = self.template(id)?;
+        let t = MotionTemplate::try_from(rec.template.clone()).map_err(template_err)?;
+        let matcher = Matcher::new(&t.quantize(rec.delta));
+        let searcher = self.searcher();
+        let params = HitParams {
+            max_hits: limit,
+            ..HitParams::with_tau(tau)
+        };
+        let kp = KeyframeParams {
+            delta: rec.delta,
+            ..KeyframeParams::default()
+        };
+        let (found, stats) = retrieve_keyframes(&t, &matcher, &searcher, &params, &kp);
+        let docs = searcher.documents();
+        let hits = found
+            .iter()
+            .filter_map(|h| {
+                let d = docs.get(&h.doc)?;
+                Some(Engine::hit(
+                    &rec,
+                    &d.name,
+                    h.hit.start_frame,
+                    h.hit.end_frame,
+                    h.hit.cost,
+                ))
+            })
+            .collect();
+        Ok((hits, stats.cells_computed, stats.cells_total))
     }
 }

@@ -105,6 +105,11 @@ pub struct RetrieveBody {
     pub tau: Option<f64>,
     /// Most hits (default 100).
     pub limit: Option<usize>,
+    /// `none` (default): the subsequence DTW over every stored frame, exact.
+    /// `keyframes`: only around ordered chains of the template's keyframes
+    /// found through the index (algorithms.md §7.6) — much less work on a
+    /// large store, but a performance lacking a keyframe can be missed.
+    pub preselect: Option<String>,
 }
 
 /// Hits of one template across all motions.
@@ -114,6 +119,10 @@ pub struct RetrieveResult {
     pub hits: Vec<TemplateHit>,
     /// Server-side time in microseconds.
     pub took_us: u64,
+    /// DP cells computed (template length × frames searched).
+    pub cells_computed: u64,
+    /// DP cells of a full retrieval over every stored frame.
+    pub cells_total: u64,
 }
 
 /// Every hit of a template in the stored motions, by cost (§7.4–7.5).
@@ -127,11 +136,32 @@ pub async fn retrieve(
     let t0 = std::time::Instant::now();
     let tau = b.tau.unwrap_or(0.1);
     let limit = b.limit.unwrap_or(100).clamp(1, 100_000);
+    let keyframes = match b.preselect.as_deref() {
+        None | Some("none") => false,
+        Some("keyframes") => true,
+        Some(other) => {
+            return Err(crate::engine::Error::BadRequest {
+                code: "invalid_field",
+                message: format!("preselect \"{other}\": expected none or keyframes"),
+            }
+            .into())
+        }
+    };
     let e = engine.clone();
-    let hits = engine.cpu(move || e.retrieve(&id, tau, limit)).await??;
+    let (hits, cells_computed, cells_total) = engine
+        .cpu(move || {
+            if keyframes {
+                e.retrieve_keyframes(&id, tau, limit)
+            } else {
+                e.retrieve(&id, tau, limit)
+            }
+        })
+        .await??;
     Ok(Json(RetrieveResult {
         hits,
         took_us: t0.elapsed().as_micros() as u64,
+        cells_computed,
+        cells_total,
     }))
 }
 
