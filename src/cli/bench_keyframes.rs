@@ -117,7 +117,36 @@ pub fn run(
         100.0 * n_kept as f64 / n_full.max(1) as f64
     )?;
 
-    // 2. Leave one actor out: relevant clips found by the full DP and by the
+    // 2. The same material as one long stream (a recording session).
+    let stream: Vec<u64> = docs.iter().flat_map(|d| d.iter().copied()).collect();
+    let one: Vec<&[u64]> = vec![&stream];
+    let index = index_of(&one)?;
+    let searcher = index.searcher();
+    let (mut t_full, mut t_kf) = (0.0, 0.0);
+    let (mut total, mut computed, mut n_full, mut n_kept) = (0u64, 0u64, 0usize, 0usize);
+    pool.install(|| {
+        for (t, m) in &templates {
+            let s = Instant::now();
+            let full = retrieve(m, &one, &params);
+            t_full += s.elapsed().as_secs_f64();
+            let s = Instant::now();
+            let (fast, stats) = retrieve_keyframes(t, m, &searcher, &params, &kp);
+            t_kf += s.elapsed().as_secs_f64();
+            total += stats.cells_total;
+            computed += stats.cells_computed;
+            n_full += full.len();
+            n_kept += kept(&full, &fast);
+        }
+    });
+    writeln!(
+        out,
+        "one long stream ({} frames), one core: full DP {t_full:.3} s; keyframes {t_kf:.3} s ({:.1}× faster), {:.1} % of the DP cells, {n_kept}/{n_full} of the full DP's hits kept",
+        stream.len(),
+        t_full / t_kf.max(1e-12),
+        100.0 * computed as f64 / total.max(1) as f64,
+    )?;
+
+    // 3. Leave one actor out: relevant clips found by the full DP and by the
     //    keyframe retrieval, with templates that never saw the test actor.
     let mut groups: Vec<&str> = clips.iter().map(|c| c.group.as_str()).collect();
     groups.sort_unstable();
