@@ -234,7 +234,11 @@ impl Store {
             move |source| StoreError::Io { path, source }
         };
         std::fs::create_dir_all(dir).map_err(io(dir))?;
-        let tmp = dir.join(format!(".{hash}.{}.tmp", std::process::id()));
+        // Unique per call: two requests storing the same bytes at once (e.g. the
+        // same skeleton in two uploads) must not share a temporary file.
+        static NEXT_TMP: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let n = NEXT_TMP.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let tmp = dir.join(format!(".{hash}.{}.{n}.tmp", std::process::id()));
         {
             use std::io::Write;
             let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
@@ -411,5 +415,27 @@ impl Store {
     /// Number of stored motions.
     pub fn n_motions(&self) -> usize {
         self.trees.motions.len()
+    }
+}
+
+#[cfg(test)]
+mod blob_tests {
+    use super::*;
+
+    #[test]
+    fn the_same_blob_stored_at_once_from_many_threads() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let bytes = vec![7u8; 1 << 16];
+        std::thread::scope(|s| {
+            for _ in 0..8 {
+                s.spawn(|| {
+                    for _ in 0..20 {
+                        assert_eq!(store.put_blob(&bytes).unwrap(), sha256_hex(&bytes));
+                    }
+                });
+            }
+        });
+        assert_eq!(store.get_blob(&sha256_hex(&bytes)).unwrap(), bytes);
     }
 }
