@@ -7,6 +7,7 @@ WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY config ./config
+COPY assets ./assets
 RUN cargo build --release --locked --bin relmo
 
 FROM debian:bookworm-slim

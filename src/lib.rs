@@ -2,12 +2,14 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod client;
 pub mod config;
 pub mod engine;
 pub mod features;
 pub mod http;
 pub mod index;
 pub mod mocap;
+pub mod render;
 pub mod segment;
 pub mod store;
 pub mod templates;

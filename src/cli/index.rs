@@ -7,6 +7,7 @@
 //! relmo query --index INDEX_DIR --example MOTION [--skeleton S.asf] [--from F --to F]
 //!             [--features 15,16,17,18 | --body-part legs] [--mode exact|fuzzy|adaptive]
 //!             [--mismatches K] [--limit N] [--rerank-dtw]
+//! relmo query --server URL (--motion ID | --example MOTION) …   (the server's index; see cli::client)
 //! relmo bench index [--data ../shared/data]
 //! ```
 //!
@@ -17,6 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use indicatif::ParallelProgressIterator;
 use rayon::prelude::*;
 
 use crate::features::{FeatureMatrix, FeatureSet};
@@ -50,12 +52,22 @@ pub struct BuildArgs {
 /// Arguments of `relmo query`.
 #[derive(Debug, clap::Args)]
 pub struct QueryArgs {
-    /// The index folder written by `relmo index build`.
-    #[arg(long)]
-    pub index: PathBuf,
-    /// The example motion (.amc with --skeleton, or .bvh).
-    #[arg(long)]
-    pub example: PathBuf,
+    /// The index folder written by `relmo index build` (not with --server).
+    #[arg(long, required_unless_present = "server", conflicts_with = "server")]
+    pub index: Option<PathBuf>,
+    /// The example motion (.amc with --skeleton, or .bvh). With --server: sent
+    /// as the query clip, or the stored motion with the same content.
+    #[arg(long, required_unless_present = "motion")]
+    pub example: Option<PathBuf>,
+    /// With --server: the id of a stored motion as the example.
+    #[arg(long, conflicts_with = "example", requires = "server")]
+    pub motion: Option<String>,
+    /// With --server: the stored skeleton of an AMC example the server does not store.
+    #[arg(long, requires = "server")]
+    pub skeleton_id: Option<String>,
+    /// Query a running server instead of a local index.
+    #[command(flatten)]
+    pub remote: super::client::ServerArgs,
     /// The ASF skeleton of an AMC example.
     #[arg(long, short = 's')]
     pub skeleton: Option<PathBuf>,
@@ -194,14 +206,23 @@ fn build(a: &BuildArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let inputs = expand_inputs(a)?;
     let set = FeatureSet::standard();
+    // Files parsed and frames computed, on stderr when it is a terminal.
+    let pb = super::progress::bar(inputs.len() as u64, "index");
+    let frames = std::sync::atomic::AtomicUsize::new(0);
     let computed: Vec<anyhow::Result<FeatureMatrix>> = inputs
         .par_iter()
         .map(|(m, s)| {
             let st = load_standard(m, s.as_deref(), None)
                 .with_context(|| format!("loading {}", m.display()))?;
-            Ok(set.compute(&st))
+            let f = set.compute(&st);
+            let n =
+                f.n_frames() + frames.fetch_add(f.n_frames(), std::sync::atomic::Ordering::Relaxed);
+            pb.set_message(format!("files, {n} frames"));
+            Ok(f)
         })
+        .progress_with(pb.clone())
         .collect();
+    pb.finish_and_clear();
     let mut index = MotionIndex::standard();
     let mut rows = Vec::new();
     for ((m, s), f) in inputs.iter().zip(computed) {
@@ -245,14 +266,20 @@ pub fn open_index(dir: &Path) -> anyhow::Result<MotionIndex> {
 
 /// Runs `relmo query`.
 pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
-    let index = open_index(&a.index)?;
+    if let Some(client) = a.remote.client()? {
+        return super::client::run_query(a, &client);
+    }
+    let (Some(index_dir), Some(example)) = (&a.index, &a.example) else {
+        bail!("give --index DIR and --example MOTION (or --server URL)");
+    };
+    let index = open_index(index_dir)?;
     let searcher = index.searcher();
-    let st = load_standard(&a.example, a.skeleton.as_deref(), a.joint_map.as_deref())
-        .with_context(|| format!("loading {}", a.example.display()))?;
+    let st = load_standard(example, a.skeleton.as_deref(), a.joint_map.as_deref())
+        .with_context(|| format!("loading {}", example.display()))?;
     let m = FeatureSet::standard().compute(&st);
     let n = m.n_frames();
     if n == 0 {
-        bail!("{}: the example has no frames", a.example.display());
+        bail!("{}: the example has no frames", example.display());
     }
     let from = a.from.unwrap_or(0);
     let to = a.to.unwrap_or(n - 1);
@@ -263,13 +290,7 @@ pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
             n_frames: n
         });
     }
-    let clip = FeatureMatrix::from_rows(
-        m.fps(),
-        m.rows()[from..=to].to_vec(),
-        m.feature_mask(),
-        FeatureSet::standard().mirror_permutation(),
-    )
-    .decimate_to(30.0);
+    let clip = m.frames(from, to).decimate_to(30.0);
     let mask = match (&a.features, &a.body_part) {
         (Some(f), _) => FeatureMask::parse(f)?,
         (None, Some(b)) => FeatureMask::parse(b)?,

@@ -14,9 +14,12 @@ macro_rules! outln {
 mod bench;
 mod bench_http;
 mod bench_keyframes;
+mod client;
 pub mod features;
 mod index;
+mod plot;
 mod positions;
+mod progress;
 mod serve;
 mod templates;
 
@@ -64,6 +67,11 @@ enum Command {
     /// Leave-one-actor-out evaluation of MT classification and retrieval.
     #[command(subcommand)]
     Eval(templates::EvalCommand),
+    /// Pictures (PNG or SVG): feature matrices, templates, Δ curves, query hits.
+    #[command(subcommand)]
+    Plot(plot::PlotCommand),
+    /// Upload a folder of motions to a running server (resumable, with progress).
+    Ingest(client::IngestArgs),
 }
 
 /// Runs the command line and maps errors to exit codes (1: the work failed, 2: usage).
@@ -84,6 +92,8 @@ pub fn main() -> std::process::ExitCode {
         Command::Annotate(a) => templates::run_annotate(a),
         Command::Retrieve(a) => templates::run_retrieve(a),
         Command::Eval(c) => templates::run_eval(c),
+        Command::Plot(c) => plot::run(c),
+        Command::Ingest(a) => client::run_ingest(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -5,6 +5,7 @@
 //! relmo template learn --name NAME --manifest clips.csv --out NAME.mt.json   # CSV path,skeleton
 //! relmo classify --templates DIR [--skeleton S.asf] MOTION
 //! relmo annotate --templates DIR [--skeleton S.asf] MOTION [--tau 0.1]
+//! relmo classify|annotate --server URL MOTION_ID_OR_STORED_FILE …   (the server's templates; cli::client)
 //! relmo retrieve --template T.mt.json [--skeleton S.asf] MOTIONS… [--tau 0.1]
 //! relmo eval classify --manifest labels.csv
 //! relmo eval retrieve --manifest labels.csv [--tau 0.05,0.1]
@@ -20,6 +21,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use indicatif::ParallelProgressIterator;
 use rayon::prelude::*;
 use serde_json::json;
 
@@ -70,12 +72,18 @@ pub struct LearnArgs {
 /// Arguments of `relmo classify`.
 #[derive(Debug, clap::Args)]
 pub struct ClassifyArgs {
-    /// Folder of `*.json` templates (one class each).
-    #[arg(long)]
-    pub templates: PathBuf,
-    /// The motion.
+    /// Folder of `*.json` templates (one class each; not with --server).
+    #[arg(long, required_unless_present = "server", conflicts_with = "server")]
+    pub templates: Option<PathBuf>,
+    /// The motion. With --server: a stored motion's id, or a file the server stores.
     #[command(flatten)]
     pub input: MotionInput,
+    /// With --server: rank only these stored templates (default: all).
+    #[arg(long = "template-id", value_name = "ID", requires = "server")]
+    pub template_ids: Vec<String>,
+    /// Classify with a running server's templates instead of a local folder.
+    #[command(flatten)]
+    pub remote: super::client::ServerArgs,
     /// Quantisation threshold δ.
     #[arg(long, default_value_t = DEFAULT_DELTA)]
     pub delta: f64,
@@ -84,12 +92,18 @@ pub struct ClassifyArgs {
 /// Arguments of `relmo annotate`.
 #[derive(Debug, clap::Args)]
 pub struct AnnotateArgs {
-    /// Folder of `*.json` templates (one class each).
-    #[arg(long)]
-    pub templates: PathBuf,
-    /// The motion.
+    /// Folder of `*.json` templates (one class each; not with --server).
+    #[arg(long, required_unless_present = "server", conflicts_with = "server")]
+    pub templates: Option<PathBuf>,
+    /// The motion. With --server: a stored motion's id, or a file the server stores.
     #[command(flatten)]
     pub input: MotionInput,
+    /// With --server: use only these stored templates (default: all).
+    #[arg(long = "template-id", value_name = "ID", requires = "server")]
+    pub template_ids: Vec<String>,
+    /// Annotate with a running server's templates instead of a local folder.
+    #[command(flatten)]
+    pub remote: super::client::ServerArgs,
     /// Hit threshold τ on Δ_C.
     #[arg(long, default_value_t = 0.1)]
     pub tau: f64,
@@ -324,7 +338,14 @@ fn num(x: f64) -> serde_json::Value {
 
 /// Runs `relmo classify`: prints `{"ranking": [{"label", "cost"}]}`, best first.
 pub fn run_classify(a: &ClassifyArgs) -> anyhow::Result<()> {
-    let ms = matchers(&a.templates, a.delta)?;
+    if let Some(client) = a.remote.client()? {
+        return super::client::run_classify(&a.input.motion, &a.template_ids, &client);
+    }
+    let dir = a
+        .templates
+        .as_deref()
+        .context("--templates DIR is required")?;
+    let ms = matchers(dir, a.delta)?;
     let (motion, opts) = a.input.load()?;
     let f = features_30(&motion, &opts)?;
     let ranking: Vec<serde_json::Value> = classify(&ms, f.rows())
@@ -337,7 +358,20 @@ pub fn run_classify(a: &ClassifyArgs) -> anyhow::Result<()> {
 /// Runs `relmo annotate`: prints `{"fps", "curves", "hits", "segments"}`.
 pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     check_tau(a.tau)?;
-    let ms = matchers(&a.templates, a.delta)?;
+    if let Some(client) = a.remote.client()? {
+        return super::client::run_annotate(
+            &a.input.motion,
+            &a.template_ids,
+            a.tau,
+            a.no_curves,
+            &client,
+        );
+    }
+    let dir = a
+        .templates
+        .as_deref()
+        .context("--templates DIR is required")?;
+    let ms = matchers(dir, a.delta)?;
     let (motion, opts) = a.input.load()?;
     let f = features_30(&motion, &opts)?;
     let ann = annotate(&ms, f.rows(), f.fps(), &HitParams::with_tau(a.tau));
@@ -443,7 +477,9 @@ pub fn load_labelled_hdm05(manifest: &Path) -> anyhow::Result<Vec<Clip>> {
     if rows.is_empty() {
         bail!("{}: no labelled HDM_<actor>_ clips", manifest.display());
     }
-    rows.par_iter()
+    let pb = super::progress::bar(rows.len() as u64, "clips");
+    let clips = rows
+        .par_iter()
         .map(|(p, s, label, actor, fps)| {
             Ok(Clip {
                 name: p.display().to_string(),
@@ -452,7 +488,10 @@ pub fn load_labelled_hdm05(manifest: &Path) -> anyhow::Result<Vec<Clip>> {
                 features: load_features(p, s.as_deref(), *fps)?,
             })
         })
-        .collect()
+        .progress_with(pb.clone())
+        .collect();
+    pb.finish_and_clear();
+    clips
 }
 
 /// Runs `relmo eval …`.
@@ -473,7 +512,9 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     match cmd {
         EvalCommand::Classify(_) => {
+            let spin = super::progress::spinner("classifying: leave-one-actor-out folds");
             let (mt, nn) = evaluate_classification(&clips, &opts)?;
+            spin.finish_and_clear();
             if a.json {
                 let j = |r: &crate::templates::eval::ClassificationResult| {
                     json!({"accuracy": r.accuracy(), "correct": r.correct, "total": r.total,
@@ -520,7 +561,9 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
             }
         }
         EvalCommand::Retrieve(_) => {
+            let spin = super::progress::spinner("retrieving: leave-one-actor-out folds");
             let results = evaluate_retrieval(&clips, &a.tau, &opts)?;
+            spin.finish_and_clear();
             if a.json {
                 let v: Vec<serde_json::Value> = results
                     .iter()

@@ -110,12 +110,7 @@ impl Engine {
                 r.motion_id
             )));
         }
-        let clip = FeatureMatrix::from_rows(
-            fm.fps(),
-            fm.rows()[from..=to].to_vec(),
-            fm.feature_mask(),
-            crate::features::FeatureSet::standard().mirror_permutation(),
-        );
+        let clip = fm.frames(from, to);
         Ok((clip.decimate_to(30.0), fm.fps()))
     }
 

@@ -147,6 +147,21 @@ pub struct FeatureMatrix {
 }
 
 impl FeatureMatrix {
+    /// Frames `from..=to` as a matrix of their own (same rate, mask and
+    /// mirror permutation).
+    ///
+    /// # Panics
+    /// When the range is not inside the matrix (callers check it first and
+    /// report their own error).
+    pub fn frames(&self, from: usize, to: usize) -> FeatureMatrix {
+        FeatureMatrix {
+            fps: self.fps,
+            rows: self.rows[from..=to].to_vec(),
+            mask: self.mask,
+            mirror: self.mirror,
+        }
+    }
+
     /// A matrix from per-frame rows. `mask` has one bit per defined feature;
     /// `mirror` is the set's left/right permutation.
     pub fn from_rows(

@@ -9,6 +9,7 @@ pub mod error;
 mod extract;
 pub mod meta;
 pub mod motions;
+pub mod pictures;
 pub mod queries;
 pub mod tasks;
 pub mod templates;
@@ -52,6 +53,7 @@ pub type AppState = Arc<Engine>;
         (name = "tasks", description = "Long-running work started by uploads"),
         (name = "queries", description = "Query by example or by feature progression (inverted-list index)"),
         (name = "templates", description = "Class motion templates: learn, edit, annotate, classify, retrieve"),
+        (name = "pictures", description = "PNG and SVG pictures of features and templates (annotations and queries answer pictures with ?format=png|svg or Accept)"),
         (name = "meta", description = "The feature set, health and metrics")
     )
 )]
@@ -71,6 +73,10 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(templates::retrieve))
         .routes(routes!(templates::annotate))
         .routes(routes!(templates::classify))
+        .routes(routes!(pictures::features_png))
+        .routes(routes!(pictures::features_svg))
+        .routes(routes!(pictures::template_png))
+        .routes(routes!(pictures::template_svg))
         .routes(routes!(tasks::get_task))
         .routes(routes!(tasks::list_tasks))
         .routes(routes!(meta::feature_set))

@@ -7,7 +7,7 @@ use serde::Deserialize;
 use utoipa::ToSchema;
 
 use super::error::{ApiError, ApiResult, CommonErrors};
-use super::extract::Json;
+use super::extract::{Json, Query};
 use super::AppState;
 use crate::engine::query::{Example, QueryRequest, QueryResult};
 use crate::engine::Error;
@@ -83,12 +83,21 @@ fn invalid(msg: impl Into<String>) -> ApiError {
 /// Example: `{"example": {"motion_id": "m…", "from_s": 1.0, "to_s": 2.5},
 /// "body_part": "legs", "mode": "adaptive"}`. Hits carry the motion, native
 /// frames, seconds and a score (higher is better), best first.
+///
+/// With `?format=png|svg` or `Accept: image/png` / `image/svg+xml` the answer
+/// is a picture of the hits on a timeline instead.
 #[utoipa::path(post, path = "/v1/queries", tag = "queries", request_body = QueryBody,
-    responses((status = 200, description = "Hits, best first", body = QueryResult), CommonErrors))]
+    params(super::pictures::PictureQuery),
+    responses((status = 200, description = "Hits, best first (JSON), or their picture", content(
+        (QueryResult = "application/json"), (String = "image/png"), (String = "image/svg+xml"))), CommonErrors))]
 pub async fn run_query(
     State(engine): State<AppState>,
+    headers: axum::http::HeaderMap,
+    Query(pq): Query<super::pictures::PictureQuery>,
     Json(body): Json<QueryBody>,
-) -> ApiResult<Json<QueryResult>> {
+) -> ApiResult<axum::response::Response> {
+    use axum::response::IntoResponse;
+    let picture = super::pictures::negotiate(&headers, pq.format.as_deref())?;
     let mask = match (&body.features, &body.body_part) {
         (Some(_), Some(_)) => return Err(invalid("give `features` or `body_part`, not both")),
         (Some(ids), None) => FeatureMask::from_ids(ids).map_err(|e| invalid(e.to_string()))?,
@@ -141,7 +150,10 @@ pub async fn run_query(
     };
     let e = engine.clone();
     let result = engine.cpu(move || e.query(&req)).await??;
-    Ok(Json(result))
+    match picture {
+        Some(format) => super::pictures::query_picture(engine, result, format, pq.width).await,
+        None => Ok(Json(result).into_response()),
+    }
 }
 
 async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::error::{ApiResult, CommonErrors};
-use super::extract::{Json, Path};
+use super::extract::{Json, Path, Query};
 use super::AppState;
 use crate::engine::templates::{
     AnnotationResult, ClassRank, ExampleRef, TemplateHit, TemplateRecord,
@@ -180,12 +180,33 @@ pub struct AnnotateBody {
 }
 
 /// Δ curves (JSON arrays) and hits of a motion against chosen or all templates.
+///
+/// With `?format=png|svg` or `Accept: image/png` / `image/svg+xml` the answer
+/// is a picture of the curves with τ and the hits instead (`curve_step` is
+/// ignored there).
 #[utoipa::path(post, path = "/v1/annotations", tag = "templates", request_body = AnnotateBody,
-    responses((status = 200, description = "Curves and hits", body = AnnotationResult), CommonErrors))]
+    params(super::pictures::PictureQuery),
+    responses((status = 200, description = "Curves and hits (JSON), or their picture", content(
+        (AnnotationResult = "application/json"), (String = "image/png"), (String = "image/svg+xml"))), CommonErrors))]
 pub async fn annotate(
     State(engine): State<AppState>,
+    headers: axum::http::HeaderMap,
+    Query(pq): Query<super::pictures::PictureQuery>,
     Json(b): Json<AnnotateBody>,
-) -> ApiResult<Json<AnnotationResult>> {
+) -> ApiResult<axum::response::Response> {
+    use axum::response::IntoResponse;
+    if let Some(format) = super::pictures::negotiate(&headers, pq.format.as_deref())? {
+        let tau = b.tau.unwrap_or(0.1);
+        return super::pictures::annotation_picture(
+            engine,
+            b.motion_id,
+            b.template_ids,
+            tau,
+            format,
+            pq.width,
+        )
+        .await;
+    }
     let e = engine.clone();
     let r = engine
         .cpu(move || {
@@ -197,7 +218,7 @@ pub async fn annotate(
             )
         })
         .await??;
-    Ok(Json(r))
+    Ok(Json(r).into_response())
 }
 
 /// Classify a motion (range).

@@ -140,3 +140,37 @@ pub fn max_diff_by_name(a: &relmo::mocap::Trajectories, b: &relmo::mocap::Trajec
     }
     md
 }
+
+/// Starts the real `relmo serve` binary on 127.0.0.1:0 with its store in
+/// `data_dir`, waits for the address it logs (`addr=…`) and returns the
+/// child and its base URL (`http://IP:PORT`).
+pub fn spawn_server(data_dir: &Path) -> (std::process::Child, String) {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_relmo"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--data-dir"])
+        .arg(data_dir)
+        .env("RELMO__LOG__FILTER", "info")
+        .env_remove("RUST_LOG")
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("the relmo binary starts");
+    let stderr = child.stderr.take().expect("piped stderr");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(i) = line.find("addr=") {
+                let addr: String = line[i + 5..]
+                    .chars()
+                    .take_while(|c| !c.is_whitespace())
+                    .collect();
+                let _ = tx.send(addr);
+            }
+        }
+    });
+    let addr = rx
+        .recv_timeout(std::time::Duration::from_secs(60))
+        .expect("the server printed its address");
+    (child, format!("http://{addr}"))
+}

@@ -1,0 +1,387 @@
+//! Pictures (PNG, SVG) of a motion's features, of a template, of annotation
+//! curves and of query hits ([`crate::render`]).
+//!
+//! * `GET /v1/motions/{id}/features.png|.svg` (`rate`, a frame or time
+//!   range, `width`);
+//! * `GET /v1/templates/{id}/image.png|.svg` (`width`);
+//! * `POST /v1/annotations` and `POST /v1/queries` answer a picture instead
+//!   of JSON when asked with `?format=png|svg` or an `Accept` header that
+//!   prefers `image/png` or `image/svg+xml` ([`negotiate`]).
+//!
+//! Rendering runs on the engine's CPU pool; errors keep the JSON error shape.
+
+use axum::extract::State;
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use utoipa::IntoParams;
+
+use super::error::{ApiError, ApiResult, CommonErrors};
+use super::extract::{Path, Query};
+use super::AppState;
+use crate::engine::query::QueryResult;
+use crate::engine::Error;
+use crate::features::FeatureSet;
+use crate::render::{
+    self, CurveChart, CurveHit, CurveSeries, Format, RenderError, TimelineHit, TimelineRow,
+};
+use crate::templates::MotionTemplate;
+
+fn invalid(message: impl Into<String>) -> ApiError {
+    ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field", message)
+}
+
+fn render_err(e: RenderError) -> Error {
+    match e {
+        RenderError::Invalid(m) => Error::BadRequest {
+            code: "invalid_field",
+            message: m,
+        },
+        other => Error::Internal(other.to_string()),
+    }
+}
+
+fn options(width: Option<u32>, title: Option<String>) -> render::Options {
+    render::Options {
+        width: width.unwrap_or(render::Options::default().width),
+        title,
+    }
+}
+
+fn picture_response(format: Format, bytes: Vec<u8>) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, format.content_type()),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        bytes,
+    )
+        .into_response()
+}
+
+/// `?format=` and `?width=` of the POST routes that can answer a picture.
+#[derive(Debug, Default, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct PictureQuery {
+    /// `json` (default), `png` or `svg`; overrides the `Accept` header.
+    pub format: Option<String>,
+    /// Picture width in pixels (400–4000, default 1000).
+    pub width: Option<u32>,
+}
+
+/// The picture format a request asks for, or `None` for JSON: `format`
+/// (`json`, `png`, `svg`) wins; otherwise the `Accept` media range with the
+/// highest q among `application/json`, `image/png` and `image/svg+xml`
+/// (earlier wins ties; `*/*`, no header or only other types give JSON).
+pub fn negotiate(headers: &HeaderMap, format: Option<&str>) -> ApiResult<Option<Format>> {
+    if let Some(f) = format {
+        return match f.to_ascii_lowercase().as_str() {
+            "json" => Ok(None),
+            other => Format::from_name(other)
+                .map(Some)
+                .ok_or_else(|| invalid(format!("format \"{f}\": expected json, png or svg"))),
+        };
+    }
+    let accept = headers
+        .get_all(header::ACCEPT)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .collect::<Vec<_>>()
+        .join(",");
+    let mut best: Option<(f64, Option<Format>)> = None;
+    for range in accept.split(',') {
+        let mut parts = range.split(';');
+        let media = parts.next().unwrap_or("").trim().to_ascii_lowercase();
+        let q = parts
+            .filter_map(|p| p.trim().strip_prefix("q=").map(str::to_string))
+            .next()
+            .and_then(|q| q.trim().parse::<f64>().ok())
+            .unwrap_or(1.0);
+        let choice = match media.as_str() {
+            "application/json" => None,
+            "image/png" => Some(Format::Png),
+            "image/svg+xml" => Some(Format::Svg),
+            _ => continue,
+        };
+        if q > 0.0 && best.is_none_or(|(bq, _)| q > bq) {
+            best = Some((q, choice));
+        }
+    }
+    Ok(best.and_then(|(_, c)| c))
+}
+
+/// Options of `GET /v1/motions/{id}/features.png|.svg`.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
+pub struct FeaturePictureParams {
+    /// `native` (the file's rate, default) or `30`.
+    pub rate: Option<String>,
+    /// First native frame (default 0).
+    pub from_frame: Option<usize>,
+    /// Last native frame, inclusive (default: the last).
+    pub to_frame: Option<usize>,
+    /// Or the start time in seconds.
+    pub from_s: Option<f64>,
+    /// And the end time in seconds.
+    pub to_s: Option<f64>,
+    /// Picture width in pixels (400–4000, default 1000).
+    pub width: Option<u32>,
+}
+
+/// The native frame range `from..=to` that `p` selects in `n` frames at `fps`.
+fn frame_range(p: &FeaturePictureParams, n: usize, fps: f64) -> ApiResult<(usize, usize)> {
+    if (p.from_frame.is_some() || p.to_frame.is_some()) && (p.from_s.is_some() || p.to_s.is_some())
+    {
+        return Err(invalid(
+            "give frames (from_frame, to_frame) or seconds (from_s, to_s), not both",
+        ));
+    }
+    for (name, v) in [("from_s", p.from_s), ("to_s", p.to_s)] {
+        if let Some(s) = v {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(invalid(format!("{name} {s} is not a time ≥ 0")));
+            }
+        }
+    }
+    let last = n.saturating_sub(1);
+    let from = p
+        .from_frame
+        .or(p.from_s.map(|s| (s * fps).floor() as usize))
+        .unwrap_or(0);
+    let to = p
+        .to_frame
+        .or(p
+            .to_s
+            .map(|s| ((s * fps).ceil() as usize).saturating_sub(1)))
+        .unwrap_or(last);
+    if n == 0 || from > to || to > last {
+        return Err(invalid(format!(
+            "frames {from}..={to} are outside the motion's {n} frames"
+        )));
+    }
+    Ok((from, to))
+}
+
+async fn features_picture(
+    engine: AppState,
+    id: String,
+    p: FeaturePictureParams,
+    format: Format,
+) -> ApiResult<Response> {
+    let rate30 = match p.rate.as_deref() {
+        None | Some("native") => false,
+        Some("30") => true,
+        Some(other) => return Err(invalid(format!("rate \"{other}\": expected native or 30"))),
+    };
+    let rec = engine.motion(&id)?;
+    let e = engine.clone();
+    let id2 = id.clone();
+    let m = engine.blocking(move || e.features(&id2, None)).await??;
+    let (from, to) = frame_range(&p, m.n_frames(), m.fps())?;
+    let bytes = engine
+        .cpu(move || -> Result<Vec<u8>, Error> {
+            let set = FeatureSet::standard();
+            let mut cut = m.frames(from, to);
+            if rate30 {
+                cut = cut.decimate_to(30.0);
+            }
+            let title = format!(
+                "{}: relational features, frames {from}–{to} ({} frames at {} Hz)",
+                rec.name,
+                cut.n_frames(),
+                (cut.fps() * 100.0).round() / 100.0
+            );
+            let start_s = from as f64 / m.fps();
+            let pic =
+                render::feature_matrix_from(&cut, set, start_s, &options(p.width, Some(title)))
+                    .map_err(render_err)?;
+            pic.encode(format).map_err(render_err)
+        })
+        .await??;
+    Ok(picture_response(format, bytes))
+}
+
+/// A motion's feature matrix as a PNG: features × time, grouped by sub-index.
+#[utoipa::path(get, path = "/v1/motions/{id}/features.png", tag = "pictures",
+    params(("id" = String, Path, description = "Motion id"), FeaturePictureParams),
+    responses((status = 200, description = "The feature matrix (black = on)", body = String, content_type = "image/png"), CommonErrors))]
+pub async fn features_png(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Query(p): Query<FeaturePictureParams>,
+) -> ApiResult<Response> {
+    features_picture(engine, id, p, Format::Png).await
+}
+
+/// A motion's feature matrix as an SVG: features × time, grouped by sub-index.
+#[utoipa::path(get, path = "/v1/motions/{id}/features.svg", tag = "pictures",
+    params(("id" = String, Path, description = "Motion id"), FeaturePictureParams),
+    responses((status = 200, description = "The feature matrix (black = on)", body = String, content_type = "image/svg+xml"), CommonErrors))]
+pub async fn features_svg(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Query(p): Query<FeaturePictureParams>,
+) -> ApiResult<Response> {
+    features_picture(engine, id, p, Format::Svg).await
+}
+
+/// Options of `GET /v1/templates/{id}/image.png|.svg`.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+#[serde(deny_unknown_fields)]
+pub struct TemplatePictureParams {
+    /// Picture width in pixels (400–4000, default 1000).
+    pub width: Option<u32>,
+}
+
+async fn template_picture(
+    engine: AppState,
+    id: String,
+    p: TemplatePictureParams,
+    format: Format,
+) -> ApiResult<Response> {
+    let rec = engine.template(&id)?;
+    let bytes = engine
+        .cpu(move || -> Result<Vec<u8>, Error> {
+            let t =
+                MotionTemplate::try_from(rec.template.clone()).map_err(|e| Error::BadRequest {
+                    code: "invalid_field",
+                    message: e.to_string(),
+                })?;
+            let pic = render::template(
+                &t,
+                rec.delta,
+                FeatureSet::standard(),
+                &options(p.width, None),
+            )
+            .map_err(render_err)?;
+            pic.encode(format).map_err(render_err)
+        })
+        .await??;
+    Ok(picture_response(format, bytes))
+}
+
+/// A template as a PNG: real values in grey beside the quantised MT (Fig. 21).
+#[utoipa::path(get, path = "/v1/templates/{id}/image.png", tag = "pictures",
+    params(("id" = String, Path, description = "Template id"), TemplatePictureParams),
+    responses((status = 200, description = "The template", body = String, content_type = "image/png"), CommonErrors))]
+pub async fn template_png(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Query(p): Query<TemplatePictureParams>,
+) -> ApiResult<Response> {
+    template_picture(engine, id, p, Format::Png).await
+}
+
+/// A template as an SVG: real values in grey beside the quantised MT (Fig. 21).
+#[utoipa::path(get, path = "/v1/templates/{id}/image.svg", tag = "pictures",
+    params(("id" = String, Path, description = "Template id"), TemplatePictureParams),
+    responses((status = 200, description = "The template", body = String, content_type = "image/svg+xml"), CommonErrors))]
+pub async fn template_svg(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Query(p): Query<TemplatePictureParams>,
+) -> ApiResult<Response> {
+    template_picture(engine, id, p, Format::Svg).await
+}
+
+/// The picture of `POST /v1/annotations`: the Δ curves (every 30 Hz frame)
+/// with τ and the hits.
+pub async fn annotation_picture(
+    engine: AppState,
+    motion_id: String,
+    template_ids: Option<Vec<String>>,
+    tau: f64,
+    format: Format,
+    width: Option<u32>,
+) -> ApiResult<Response> {
+    let rec = engine.motion(&motion_id)?;
+    let e = engine.clone();
+    let bytes = engine
+        .cpu(move || -> Result<Vec<u8>, Error> {
+            let r = e.annotate(&motion_id, template_ids.as_deref(), tau, 1)?;
+            let chart = CurveChart {
+                fps: r.fps,
+                series: r
+                    .curves
+                    .iter()
+                    .map(|(label, v)| CurveSeries {
+                        label: label.clone(),
+                        values: v.iter().map(|x| x.unwrap_or(f64::INFINITY)).collect(),
+                    })
+                    .collect(),
+                tau,
+                hits: r
+                    .hits
+                    .iter()
+                    .map(|h| CurveHit {
+                        label: h.label.clone(),
+                        start_frame: h.start_frame,
+                        end_frame: h.end_frame,
+                        cost: h.cost,
+                    })
+                    .collect(),
+            };
+            let title = format!(
+                "{}: Δ curves of {}, {} at τ = {tau}",
+                rec.name,
+                render::count_noun(chart.series.len(), "template"),
+                render::count_noun(chart.hits.len(), "hit")
+            );
+            let pic = render::curves(&chart, &options(width, Some(title))).map_err(render_err)?;
+            pic.encode(format).map_err(render_err)
+        })
+        .await??;
+    Ok(picture_response(format, bytes))
+}
+
+/// The picture of `POST /v1/queries`: the hits on a timeline, one row per
+/// motion (the motion of the best hit first), ranks as labels.
+pub async fn query_picture(
+    engine: AppState,
+    result: QueryResult,
+    format: Format,
+    width: Option<u32>,
+) -> ApiResult<Response> {
+    let e = engine.clone();
+    let bytes = engine
+        .cpu(move || -> Result<Vec<u8>, Error> {
+            let mut rows: Vec<(String, TimelineRow)> = Vec::new();
+            for (i, h) in result.hits.iter().enumerate() {
+                let pos = match rows.iter().position(|(id, _)| *id == h.motion_id) {
+                    Some(p) => p,
+                    None => {
+                        let duration_s = e.motion(&h.motion_id).ok().map(|m| m.duration_s);
+                        rows.push((
+                            h.motion_id.clone(),
+                            TimelineRow {
+                                label: h.name.clone(),
+                                duration_s,
+                                hits: Vec::new(),
+                            },
+                        ));
+                        rows.len() - 1
+                    }
+                };
+                rows[pos].1.hits.push(TimelineHit {
+                    start_s: h.start_s,
+                    end_s: h.end_s,
+                    score: h.score,
+                    rank: i + 1,
+                });
+            }
+            let rows: Vec<TimelineRow> = rows.into_iter().map(|(_, r)| r).collect();
+            let title = format!(
+                "query: {} of {} in {}",
+                result.hits.len(),
+                render::count_noun(result.n_hits, "hit"),
+                render::count_noun(rows.len(), "motion")
+            );
+            let pic =
+                render::hits_timeline(&rows, &options(width, Some(title))).map_err(render_err)?;
+            pic.encode(format).map_err(render_err)
+        })
+        .await??;
+    Ok(picture_response(format, bytes))
+}
