@@ -8,6 +8,7 @@ COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY config ./config
 COPY assets ./assets
+COPY ui ./ui
 RUN cargo build --release --locked --bin relmo
 
 FROM debian:bookworm-slim

@@ -417,6 +417,30 @@ async fn writes_need_the_api_key_when_one_is_configured() {
         StatusCode::OK,
         "reads stay open"
     );
+    // queries are POSTs that only read: no key needed (an explicit
+    // progression, so the answer does not depend on the upload's task)
+    let (s, q) = app
+        .send(
+            Request::post("/v1/queries")
+                .header("content-type", "application/json")
+                .body(Body::from(r#"{"progression": ["F15=1"]}"#))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(s, StatusCode::OK, "{q}");
+    // learning a template writes: refused without the key
+    let (s, e) = app
+        .send(
+            Request::post("/v1/templates")
+                .header("content-type", "application/json")
+                .body(Body::from(r#"{"name": "x", "examples": []}"#))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNAUTHORIZED, Some("unauthorized"))
+    );
 }
 
 #[tokio::test]

@@ -13,6 +13,7 @@ pub mod pictures;
 pub mod queries;
 pub mod tasks;
 pub mod templates;
+pub mod ui;
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -107,9 +108,25 @@ impl MakeRequestId for Counter {
     }
 }
 
+/// Whether a request changes the store (and so needs the API key when one is
+/// configured). Queries, annotations, classifications and retrievals are
+/// POSTs that only read: they stay open like GETs.
+fn is_write(method: &Method, path: &str) -> bool {
+    match *method {
+        Method::GET | Method::HEAD | Method::OPTIONS => false,
+        Method::POST => {
+            !matches!(
+                path,
+                "/v1/queries" | "/v1/annotations" | "/v1/classifications"
+            ) && !(path.starts_with("/v1/templates/") && path.ends_with("/retrieve"))
+        }
+        _ => true,
+    }
+}
+
 async fn api_key(State(engine): State<AppState>, req: Request, next: Next) -> Response {
     let key = &engine.config().server.api_key;
-    let write = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
+    let write = is_write(req.method(), req.uri().path());
     if write && !key.is_empty() {
         let given = req.headers().get("x-api-key").and_then(|v| v.to_str().ok());
         if given != Some(key.as_str()) {
@@ -167,6 +184,7 @@ pub fn app(engine: AppState) -> Router {
     };
     let limit = (cfg.body_limit_mb as usize).saturating_mul(1 << 20);
     api.merge(SwaggerUi::new("/docs").url("/openapi.json", spec))
+        .merge(ui::routes())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(middleware::from_fn_with_state(engine.clone(), api_key))

@@ -299,6 +299,77 @@ pub struct TrajectoriesView {
     pub joints: Vec<String>,
     /// `[frame][joint][x, y, z]`.
     pub positions: Vec<Vec<[f32; 3]>>,
+    /// Index (into `joints`) of each point's parent, `null` for the root:
+    /// the bones to draw. The 22 standard joints use the standard tree
+    /// (hips and belly from the root, shoulders from the neck); the extra
+    /// points of `joints=all` use the skeleton's own hierarchy.
+    pub parents: Vec<Option<usize>>,
+}
+
+/// Parent of each standard joint (index into [`crate::mocap::StandardJoint::ALL`]):
+/// the tree the UI draws.
+const STANDARD_PARENTS: [Option<usize>; 22] = [
+    None,     // root
+    Some(0),  // lhip
+    Some(0),  // rhip
+    Some(1),  // lknee
+    Some(2),  // rknee
+    Some(3),  // lankle
+    Some(4),  // rankle
+    Some(5),  // ltoes
+    Some(6),  // rtoes
+    Some(0),  // belly
+    Some(9),  // chest
+    Some(10), // neck
+    Some(11), // head
+    Some(12), // headtop
+    Some(11), // lshoulder
+    Some(11), // rshoulder
+    Some(14), // lelbow
+    Some(15), // relbow
+    Some(16), // lwrist
+    Some(17), // rwrist
+    Some(18), // lfingers
+    Some(19), // rfingers
+];
+
+/// Parents of the points of `tr`: the standard tree for the first 22, and
+/// for every further point (named after its skeleton joint, perhaps with
+/// `suffix`) the point of its skeleton parent.
+fn point_parents(
+    tr: &crate::mocap::Trajectories,
+    skel: &crate::mocap::Skeleton,
+    suffix: &str,
+) -> Vec<Option<usize>> {
+    let names = tr.names();
+    let n_std = STANDARD_PARENTS.len().min(names.len());
+    let mut out: Vec<Option<usize>> = STANDARD_PARENTS[..n_std].to_vec();
+    let find = |joint: &str| -> Option<usize> {
+        let suffixed = format!("{joint}{suffix}");
+        (n_std..names.len())
+            .find(|&k| names[k] == suffixed)
+            .or_else(|| (n_std..names.len()).find(|&k| names[k] == joint))
+            .or_else(|| (0..n_std).find(|&k| names[k] == joint))
+    };
+    for name in &names[n_std..] {
+        let base = name.strip_suffix(suffix).unwrap_or(name);
+        let parent = skel
+            .joints
+            .iter()
+            .find(|j| j.name == base || j.name == *name)
+            .and_then(|j| j.parent)
+            .and_then(|p| find(&skel.joints[p].name));
+        out.push(parent);
+    }
+    out
+}
+
+/// The serialised answer: the trajectories plus the parents.
+#[derive(Serialize)]
+struct TrajectoriesOut<'a> {
+    #[serde(flatten)]
+    tr: &'a crate::mocap::Trajectories,
+    parents: Vec<Option<usize>>,
 }
 
 /// A motion's joint positions (forward kinematics of the stored file).
@@ -335,7 +406,13 @@ pub async fn get_trajectories(
             } else {
                 crate::mocap::load::standard_trajectories(&m, jm.as_ref())?.into_trajectories()
             };
-            Ok(serde_json::to_vec(&tr).expect("trajectories serialise"))
+            let suffix = match m.skeleton().format {
+                crate::mocap::SkeletonFormat::Asf => "_bone",
+                crate::mocap::SkeletonFormat::Bvh => "_joint",
+            };
+            let parents = point_parents(&tr, m.skeleton(), suffix);
+            let out = TrajectoriesOut { tr: &tr, parents };
+            Ok(serde_json::to_vec(&out).expect("trajectories serialise"))
         })
         .await??;
     Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())

@@ -1,0 +1,72 @@
+// The relmo HTTP API (/v1), as small async functions. Errors are thrown as
+// `ApiError` with the server's {code, message, details}.
+
+/** An error answer of the API. */
+export class ApiError extends Error {
+  constructor(status, body) {
+    super(body && body.message ? `${body.message} (${body.code})` : `HTTP ${status}`);
+    this.status = status;
+    this.body = body;
+  }
+}
+
+// A server started with an API key refuses changes (uploads, deletes,
+// learning) without the header x-api-key. The key is asked for once, on the
+// first refusal, and kept for this browser tab only (sessionStorage).
+const KEY = 'relmo-api-key';
+
+async function call(method, path, body, retried = false) {
+  const init = { method, headers: {} };
+  const key = sessionStorage.getItem(KEY);
+  if (key) init.headers['x-api-key'] = key;
+  if (body instanceof FormData) init.body = body;
+  else if (body !== undefined) {
+    init.headers['content-type'] = 'application/json';
+    init.body = JSON.stringify(body);
+  }
+  const res = await fetch(path, init);
+  if (res.status === 204) return null;
+  let data = null;
+  const text = await res.text();
+  try { data = text ? JSON.parse(text) : null; } catch { data = { message: text }; }
+  if (res.status === 401 && !retried) {
+    const given = window.prompt('This server needs its API key for changes (x-api-key):');
+    if (given) {
+      sessionStorage.setItem(KEY, given);
+      return call(method, path, body, true);
+    }
+  }
+  if (!res.ok) throw new ApiError(res.status, data);
+  return data;
+}
+
+const enc = encodeURIComponent;
+
+/** Every motion (all pages), optionally of one label. */
+export async function listMotions(label) {
+  const out = [];
+  for (let offset = 0; ; ) {
+    const q = new URLSearchParams({ offset: String(offset), limit: '1000' });
+    if (label) q.set('label', label);
+    const page = await call('GET', `/v1/motions?${q}`);
+    out.push(...page.results);
+    offset += page.results.length;
+    if (page.results.length === 0 || offset >= page.total) return out;
+  }
+}
+
+export const getMotion = (id) => call('GET', `/v1/motions/${enc(id)}`);
+export const deleteMotion = (id) => call('DELETE', `/v1/motions/${enc(id)}`);
+export const upload = (form) => call('POST', '/v1/motions', form);
+export const getTask = (id) => call('GET', `/v1/tasks/${enc(id)}`);
+export const trajectories = (id) => call('GET', `/v1/motions/${enc(id)}/trajectories`);
+export const features = (id) => call('GET', `/v1/motions/${enc(id)}/features?rate=native&format=rows`);
+export const segments = (id) => call('GET', `/v1/motions/${enc(id)}/segments`);
+export const featureSet = () => call('GET', '/v1/features');
+export const query = (body) => call('POST', '/v1/queries', body);
+export const learnTemplate = (body) => call('POST', '/v1/templates', body);
+export const listTemplates = () => call('GET', '/v1/templates');
+export const getTemplate = (id) => call('GET', `/v1/templates/${enc(id)}`);
+export const deleteTemplate = (id) => call('DELETE', `/v1/templates/${enc(id)}`);
+export const annotate = (body) => call('POST', '/v1/annotations', body);
+export const classify = (body) => call('POST', '/v1/classifications', body);
