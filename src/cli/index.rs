@@ -290,7 +290,9 @@ pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
             n_frames: n
         });
     }
-    let clip = m.frames(from, to).decimate_to(30.0);
+    // the example's 30 Hz rows in the phase the index decimates documents
+    // (native frames t · k), as the server takes a stored example
+    let rows = m.decimated_rows(from, to, 30.0);
     let mask = match (&a.features, &a.body_part) {
         (Some(f), _) => FeatureMask::parse(f)?,
         (None, Some(b)) => FeatureMask::parse(b)?,
@@ -301,7 +303,7 @@ pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
         QueryMode::Fuzzy => Mode::Fuzzy,
         QueryMode::Adaptive => Mode::Adaptive,
     };
-    let mut q = Query::from_example(searcher.layout(), clip.rows(), mask, base)?;
+    let mut q = Query::from_example(searcher.layout(), &rows, mask, base)?;
     if a.mismatches > 0 {
         if base == Mode::Adaptive {
             bail!("--mismatches {} needs --mode exact or fuzzy: mismatches are undefined for adaptive hits (algorithms.md §6.5)", a.mismatches);
@@ -310,7 +312,7 @@ pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
         q.validate(searcher.layout())?;
     }
     if a.rerank_dtw {
-        q = q.with_dtw_rerank(clip.rows().to_vec(), mask);
+        q = q.with_dtw_rerank(rows.clone(), mask);
     }
     let t = Instant::now();
     let hits = searcher.search(&q)?;

@@ -119,6 +119,56 @@ pub struct QueryResult {
     pub took_us: u64,
 }
 
+/// Candidate segment ids up to which a query counts as small: its search
+/// then takes well under 0.1 ms (each candidate is verified by a few O(1)
+/// look-ups), so the server runs it on the async worker that received it
+/// instead of paying two thread hand-offs to the CPU pool.
+pub const SMALL_QUERY_CANDIDATES: usize = 8192;
+
+/// A query ready to run on a snapshot of the index ([`Engine::prepare_query`]).
+pub struct PreparedQuery {
+    searcher: Arc<Searcher>,
+    names: Arc<HashMap<String, String>>,
+    query: Query,
+    limit: usize,
+    t0: std::time::Instant,
+}
+
+impl PreparedQuery {
+    /// The segment ids the search starts from: per sub-index part, the
+    /// smallest fuzzy list (k + 1 smallest for k mismatches), summed. The
+    /// work of every hit algorithm is proportional to it (§6.3–6.5).
+    pub fn candidates(&self) -> usize {
+        let k = match self.query.mode {
+            Mode::Mismatch { k } => k,
+            _ => 0,
+        };
+        self.query
+            .parts
+            .iter()
+            .map(|part| {
+                let Some(s) = self.searcher.part(part.sub_index) else {
+                    return 0;
+                };
+                let mut sizes: Vec<usize> = part
+                    .query
+                    .positions()
+                    .iter()
+                    .map(|set| s.fuzzy_list_len(set))
+                    .collect();
+                sizes.sort_unstable();
+                sizes.iter().take(k + 1).sum::<usize>()
+            })
+            .sum()
+    }
+
+    /// Small enough to run on an async worker: at most
+    /// [`SMALL_QUERY_CANDIDATES`] candidates and no DTW re-ranking.
+    pub fn is_small(&self) -> bool {
+        self.query.rerank.is_none() && self.candidates() <= SMALL_QUERY_CANDIDATES
+    }
+}
+
 pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Error> {
     let motions = store.motions()?;
     let names: HashMap<String, String> = motions
@@ -238,8 +288,18 @@ impl Engine {
         self.snapshot().0
     }
 
-    /// Answers a query (CPU work: call from the pool).
+    /// Answers a query (CPU work: call from the pool, or see
+    /// [`Engine::prepare_query`]).
     pub fn query(&self, q: &QueryRequest) -> Result<QueryResult, Error> {
+        let p = self.prepare_query(q)?;
+        self.run_query(p)
+    }
+
+    /// The first, cheap half of [`Engine::query`]: the example's 30 Hz rows
+    /// (from the index for a stored motion) and the query on the current
+    /// snapshot. [`PreparedQuery::is_small`] then tells whether running it
+    /// is short enough for an async worker.
+    pub fn prepare_query(&self, q: &QueryRequest) -> Result<PreparedQuery, Error> {
         let t0 = std::time::Instant::now();
         let (searcher, names, doc_of) = self.snapshot();
         let bad = |e: crate::index::QueryError| Error::BadRequest {
@@ -283,12 +343,34 @@ impl Engine {
             }
             (false, _) => query,
         };
+        Ok(PreparedQuery {
+            searcher,
+            names,
+            query,
+            limit: q.limit,
+            t0,
+        })
+    }
+
+    /// The second half of [`Engine::query`]: the search and the hits.
+    pub fn run_query(&self, p: PreparedQuery) -> Result<QueryResult, Error> {
+        let PreparedQuery {
+            searcher,
+            names,
+            query,
+            limit,
+            t0,
+        } = p;
+        let bad = |e: crate::index::QueryError| Error::BadRequest {
+            code: "invalid_query",
+            message: e.to_string(),
+        };
         let hits = searcher.search(&query).map_err(bad)?;
         let n_hits = hits.len();
         let docs = searcher.documents();
         let hits = hits
             .iter()
-            .take(q.limit)
+            .take(limit)
             .filter_map(|h| {
                 let d = docs.get(&h.doc)?;
                 let name = names.get(&d.name).cloned().unwrap_or_default();
@@ -342,13 +424,7 @@ fn example_rows_30hz(
     to: Option<usize>,
 ) -> Result<Vec<u64>, Error> {
     let (from, to) = native_range(from, to, fm.n_frames())?;
-    let step = fm.decimation_step(30.0);
-    let first = from.div_ceil(step).min(to / step);
-    Ok(fm.rows()[first * step..=to]
-        .iter()
-        .step_by(step)
-        .copied()
-        .collect())
+    Ok(fm.decimated_rows(from, to, 30.0))
 }
 
 /// [`example_rows_30hz`] for an indexed motion, read from the index's own
@@ -372,6 +448,66 @@ fn indexed_example(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn candidates_are_the_smallest_fuzzy_list_counted_by_a_scan() {
+        let set = FeatureSet::standard();
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let rows: Vec<u64> = (0..3000)
+            .map(|t| {
+                if t % 5 == 0 {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                }
+                // few distinct lower-body codes, so lists are long
+                (x & set.mask()) & !(0xff0u64 << 14)
+            })
+            .collect();
+        let fm = FeatureMatrix::from_rows(30.0, rows.clone(), set.mask(), set.mirror_permutation());
+        let mut index = MotionIndex::standard();
+        index.add_motion("m", &fm).unwrap();
+        let searcher = Arc::new(index.searcher());
+        let legs = FeatureMask::parse("lower").unwrap();
+        for (mode, k) in [
+            (Mode::Exact, 0),
+            (Mode::Fuzzy, 0),
+            (Mode::Mismatch { k: 1 }, 1),
+        ] {
+            let query =
+                Query::from_example(searcher.layout(), &rows[100..160], legs, mode).unwrap();
+            let p = PreparedQuery {
+                searcher: searcher.clone(),
+                names: Arc::new(HashMap::new()),
+                query,
+                limit: 10,
+                t0: std::time::Instant::now(),
+            };
+            // brute force: per position, the segments whose code is in its set
+            let mut want = 0;
+            for part in &p.query.parts {
+                let seqs: Vec<(u32, Vec<u32>)> = index.parts()[part.sub_index]
+                    .documents()
+                    .map(|(d, e)| (d, crate::segment::feature_sequence(&e.segments)))
+                    .collect();
+                let mut sizes: Vec<usize> = part
+                    .query
+                    .positions()
+                    .iter()
+                    .map(|set| {
+                        seqs.iter()
+                            .flat_map(|(_, w)| w)
+                            .filter(|&&c| set.contains(c))
+                            .count()
+                    })
+                    .collect();
+                sizes.sort_unstable();
+                want += sizes.iter().take(k + 1).sum::<usize>();
+            }
+            assert_eq!(p.candidates(), want, "{mode:?}");
+            assert_eq!(p.is_small(), want <= SMALL_QUERY_CANDIDATES);
+        }
+    }
 
     #[test]
     fn indexed_examples_equal_the_decimated_feature_rows() {

@@ -241,6 +241,20 @@ impl FeatureMatrix {
         }
     }
 
+    /// The rows of [`FeatureMatrix::decimate_to`]`(target_fps)` whose native
+    /// frame lies in `from..=to` — native frames t · k, as the index
+    /// decimates its documents (§5.2) — and at least one (the last t · k ≤
+    /// `to`). `from..=to` must lie inside the matrix.
+    pub fn decimated_rows(&self, from: usize, to: usize, target_fps: f64) -> Vec<u64> {
+        let k = self.decimation_step(target_fps);
+        let first = from.div_ceil(k).min(to / k);
+        self.rows[first * k..=to]
+            .iter()
+            .step_by(k)
+            .copied()
+            .collect()
+    }
+
     /// The k of [`FeatureMatrix::decimate_to`]: round(fps / target), at least 1.
     pub fn decimation_step(&self, target_fps: f64) -> usize {
         let k = (self.fps / target_fps).round();

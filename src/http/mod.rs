@@ -115,10 +115,11 @@ fn is_write(method: &Method, path: &str) -> bool {
     match *method {
         Method::GET | Method::HEAD | Method::OPTIONS => false,
         Method::POST => {
-            !matches!(
+            let reads = matches!(
                 path,
                 "/v1/queries" | "/v1/annotations" | "/v1/classifications"
-            ) && !(path.starts_with("/v1/templates/") && path.ends_with("/retrieve"))
+            ) || (path.starts_with("/v1/templates/") && path.ends_with("/retrieve"));
+            !reads
         }
         _ => true,
     }

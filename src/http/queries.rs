@@ -148,8 +148,15 @@ pub async fn run_query(
         dtw_rerank,
         limit,
     };
-    let e = engine.clone();
-    let result = engine.cpu(move || e.query(&req)).await??;
+    // A small query runs right here (well under 0.1 ms); a large one, or one
+    // with DTW re-ranking, on the CPU pool so it never holds up this worker.
+    let prepared = engine.prepare_query(&req)?;
+    let result = if prepared.is_small() {
+        engine.run_query(prepared)?
+    } else {
+        let e = engine.clone();
+        engine.cpu(move || e.run_query(prepared)).await??
+    };
     match picture {
         Some(format) => super::pictures::query_picture(engine, result, format, pq.width).await,
         None => Ok(Json(result).into_response()),
