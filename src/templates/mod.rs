@@ -41,7 +41,10 @@
 //!   DTW 63/66 (0.955). Retrieval (`relmo eval retrieve`): τ = 0.1 macro
 //!   precision 0.744, recall 0.955; τ = 0.05 precision 0.909, recall 0.636.
 //! * `relmo bench templates`: about 1.0–1.2 × 10⁹ DP cells/s on one core
-//!   (AVX-512 kernel).
+//!   (AVX-512 kernel). Keyframe pre-selection ([`keyframes`]) on the 66
+//!   clips × 20: 23 % of the DP cells, 80 % of the full DP's hits kept;
+//!   leave one actor out it finds 50 of the 66 relevant clips (full DP 63)
+//!   with 11 % of the cells.
 //!
 //! **Architecture invariant**: the module does no IO; templates are
 //! read and written as JSON text by the caller.
