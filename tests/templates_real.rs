@@ -13,7 +13,7 @@ use std::path::Path;
 
 use relmo::features::{FeatureMatrix, FeatureSet};
 use relmo::templates::annotate::annotate;
-use relmo::templates::eval::{evaluate_classification, fold_matchers, Clip, EvalOptions};
+use relmo::templates::eval::{evaluate_classification_with, fold_matchers, Clip, EvalOptions};
 use relmo::templates::{learn_template, HitParams, LearnOptions, Matcher};
 
 fn hdm05_clips(data: &Path) -> Vec<Clip> {
@@ -44,7 +44,16 @@ fn held_out_actors_are_classified_mostly_right() {
     };
     let clips = hdm05_clips(&data);
     assert_eq!(clips.len(), 66);
-    let (mt, nn) = evaluate_classification(&clips, &EvalOptions::default()).unwrap();
+    let folds = std::sync::Mutex::new(Vec::new());
+    let (mt, nn) = evaluate_classification_with(&clips, &EvalOptions::default(), &|done, total| {
+        folds.lock().unwrap().push((done, total))
+    })
+    .unwrap();
+    // one progress report per actor, counting the test clips done
+    assert_eq!(
+        folds.into_inner().unwrap(),
+        vec![(22, 66), (44, 66), (66, 66)]
+    );
     eprintln!(
         "leave-one-actor-out: MT {}/{}, 1-NN DTW {}/{}",
         mt.correct, mt.total, nn.correct, nn.total

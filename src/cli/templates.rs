@@ -30,7 +30,9 @@ use crate::features::{FeatureMatrix, FeatureSet};
 use crate::mocap::io::load_files;
 use crate::mocap::load::{standard_trajectories, LoadOptions};
 use crate::templates::annotate::{annotate, classify, retrieve, retrieve_prefiltered};
-use crate::templates::eval::{evaluate_classification, evaluate_retrieval, Clip, EvalOptions};
+use crate::templates::eval::{
+    evaluate_classification_with, evaluate_retrieval_with, Clip, EvalOptions,
+};
 use crate::templates::prefilter::PrefilterParams;
 use crate::templates::{
     learn_template, HitParams, LearnOptions, Matcher, MotionTemplate, DEFAULT_DELTA, TEMPLATE_FPS,
@@ -512,9 +514,12 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     match cmd {
         EvalCommand::Classify(_) => {
-            let spin = super::progress::spinner("classifying: leave-one-actor-out folds");
-            let (mt, nn) = evaluate_classification(&clips, &opts)?;
-            spin.finish_and_clear();
+            let pb = super::progress::bar(clips.len() as u64, "classify");
+            pb.set_message("test clips, leave one actor out");
+            let (mt, nn) = evaluate_classification_with(&clips, &opts, &|done, _| {
+                pb.set_position(done as u64)
+            })?;
+            pb.finish_and_clear();
             if a.json {
                 let j = |r: &crate::templates::eval::ClassificationResult| {
                     json!({"accuracy": r.accuracy(), "correct": r.correct, "total": r.total,
@@ -561,9 +566,12 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
             }
         }
         EvalCommand::Retrieve(_) => {
-            let spin = super::progress::spinner("retrieving: leave-one-actor-out folds");
-            let results = evaluate_retrieval(&clips, &a.tau, &opts)?;
-            spin.finish_and_clear();
+            let pb = super::progress::bar(clips.len() as u64, "retrieve");
+            pb.set_message("test clips, leave one actor out");
+            let results = evaluate_retrieval_with(&clips, &a.tau, &opts, &|done, _| {
+                pb.set_position(done as u64)
+            })?;
+            pb.finish_and_clear();
             if a.json {
                 let v: Vec<serde_json::Value> = results
                     .iter()

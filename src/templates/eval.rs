@@ -186,6 +186,16 @@ pub fn evaluate_classification(
     clips: &[Clip],
     opts: &EvalOptions,
 ) -> Result<(ClassificationResult, ClassificationResult), TemplateError> {
+    evaluate_classification_with(clips, opts, &|_, _| {})
+}
+
+/// [`evaluate_classification`], calling `on_fold(done, total)` after each
+/// fold (for progress reports).
+pub fn evaluate_classification_with(
+    clips: &[Clip],
+    opts: &EvalOptions,
+    on_fold: &dyn Fn(usize, usize),
+) -> Result<(ClassificationResult, ClassificationResult), TemplateError> {
     let classes = sorted_unique(clips.iter().map(|c| c.label.clone()));
     let groups = sorted_unique(clips.iter().map(|c| c.group.clone()));
     let mut preds_mt = Vec::new();
@@ -214,6 +224,7 @@ pub fn evaluate_classification(
             preds_mt.push(a);
             preds_nn.push(b);
         }
+        on_fold(preds_mt.len(), clips.len());
     }
     Ok((tally(&classes, preds_mt), tally(&classes, preds_nn)))
 }
@@ -245,6 +256,18 @@ pub fn evaluate_retrieval(
     taus: &[f64],
     opts: &EvalOptions,
 ) -> Result<Vec<RetrievalResult>, TemplateError> {
+    evaluate_retrieval_with(clips, taus, opts, &|_, _| {})
+}
+
+/// [`evaluate_retrieval`], calling `on_fold(done, total)` after each fold
+/// with the test clips done so far (for progress reports).
+pub fn evaluate_retrieval_with(
+    clips: &[Clip],
+    taus: &[f64],
+    opts: &EvalOptions,
+    on_fold: &dyn Fn(usize, usize),
+) -> Result<Vec<RetrievalResult>, TemplateError> {
+    let mut done = 0;
     let classes = sorted_unique(clips.iter().map(|c| c.label.clone()));
     let groups = sorted_unique(clips.iter().map(|c| c.group.clone()));
     let mut results: Vec<RetrievalResult> = taus
@@ -287,6 +310,8 @@ pub fn evaluate_retrieval(
                 row.found_clips += found.iter().filter(|&&f| f).count();
             }
         }
+        done += test.len();
+        on_fold(done, clips.len());
     }
     Ok(results)
 }
