@@ -230,9 +230,24 @@ pub struct KeyframeWindow {
     pub end: u32,
 }
 
-/// Runs of frames `[start, end]` (inclusive) of each document where a
-/// keyframe matches, sorted and merged: `runs[d]` for the d-th document of
-/// `docs`.
+/// Sorts half-open frame intervals `[start, end)` and merges the ones that
+/// overlap or touch.
+fn merge_intervals(v: &mut Vec<(u32, u32)>) {
+    v.sort_unstable();
+    let mut w = 0;
+    for i in 0..v.len() {
+        if w > 0 && v[i].0 <= v[w - 1].1 {
+            v[w - 1].1 = v[w - 1].1.max(v[i].1);
+        } else {
+            v[w] = v[i];
+            w += 1;
+        }
+    }
+    v.truncate(w);
+}
+
+/// Runs of frames `[start, end)` of each document where a keyframe matches,
+/// sorted and merged: `runs[d]` for the d-th document of `docs`.
 fn keyframe_runs(
     searcher: &Searcher,
     kf: &Keyframe,
@@ -248,22 +263,12 @@ fn keyframe_runs(
         for &id in list {
             if let Some((doc, start, len)) = part.locate(id) {
                 if let Ok(d) = docs.binary_search(&doc) {
-                    runs[d].push((start, start + len - 1));
+                    runs[d].push((start, start + len));
                 }
             }
         }
     }
-    for r in &mut runs {
-        r.sort_unstable();
-        let mut merged: Vec<(u32, u32)> = Vec::with_capacity(r.len());
-        for &(s, e) in r.iter() {
-            match merged.last_mut() {
-                Some(last) if s <= last.1 + 1 => last.1 = last.1.max(e),
-                _ => merged.push((s, e)),
-            }
-        }
-        *r = merged;
-    }
+    runs.iter_mut().for_each(merge_intervals);
     runs
 }
 
@@ -274,7 +279,7 @@ fn chain_end(rest: &[Vec<Vec<(u32, u32)>>], d: usize, t: u32) -> Option<u32> {
     let mut t = t;
     for r in rest {
         let list = &r[d];
-        let i = list.partition_point(|&(_, e)| e < t);
+        let i = list.partition_point(|&(_, e)| e <= t);
         let &(s, _) = list.get(i)?;
         t = t.max(s);
     }
@@ -315,20 +320,22 @@ pub fn candidate_windows(
     let before = (params.margin_factor * c1 as f64).ceil() as u32;
     let after = (params.margin_factor * (keyframes.len - cm) as f64).ceil() as u32;
     let mut out = Vec::new();
+    let mut cuts: Vec<u32> = Vec::new();
     for (d, &(doc, n)) in docs.iter().enumerate() {
         let mut windows: Vec<(u32, u32)> = Vec::new();
         for &(s1, e1) in &runs[0][d] {
             // The earliest chain end g(t) from a start t is constant or t
             // between two consecutive run boundaries of any keyframe, so
-            // evaluating it at each boundary gives every valid start.
-            let mut cuts: Vec<u32> = vec![s1, e1 + 1];
+            // evaluating it at each boundary inside [s1, e1) gives every
+            // valid start. The runs are sorted and disjoint: only those
+            // reaching into (s1, e1) have such boundaries.
+            cuts.clear();
+            cuts.extend([s1, e1]);
             for r in &runs[1..] {
-                for &(s, e) in &r[d] {
-                    for b in [s, e + 1] {
-                        if b > s1 && b <= e1 {
-                            cuts.push(b);
-                        }
-                    }
+                let list = &r[d];
+                let first = list.partition_point(|&(_, e)| e <= s1);
+                for &(s, e) in list[first..].iter().take_while(|&&(s, _)| s < e1) {
+                    cuts.extend([s, e].into_iter().filter(|&b| b > s1 && b < e1));
                 }
             }
             cuts.sort_unstable();
@@ -353,16 +360,9 @@ pub fn candidate_windows(
                 }
             }
         }
-        windows.sort_unstable();
-        let mut merged: Vec<(u32, u32)> = Vec::with_capacity(windows.len());
-        for (s, e) in windows {
-            match merged.last_mut() {
-                Some(w) if s <= w.1 => w.1 = w.1.max(e),
-                _ => merged.push((s, e)),
-            }
-        }
+        merge_intervals(&mut windows);
         out.extend(
-            merged
+            windows
                 .into_iter()
                 .map(|(start, end)| KeyframeWindow { doc, start, end }),
         );
