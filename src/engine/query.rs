@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, RwLock};
 
 use super::{Engine, Error};
-use crate::features::{FeatureMatrix, FeatureSet};
+use crate::features::{decimated_span, FeatureMatrix, FeatureSet};
 use crate::index::{DocId, FeatureMask, Mode, MotionIndex, PartialVector, Query, Searcher};
 use crate::store::StoreError;
 
@@ -440,30 +440,40 @@ fn indexed_example(
         .get(&doc)
         .ok_or_else(|| Error::Internal(format!("index document {doc} is missing")))?;
     let (from, to) = native_range(from, to, info.n_frames as usize)?;
-    let step = info.step.max(1) as usize;
-    let first = from.div_ceil(step).min(to / step);
-    Ok(searcher.frame_rows(doc, first as u32, (to / step) as u32))
+    let (first, last) = decimated_span(from, to, info.step as usize);
+    Ok(searcher.frame_rows(doc, first as u32, last as u32))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn candidates_are_the_smallest_fuzzy_list_counted_by_a_scan() {
-        let set = FeatureSet::standard();
-        let mut x = 0x2545_f491_4f6c_dd1du64;
-        let rows: Vec<u64> = (0..3000)
+    /// `n` rows of `mask` bits, a new xorshift value every `run` frames (so
+    /// segments are longer than one frame).
+    fn runs_of_random_rows(n: usize, run: usize, seed: u64, mask: u64) -> Vec<u64> {
+        let mut x = seed;
+        (0..n)
             .map(|t| {
-                if t % 5 == 0 {
+                if t % run == 0 {
                     x ^= x << 13;
                     x ^= x >> 7;
                     x ^= x << 17;
                 }
-                // few distinct lower-body codes, so lists are long
-                (x & set.mask()) & !(0xff0u64 << 14)
+                x & mask
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn candidates_are_the_smallest_fuzzy_list_counted_by_a_scan() {
+        let set = FeatureSet::standard();
+        // few distinct lower-body codes, so lists are long
+        let rows = runs_of_random_rows(
+            3000,
+            5,
+            0x2545_f491_4f6c_dd1d,
+            set.mask() & !(0xff0u64 << 14),
+        );
         let fm = FeatureMatrix::from_rows(30.0, rows.clone(), set.mask(), set.mirror_permutation());
         let mut index = MotionIndex::standard();
         index.add_motion("m", &fm).unwrap();
@@ -512,18 +522,7 @@ mod tests {
     #[test]
     fn indexed_examples_equal_the_decimated_feature_rows() {
         let set = FeatureSet::standard();
-        let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        // runs of random rows, so the segments are longer than one frame
-        let rows: Vec<u64> = (0..997)
-            .map(|t| {
-                if t % 7 == 0 {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
-                }
-                x & set.mask()
-            })
-            .collect();
+        let rows = runs_of_random_rows(997, 7, 0x9e37_79b9_7f4a_7c15, set.mask());
         for fps in [120.0, 100.0, 30.0, 25.0] {
             let fm =
                 FeatureMatrix::from_rows(fps, rows.clone(), set.mask(), set.mirror_permutation());

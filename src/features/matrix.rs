@@ -146,6 +146,15 @@ pub struct FeatureMatrix {
     mirror: MirrorPermutation,
 }
 
+/// The decimated frames t (native frame t · `step`) of the native frames
+/// `from..=to`, as (first, last): those whose native frame lies in the
+/// range, and at least one, the last t · step ≤ `to`
+/// ([`FeatureMatrix::decimated_rows`]).
+pub fn decimated_span(from: usize, to: usize, step: usize) -> (usize, usize) {
+    let step = step.max(1);
+    (from.div_ceil(step).min(to / step), to / step)
+}
+
 impl FeatureMatrix {
     /// Frames `from..=to` as a matrix of their own (same rate, mask and
     /// mirror permutation).
@@ -247,7 +256,7 @@ impl FeatureMatrix {
     /// `to`). `from..=to` must lie inside the matrix.
     pub fn decimated_rows(&self, from: usize, to: usize, target_fps: f64) -> Vec<u64> {
         let k = self.decimation_step(target_fps);
-        let first = from.div_ceil(k).min(to / k);
+        let (first, _) = decimated_span(from, to, k);
         self.rows[first * k..=to]
             .iter()
             .step_by(k)

@@ -42,7 +42,8 @@ pub use compute::RawFeatures;
 pub use generic::{JointSet, Part, Positions, Quantity};
 pub use hysteresis::Test;
 pub use matrix::{
-    mirror_standard, FeatureMatrix, MirrorPermutation, SubIndex, STANDARD_MIRROR_PAIRS,
+    decimated_span, mirror_standard, FeatureMatrix, MirrorPermutation, SubIndex,
+    STANDARD_MIRROR_PAIRS,
 };
 pub use set::{FeatureDef, FeatureSet, FeatureSetError};
 pub use units::{BodyLength, BodyUnits, Dimension, Unit};
