@@ -47,6 +47,58 @@ fn kept(full: &[RetrievalHit], fast: &[IndexedHit]) -> usize {
         .count()
 }
 
+/// Full and keyframe retrieval of every template on one database, one run.
+struct Comparison {
+    t_full: f64,
+    t_kf: f64,
+    total: u64,
+    computed: u64,
+    n_full: usize,
+    n_kept: usize,
+    /// One report line per template.
+    lines: Vec<String>,
+}
+
+fn compare(
+    templates: &[(MotionTemplate, Matcher)],
+    docs: &[&[u64]],
+    searcher: &crate::index::Searcher,
+    params: &HitParams,
+    kp: &KeyframeParams,
+) -> Comparison {
+    let mut c = Comparison {
+        t_full: 0.0,
+        t_kf: 0.0,
+        total: 0,
+        computed: 0,
+        n_full: 0,
+        n_kept: 0,
+        lines: Vec::new(),
+    };
+    for (t, m) in templates {
+        let s = Instant::now();
+        let full = retrieve(m, docs, params);
+        c.t_full += s.elapsed().as_secs_f64();
+        let s = Instant::now();
+        let (fast, stats) = retrieve_keyframes(t, m, searcher, params, kp);
+        c.t_kf += s.elapsed().as_secs_f64();
+        c.total += stats.cells_total;
+        c.computed += stats.cells_computed;
+        let k = kept(&full, &fast);
+        c.n_full += full.len();
+        c.n_kept += k;
+        c.lines.push(format!(
+            "  {:<30} K = {:>3}: keyframes compute {:>5.1} % of the cells in {:>4} windows, keep {k}/{} hits of the full DP",
+            m.name(),
+            m.len(),
+            100.0 * stats.fraction(),
+            stats.windows,
+            full.len()
+        ));
+    }
+    c
+}
+
 /// Runs the keyframe comparison and writes its report to `out`.
 pub fn run(
     clips: &[Clip],
@@ -75,46 +127,25 @@ pub fn run(
             learn(&mine, c)
         })
         .collect::<anyhow::Result<_>>()?;
-    let (mut t_full, mut t_kf) = (0.0, 0.0);
-    let (mut total, mut computed, mut n_full, mut n_kept) = (0u64, 0u64, 0usize, 0usize);
-    let mut lines = Vec::new();
-    pool.install(|| {
-        for (t, m) in &templates {
-            let s = Instant::now();
-            let full = retrieve(m, &docs, &params);
-            t_full += s.elapsed().as_secs_f64();
-            let s = Instant::now();
-            let (fast, stats) = retrieve_keyframes(t, m, &searcher, &params, &kp);
-            t_kf += s.elapsed().as_secs_f64();
-            total += stats.cells_total;
-            computed += stats.cells_computed;
-            let k = kept(&full, &fast);
-            n_full += full.len();
-            n_kept += k;
-            lines.push(format!(
-                "  {:<30} K = {:>3}: keyframes compute {:>5.1} % of the cells in {:>4} windows, keep {k}/{} hits of the full DP",
-                m.name(),
-                m.len(),
-                100.0 * stats.fraction(),
-                stats.windows,
-                full.len()
-            ));
-        }
-    });
+    let c = pool.install(|| compare(&templates, &docs, &searcher, &params, &kp));
     writeln!(
         out,
         "keyframe pre-selection through the index (§7.6; index of the same {} documents built in {index_s:.3} s):",
         docs.len()
     )?;
-    for l in lines {
+    for l in &c.lines {
         writeln!(out, "{l}")?;
     }
     writeln!(
         out,
-        "retrieval at τ = {tau} over all classes, one core: full DP {t_full:.3} s; keyframes {t_kf:.3} s ({:.1}× faster), {:.1} % of the DP cells, {n_kept}/{n_full} of the full DP's hits kept ({:.1} %)",
-        t_full / t_kf.max(1e-12),
-        100.0 * computed as f64 / total.max(1) as f64,
-        100.0 * n_kept as f64 / n_full.max(1) as f64
+        "retrieval at τ = {tau} over all classes, one core: full DP {:.3} s; keyframes {:.3} s ({:.1}× faster), {:.1} % of the DP cells, {}/{} of the full DP's hits kept ({:.1} %)",
+        c.t_full,
+        c.t_kf,
+        c.t_full / c.t_kf.max(1e-12),
+        100.0 * c.computed as f64 / c.total.max(1) as f64,
+        c.n_kept,
+        c.n_full,
+        100.0 * c.n_kept as f64 / c.n_full.max(1) as f64
     )?;
 
     // 2. The same material as one long stream (a recording session).
@@ -122,28 +153,17 @@ pub fn run(
     let one: Vec<&[u64]> = vec![&stream];
     let index = index_of(&one)?;
     let searcher = index.searcher();
-    let (mut t_full, mut t_kf) = (0.0, 0.0);
-    let (mut total, mut computed, mut n_full, mut n_kept) = (0u64, 0u64, 0usize, 0usize);
-    pool.install(|| {
-        for (t, m) in &templates {
-            let s = Instant::now();
-            let full = retrieve(m, &one, &params);
-            t_full += s.elapsed().as_secs_f64();
-            let s = Instant::now();
-            let (fast, stats) = retrieve_keyframes(t, m, &searcher, &params, &kp);
-            t_kf += s.elapsed().as_secs_f64();
-            total += stats.cells_total;
-            computed += stats.cells_computed;
-            n_full += full.len();
-            n_kept += kept(&full, &fast);
-        }
-    });
+    let c = pool.install(|| compare(&templates, &one, &searcher, &params, &kp));
     writeln!(
         out,
-        "one long stream ({} frames), one core: full DP {t_full:.3} s; keyframes {t_kf:.3} s ({:.1}× faster), {:.1} % of the DP cells, {n_kept}/{n_full} of the full DP's hits kept",
+        "one long stream ({} frames), one core: full DP {:.3} s; keyframes {:.3} s ({:.1}× faster), {:.1} % of the DP cells, {}/{} of the full DP's hits kept",
         stream.len(),
-        t_full / t_kf.max(1e-12),
-        100.0 * computed as f64 / total.max(1) as f64,
+        c.t_full,
+        c.t_kf,
+        c.t_full / c.t_kf.max(1e-12),
+        100.0 * c.computed as f64 / c.total.max(1) as f64,
+        c.n_kept,
+        c.n_full,
     )?;
 
     // 3. Leave one actor out: relevant clips found by the full DP and by the
