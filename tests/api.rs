@@ -4,7 +4,6 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -16,34 +15,9 @@ use tower::ServiceExt;
 use relmo::config::Config;
 use relmo::engine::Engine;
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
-
 struct TestApp {
     engine: Arc<Engine>,
     _dir: tempfile::TempDir,
-}
-
-/// A multipart body: (field, file name or None for text, bytes).
-fn multipart(parts: &[(&str, Option<&str>, Vec<u8>)]) -> (String, Vec<u8>) {
-    let boundary = "relmo-test-boundary-7d1f";
-    let mut body = Vec::new();
-    for (field, file, bytes) in parts {
-        body.extend_from_slice(format!("--{boundary}\r\n").as_bytes());
-        match file {
-            Some(f) => body.extend_from_slice(
-                format!("Content-Disposition: form-data; name=\"{field}\"; filename=\"{f}\"\r\nContent-Type: application/octet-stream\r\n\r\n").as_bytes(),
-            ),
-            None => body.extend_from_slice(format!("Content-Disposition: form-data; name=\"{field}\"\r\n\r\n").as_bytes()),
-        }
-        body.extend_from_slice(bytes);
-        body.extend_from_slice(b"\r\n");
-    }
-    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
-    (format!("multipart/form-data; boundary={boundary}"), body)
 }
 
 impl TestApp {
@@ -92,7 +66,7 @@ impl TestApp {
     }
 
     async fn upload(&self, parts: &[(&str, Option<&str>, Vec<u8>)]) -> (StatusCode, Value) {
-        let (ct, body) = multipart(parts);
+        let (ct, body) = common::multipart(parts);
         self.send(
             Request::post("/v1/motions")
                 .header("content-type", ct)
@@ -128,12 +102,12 @@ fn stick_parts() -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
         (
             "motion",
             Some("stick.amc"),
-            std::fs::read(fixture("stick.amc")).unwrap(),
+            std::fs::read(common::fixture("stick.amc")).unwrap(),
         ),
         (
             "skeleton",
             Some("stick.asf"),
-            std::fs::read(fixture("stick.asf")).unwrap(),
+            std::fs::read(common::fixture("stick.asf")).unwrap(),
         ),
         ("label", None, b"synthetic".to_vec()),
     ]
@@ -141,8 +115,8 @@ fn stick_parts() -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
 
 fn local_stick() -> relmo::mocap::Motion {
     relmo::mocap::io::load_files(
-        &fixture("stick.amc"),
-        Some(&fixture("stick.asf")),
+        &common::fixture("stick.amc"),
+        Some(&common::fixture("stick.asf")),
         &Default::default(),
     )
     .unwrap()
@@ -226,7 +200,7 @@ async fn identical_uploads_are_stored_once_and_many_files_work() {
     // Several motions in one request: the AMC with an extra frame-rate, and a BVH written from it.
     let m = local_stick();
     let bvh = relmo::mocap::bvh::write_bvh(&m).unwrap().into_bytes();
-    let amc = std::fs::read(fixture("stick.amc")).unwrap();
+    let amc = std::fs::read(common::fixture("stick.amc")).unwrap();
     let trimmed = String::from_utf8(amc.clone()).unwrap();
     let cut = trimmed.rfind("\n12\n").unwrap();
     let parts = vec![
@@ -239,12 +213,12 @@ async fn identical_uploads_are_stored_once_and_many_files_work() {
         (
             "skeleton",
             Some("stick.asf"),
-            std::fs::read(fixture("stick.asf")).unwrap(),
+            std::fs::read(common::fixture("stick.asf")).unwrap(),
         ),
         (
             "joint_map",
             None,
-            std::fs::read(fixture("stick-bvh.jointmap.toml")).unwrap(),
+            std::fs::read(common::fixture("stick-bvh.jointmap.toml")).unwrap(),
         ),
     ];
     let (s, t3) = app.upload(&parts).await;
@@ -257,8 +231,8 @@ async fn identical_uploads_are_stored_once_and_many_files_work() {
 #[tokio::test]
 async fn bad_uploads_get_the_right_4xx_and_store_nothing() {
     let app = TestApp::spawn_with(|c| c.server.body_limit_mb = 1);
-    let asf = std::fs::read(fixture("stick.asf")).unwrap();
-    let amc = String::from_utf8(std::fs::read(fixture("stick.amc")).unwrap()).unwrap();
+    let asf = std::fs::read(common::fixture("stick.asf")).unwrap();
+    let amc = String::from_utf8(std::fs::read(common::fixture("stick.amc")).unwrap()).unwrap();
 
     // Garbage.
     let (s, e) = app
@@ -401,7 +375,7 @@ async fn writes_need_the_api_key_when_one_is_configured() {
         (s, e["code"].as_str()),
         (StatusCode::UNAUTHORIZED, Some("unauthorized"))
     );
-    let (ct, body) = multipart(&stick_parts());
+    let (ct, body) = common::multipart(&stick_parts());
     let (s, _) = app
         .send(
             Request::post("/v1/motions")
@@ -997,7 +971,7 @@ async fn concurrent_queries_during_ingest() {
     let bvh = relmo::mocap::bvh::write_bvh(&local_stick())
         .unwrap()
         .into_bytes();
-    let map = std::fs::read(fixture("stick-bvh.jointmap.toml")).unwrap();
+    let map = std::fs::read(common::fixture("stick-bvh.jointmap.toml")).unwrap();
     let uploader = {
         let app = app.clone();
         tokio::spawn(async move {

@@ -3,7 +3,8 @@
 //! show, JSON errors for unknown ids and bad parameters, and content
 //! negotiation on `POST /v1/annotations` and `POST /v1/queries`.
 
-use std::path::{Path, PathBuf};
+mod common;
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -14,12 +15,6 @@ use tower::ServiceExt;
 
 use relmo::config::Config;
 use relmo::engine::Engine;
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
 
 struct Reply {
     status: StatusCode,
@@ -91,24 +86,6 @@ struct TestApp {
     _dir: tempfile::TempDir,
 }
 
-fn multipart(parts: &[(&str, Option<&str>, Vec<u8>)]) -> (String, Vec<u8>) {
-    let boundary = "relmo-pictures-boundary";
-    let mut body = Vec::new();
-    for (field, file, bytes) in parts {
-        body.extend_from_slice(format!("--{boundary}\r\n").as_bytes());
-        match file {
-            Some(f) => body.extend_from_slice(
-                format!("Content-Disposition: form-data; name=\"{field}\"; filename=\"{f}\"\r\nContent-Type: application/octet-stream\r\n\r\n").as_bytes(),
-            ),
-            None => body.extend_from_slice(format!("Content-Disposition: form-data; name=\"{field}\"\r\n\r\n").as_bytes()),
-        }
-        body.extend_from_slice(bytes);
-        body.extend_from_slice(b"\r\n");
-    }
-    body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
-    (format!("multipart/form-data; boundary={boundary}"), body)
-}
-
 impl TestApp {
     fn spawn() -> TestApp {
         let dir = tempfile::tempdir().unwrap();
@@ -160,16 +137,16 @@ impl TestApp {
 
     /// Uploads the stick fixture and returns its motion id.
     async fn stick(&self) -> String {
-        let (ct, body) = multipart(&[
+        let (ct, body) = common::multipart(&[
             (
                 "motion",
                 Some("stick.amc"),
-                std::fs::read(fixture("stick.amc")).unwrap(),
+                std::fs::read(common::fixture("stick.amc")).unwrap(),
             ),
             (
                 "skeleton",
                 Some("stick.asf"),
-                std::fs::read(fixture("stick.asf")).unwrap(),
+                std::fs::read(common::fixture("stick.asf")).unwrap(),
             ),
         ]);
         let r = self
@@ -224,8 +201,8 @@ async fn feature_pictures_of_a_motion() {
     // The stick motion has features on: black cells, beyond the text.
     let st = relmo::mocap::load::standard_trajectories(
         &relmo::mocap::io::load_files(
-            &fixture("stick.amc"),
-            Some(&fixture("stick.asf")),
+            &common::fixture("stick.amc"),
+            Some(&common::fixture("stick.asf")),
             &Default::default(),
         )
         .unwrap()

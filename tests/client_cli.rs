@@ -99,21 +99,15 @@ fn json_out(o: &Output) -> Value {
     })
 }
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
-
 /// `in/stick/{stick.asf, stick.amc, stick_changed.amc, broken.amc}`:
 /// a copy with one changed value (other content) and one with a bad line 7.
 fn fixture_folder(root: &Path) -> PathBuf {
     let dir = root.join("in");
     let stick = dir.join("stick");
     std::fs::create_dir_all(&stick).unwrap();
-    std::fs::copy(fixture("stick.asf"), stick.join("stick.asf")).unwrap();
-    std::fs::copy(fixture("stick.amc"), stick.join("stick.amc")).unwrap();
-    let amc = std::fs::read_to_string(fixture("stick.amc")).unwrap();
+    std::fs::copy(common::fixture("stick.asf"), stick.join("stick.asf")).unwrap();
+    std::fs::copy(common::fixture("stick.amc"), stick.join("stick.amc")).unwrap();
+    let amc = std::fs::read_to_string(common::fixture("stick.amc")).unwrap();
     let lines: Vec<&str> = amc.split('\n').collect();
     assert!(
         lines[4].starts_with("root "),

@@ -2,22 +2,15 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use relmo::mocap::load::{load_motion, standard_trajectories, LoadOptions, Source};
 use relmo::mocap::{bvh, io, ErrorKind, JointMap, Motion, SkeletonFormat};
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
-
 fn stick() -> Motion {
     let p = io::load_files(
-        &fixture("stick.amc"),
-        Some(&fixture("stick.asf")),
+        &common::fixture("stick.amc"),
+        Some(&common::fixture("stick.asf")),
         &LoadOptions::default(),
     )
     .unwrap();
@@ -81,7 +74,7 @@ fn amc_written_as_bvh_gives_the_same_positions() {
     assert_eq!(checked, 31 * 12);
     // Through a user joint map, the standard joints agree too.
     let map = JointMap::parse(
-        &std::fs::read_to_string(fixture("stick-bvh.jointmap.toml")).unwrap(),
+        &std::fs::read_to_string(common::fixture("stick-bvh.jointmap.toml")).unwrap(),
         "map",
     )
     .unwrap();
@@ -105,8 +98,8 @@ fn amc_written_as_bvh_gives_the_same_positions() {
 }
 
 fn amc_err(edit: impl Fn(&str) -> String) -> relmo::mocap::Error {
-    let asf = std::fs::read(fixture("stick.asf")).unwrap();
-    let amc = String::from_utf8(std::fs::read(fixture("stick.amc")).unwrap()).unwrap();
+    let asf = std::fs::read(common::fixture("stick.asf")).unwrap();
+    let amc = String::from_utf8(std::fs::read(common::fixture("stick.amc")).unwrap()).unwrap();
     let amc = edit(&amc);
     load_motion(
         Source {
@@ -193,8 +186,8 @@ fn malformed_amc_gives_typed_located_errors() {
 
 #[test]
 fn truncated_last_amc_frame_is_dropped_with_a_warning() {
-    let asf = std::fs::read(fixture("stick.asf")).unwrap();
-    let amc = std::fs::read(fixture("stick.amc")).unwrap();
+    let asf = std::fs::read(common::fixture("stick.asf")).unwrap();
+    let amc = std::fs::read(common::fixture("stick.amc")).unwrap();
     let cut = &amc[..amc.len() - 40];
     let p = load_motion(
         Source {
@@ -244,8 +237,8 @@ fn truncated_last_amc_frame_is_dropped_with_a_warning() {
 
 #[test]
 fn case_insensitive_names_and_extensions() {
-    let asf = std::fs::read_to_string(fixture("stick.asf")).unwrap();
-    let amc = std::fs::read_to_string(fixture("stick.amc"))
+    let asf = std::fs::read_to_string(common::fixture("stick.asf")).unwrap();
+    let amc = std::fs::read_to_string(common::fixture("stick.amc"))
         .unwrap()
         .replace("lfemur", "LFemur")
         .replace("root ", "ROOT ");
@@ -273,8 +266,8 @@ fn relmo(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn cli_positions_prints_standard_joints_as_json() {
-    let amc = fixture("stick.amc");
-    let asf = fixture("stick.asf");
+    let amc = common::fixture("stick.amc");
+    let asf = common::fixture("stick.asf");
     let out = relmo(&[
         "positions",
         "--skeleton",
@@ -337,7 +330,7 @@ fn cli_positions_prints_standard_joints_as_json() {
 
 #[test]
 fn cli_reports_errors_with_file_and_line() {
-    let out = relmo(&["positions", fixture("stick.amc").to_str().unwrap()]);
+    let out = relmo(&["positions", common::fixture("stick.amc").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
@@ -38,12 +38,6 @@ impl Drop for Server {
     }
 }
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
-
 async fn get(c: &reqwest::Client, url: String) -> (u16, Value) {
     let r = c.get(url).send().await.unwrap();
     (r.status().as_u16(), r.json().await.unwrap_or(Value::Null))
@@ -57,12 +51,12 @@ async fn sigterm_drains_and_flushes() {
     let form = reqwest::multipart::Form::new()
         .part(
             "motion",
-            reqwest::multipart::Part::bytes(std::fs::read(fixture("stick.amc")).unwrap())
+            reqwest::multipart::Part::bytes(std::fs::read(common::fixture("stick.amc")).unwrap())
                 .file_name("stick.amc"),
         )
         .part(
             "skeleton",
-            reqwest::multipart::Part::bytes(std::fs::read(fixture("stick.asf")).unwrap())
+            reqwest::multipart::Part::bytes(std::fs::read(common::fixture("stick.asf")).unwrap())
                 .file_name("stick.asf"),
         );
     let t: Value = c
