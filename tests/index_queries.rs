@@ -11,8 +11,11 @@ use proptest::prelude::*;
 use relmo::features::{FeatureMatrix, FeatureSet, MirrorPermutation, SubIndex};
 use relmo::index::{
     rank::length_score, scan, BodyPart, CodeSet, DocId, FeatureMask, FuzzyQuery, InvertedIndex,
-    Mode, MotionIndex, PartialVector, Query, SegmentHit,
+    Mode, MotionIndex, PartialVector, Plan, Query, SegmentHit,
 };
+
+/// Every evaluation plan: each must give the scan's hits.
+const PLANS: [Plan; 4] = [Plan::Auto, Plan::Lists, Plan::Pairs, Plan::Bitmaps];
 use relmo::segment::{feature_sequence, segment_codes, segment_rows, BitProjection, Segment};
 
 // ---------------------------------------------------------------------------
@@ -128,8 +131,11 @@ proptest! {
         };
         let durations: Vec<u32> = (0..v.len() as u32).map(|i| i % 3 + 1).collect();
         let s = db.index.searcher();
+        let want = scan_with(&seqs, |d| scan::exact(d, &v));
+        for plan in PLANS {
+            check(&db, &s.exact_with(&v, &durations, plan), want.clone())?;
+        }
         let got = s.exact(&v, &durations);
-        check(&db, &got, scan_with(&seqs, |d| scan::exact(d, &v)))?;
         for h in &got {
             // exp(−mean |ln(ℓ′/ℓ)|), written out
             let mean: f64 = (h.first_segment..=h.last_segment)
@@ -148,8 +154,11 @@ proptest! {
         q in prop::collection::vec(set_strategy(), 1..5),
     ) {
         let db = Db::new(&frames, &removed);
-        let got = db.index.searcher().fuzzy(&FuzzyQuery::new(q.clone()));
-        check(&db, &got, scan_with(&db.seqs(), |d| scan::fuzzy(d, &q)))?;
+        let want = scan_with(&db.seqs(), |d| scan::fuzzy(d, &q));
+        for plan in PLANS {
+            let got = db.index.searcher().fuzzy_with(&FuzzyQuery::new(q.clone()), plan);
+            check(&db, &got, want.clone())?;
+        }
     }
 
     #[test]
@@ -161,8 +170,11 @@ proptest! {
     ) {
         let db = Db::new(&frames, &removed);
         let k = k % q.len();
-        let got = db.index.searcher().mismatch(&FuzzyQuery::new(q.clone()), k);
-        check(&db, &got, scan_with(&db.seqs(), |d| scan::mismatch(d, &q, k)))?;
+        let want = scan_with(&db.seqs(), |d| scan::mismatch(d, &q, k));
+        for plan in PLANS {
+            let got = db.index.searcher().mismatch_with(&FuzzyQuery::new(q.clone()), k, plan);
+            check(&db, &got, want.clone())?;
+        }
     }
 
     #[test]
@@ -174,9 +186,12 @@ proptest! {
     ) {
         let db = Db::new(&frames, &removed);
         let fq = FuzzyQuery::new(q.clone()).with_durations(durations[..q.len()].to_vec()).unwrap();
-        let got = db.index.searcher().adaptive(&fq);
         let seqs = db.seqs();
-        check(&db, &got, scan_with(&seqs, |d| scan::adaptive(d, &q)))?;
+        let want = scan_with(&seqs, |d| scan::adaptive(d, &q));
+        for plan in PLANS {
+            check(&db, &db.index.searcher().adaptive_with(&fq, plan), want.clone())?;
+        }
+        let got = db.index.searcher().adaptive(&fq);
         for h in &got {
             let w = &seqs.iter().find(|(d, _)| *d == h.doc).unwrap().1;
             let blocks = adaptive_blocks(w, &q, h.first_segment as usize);
@@ -186,6 +201,36 @@ proptest! {
             });
             let want = length_score(fq.durations(), lens);
             prop_assert!((h.score - want).abs() < 1e-12);
+        }
+    }
+
+    /// Long documents over one bit and queries of 60–120 positions taken from
+    /// them: shifts past a 64-id word in every plan.
+    #[test]
+    fn long_queries_equal_the_scan_in_every_plan(
+        frames in prop::collection::vec(prop::collection::vec(0u32..2, 0..600), 1..4),
+        pick in (0usize..4, 0usize..200, 60usize..120),
+        k in 0usize..4,
+    ) {
+        let db = Db::new(&frames, &[]);
+        let seqs = db.seqs();
+        let (_, w) = &seqs[pick.0 % seqs.len()];
+        prop_assume!(w.len() >= pick.2);
+        let from = pick.1 % (w.len() - pick.2 + 1);
+        let v = w[from..from + pick.2].to_vec();
+        let q: Vec<CodeSet> = v.iter().map(|&c| CodeSet::pattern(1, c)).collect();
+        let s = db.index.searcher();
+        let fq = FuzzyQuery::new(q.clone());
+        let exact = scan_with(&seqs, |d| scan::exact(d, &v));
+        prop_assert!(!exact.is_empty());
+        let fuzzy = scan_with(&seqs, |d| scan::fuzzy(d, &q));
+        let mism = scan_with(&seqs, |d| scan::mismatch(d, &q, k));
+        let adaptive = scan_with(&seqs, |d| scan::adaptive(d, &q));
+        for plan in PLANS {
+            check(&db, &s.exact_with(&v, &[], plan), exact.clone())?;
+            check(&db, &s.fuzzy_with(&fq, plan), fuzzy.clone())?;
+            check(&db, &s.mismatch_with(&fq, k, plan), mism.clone())?;
+            check(&db, &s.adaptive_with(&fq, plan), adaptive.clone())?;
         }
     }
 
@@ -484,6 +529,24 @@ fn native_frame_ranges_follow_the_decimation_step() {
 // ---------------------------------------------------------------------------
 // the shared corpus
 
+/// One part's hits under a plan, as (document, first, last segment).
+fn part_hits(
+    s: &relmo::index::SubIndexSearcher,
+    q: &FuzzyQuery,
+    mode: Mode,
+    plan: Plan,
+) -> Vec<scan::ScanHit> {
+    let hits = match mode {
+        Mode::Exact => s.exact_with(&q.as_exact(s.n_bits()).unwrap(), q.durations(), plan),
+        Mode::Fuzzy => s.fuzzy_with(q, plan),
+        Mode::Adaptive => s.adaptive_with(q, plan),
+        Mode::Mismatch { k } => s.mismatch_with(q, k, plan),
+    };
+    hits.iter()
+        .map(|h| (h.doc, h.first_segment, h.last_segment))
+        .collect()
+}
+
 #[test]
 fn real_data_queries_equal_the_scan() {
     let Some(data) = common::data_dir() else {
@@ -540,6 +603,15 @@ fn real_data_queries_equal_the_scan() {
                     .collect();
                 let want = oracle(&docs, &layout, &q);
                 assert_eq!(got, want, "doc {doc}, mask {name}, mode {mode:?}");
+                // every evaluation plan finds the same segments on every part
+                for part in &q.parts {
+                    let s = searcher.part(part.sub_index).unwrap();
+                    let lists = part_hits(s, &part.query, mode, Plan::Lists);
+                    for plan in PLANS {
+                        let h = part_hits(s, &part.query, mode, plan);
+                        assert_eq!(h, lists, "doc {doc}, mask {name}, mode {mode:?}, {plan:?}");
+                    }
+                }
                 if mode == Mode::Adaptive && mask.0 != FeatureMask::ALL.0 {
                     // the example's own position is found
                     let a = (mid.saturating_sub(30)) as u32;
@@ -604,5 +676,53 @@ proptest! {
             let seg = &raw[h.start_frame as usize..=h.end_frame as usize];
             prop_assert_eq!(h.score, relmo::index::rank::dtw_score(&example, seg, mask.0));
         }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// AND on frame intervals
+
+fn hit_strategy() -> impl Strategy<Value = Vec<(DocId, u32, u32, u8)>> {
+    prop::collection::vec((0u32..3, 0u32..200, 0u32..40, 1u8..5), 0..60)
+}
+
+fn to_hits(v: &[(DocId, u32, u32, u8)]) -> Vec<relmo::index::Hit> {
+    v.iter()
+        .map(|&(doc, s, len, score)| relmo::index::Hit {
+            doc,
+            start_frame: s,
+            end_frame: s + len,
+            native_start_frame: 0,
+            native_end_frame: 0,
+            segments: Default::default(),
+            score: score as f64 / 4.0,
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+
+    /// Every overlapping pair once, by brute force over all pairs: the
+    /// intersection, the product of the scores, the best score per interval.
+    #[test]
+    fn and_combination_equals_all_overlapping_pairs(a in hit_strategy(), b in hit_strategy()) {
+        let (ha, hb) = (to_hits(&a), to_hits(&b));
+        let mut want: std::collections::BTreeMap<(DocId, u32, u32), f64> = Default::default();
+        for x in &ha {
+            for y in &hb {
+                if x.doc == y.doc && x.start_frame <= y.end_frame && y.start_frame <= x.end_frame {
+                    let k = (x.doc, x.start_frame.max(y.start_frame), x.end_frame.min(y.end_frame));
+                    let s = want.entry(k).or_insert(0.0);
+                    *s = s.max(x.score * y.score);
+                }
+            }
+        }
+        let got: Vec<((DocId, u32, u32), f64)> = relmo::index::combine_and(&ha, &hb)
+            .iter()
+            .map(|h| ((h.doc, h.start_frame, h.end_frame), h.score))
+            .collect();
+        let want: Vec<((DocId, u32, u32), f64)> = want.into_iter().collect();
+        prop_assert_eq!(got, want);
     }
 }

@@ -17,7 +17,7 @@ pub enum BenchCommand {
     /// Motion templates: subsequence-DTW cells/s per core, prefilter fraction and recall.
     Templates(super::templates::BenchTemplatesArgs),
     /// The inverted-list index on an augmented corpus: build time, size, query latency vs a linear scan.
-    Index(super::index::BenchIndexArgs),
+    Index(super::bench_index::BenchIndexArgs),
     /// The server over HTTP on loopback: queries/s and latency with 1, 8, 64 clients vs /healthz.
     Http(super::bench_http::BenchHttpArgs),
 }
@@ -39,7 +39,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Parse(a) => bench_parse(a),
         BenchCommand::Features(a) => bench_features(a),
         BenchCommand::Templates(a) => super::templates::run_bench(a),
-        BenchCommand::Index(a) => super::index::bench_index(a),
+        BenchCommand::Index(a) => super::bench_index::bench_index(a),
         BenchCommand::Http(a) => super::bench_http::run(a),
     }
 }

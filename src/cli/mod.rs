@@ -13,6 +13,7 @@ macro_rules! outln {
 
 mod bench;
 mod bench_http;
+mod bench_index;
 mod bench_keyframes;
 mod client;
 pub mod features;

@@ -47,6 +47,7 @@
 //! **Architecture invariant**: the index does no IO; bad bytes and bad
 //! queries are errors, never panics.
 
+mod bitmaps;
 mod codec;
 mod error;
 mod lists;
@@ -65,7 +66,7 @@ pub use motion_index::{
 pub use query::{
     BodyPart, CodeSet, DtwRerank, FeatureMask, FuzzyQuery, Mode, PartialVector, Query, QueryPart,
 };
-pub use searcher::{DocSpan, SegmentHit, SubIndexSearcher, GAP};
+pub use searcher::{DocSpan, Plan, SegmentHit, SubIndexSearcher, GAP};
 
 /// A document id (assigned by [`MotionIndex`], stable across removals).
 pub type DocId = u32;

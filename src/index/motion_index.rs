@@ -365,20 +365,35 @@ impl Searcher {
 /// score). Output sorted by (document, start, end).
 pub fn combine_and(a: &[Hit], b: &[Hit]) -> Vec<Hit> {
     let key = |h: &Hit| (h.doc, h.start_frame, h.end_frame);
-    let mut a: Vec<&Hit> = a.iter().collect();
-    let mut b: Vec<&Hit> = b.iter().collect();
-    a.sort_unstable_by_key(|h| key(h));
-    b.sort_unstable_by_key(|h| key(h));
-    let mut out = Vec::new();
-    let mut j0 = 0;
-    for x in &a {
-        while j0 < b.len() && b[j0].doc < x.doc {
-            j0 += 1;
+    let by_key = |v: &[Hit]| -> Vec<usize> {
+        let mut order: Vec<usize> = (0..v.len()).collect();
+        if !v.is_sorted_by_key(key) {
+            order.sort_unstable_by_key(|&i| key(&v[i]));
         }
-        for y in &b[j0..] {
-            if y.doc != x.doc || y.start_frame > x.end_frame {
-                break;
-            }
+        order
+    };
+    let (oa, ob) = (by_key(a), by_key(b));
+    // reach[j]: the largest end frame of b's hits up to j in j's document,
+    // so the first b that can overlap x is found by binary search (the
+    // overlap join is O((|a| + |b| + output) log |b|), not |a| × |b|)
+    let mut reach = Vec::with_capacity(ob.len());
+    for (j, &i) in ob.iter().enumerate() {
+        let y = &b[i];
+        let r = match reach.last() {
+            Some(&r) if b[ob[j - 1]].doc == y.doc => y.end_frame.max(r),
+            _ => y.end_frame,
+        };
+        reach.push(r);
+    }
+    let mut out = Vec::new();
+    for &ia in &oa {
+        let x = &a[ia];
+        let lo = ob.partition_point(|&i| (b[i].doc, b[i].start_frame) < (x.doc, 0));
+        let hi = lo
+            + ob[lo..].partition_point(|&i| b[i].doc == x.doc && b[i].start_frame <= x.end_frame);
+        let first = lo + reach[lo..hi].partition_point(|&r| r < x.start_frame);
+        for &ib in &ob[first..hi] {
+            let y = &b[ib];
             if y.end_frame < x.start_frame {
                 continue;
             }

@@ -10,10 +10,22 @@
 //! and test the other positions by lookup instead of materialising large
 //! unions. All results are identical to the set formulas; the tests compare
 //! them with the linear scans of [`super::scan`].
+//!
+//! Two more views of the same lists make every query type cheap whatever its
+//! selectivity; a [`Plan`] picks one per query (all give identical hits):
+//!
+//! * **pair lists** for exact queries: for every pair of codes (a, b) that
+//!   occur at consecutive ids, the sorted ids k with w_k = a, w_{k+1} = b —
+//!   a next-word index as used for phrase queries in text retrieval.
+//!   Candidates come from the rarest pair of the query, usually far fewer
+//!   than from its rarest code;
+//! * **bit columns** ([`super::bitmaps`]) for admissible sets too large to
+//!   walk: Eq. (1.7)'s shifted intersection evaluated 64 ids per word.
 
+use super::bitmaps::{self, BitColumns};
 use super::query::{low_bits, CodeSet, FuzzyQuery};
 use super::rank::length_score;
-use super::DocId;
+use super::{DocId, Mode};
 
 /// The code stored at ids that belong to no segment (the gaps between
 /// documents, removed documents). Never a valid code: codes have ≤ 31 bits.
@@ -49,6 +61,25 @@ pub struct DocSpan {
     pub n_segments: u32,
 }
 
+/// How a query is evaluated (module docs). Every plan gives the same hits;
+/// they differ in cost only, and the tests run each one against the scans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Plan {
+    /// The cheapest plan by the cost model of [`SubIndexSearcher::plan`].
+    #[default]
+    Auto,
+    /// The inverted lists L(v): candidates from the smallest (fuzzy) list,
+    /// the other positions tested by lookup (exact: shifted intersection).
+    Lists,
+    /// Exact queries: candidates from the rarest consecutive code pair
+    /// (other query types: as [`Plan::Lists`]).
+    Pairs,
+    /// Bit columns: word-parallel shifted intersection (exact, fuzzy,
+    /// k-mismatch); adaptive queries take the run starts of their pivot
+    /// position from them.
+    Bitmaps,
+}
+
 /// An immutable, query-ready snapshot of one [`InvertedIndex`](super::InvertedIndex).
 #[derive(Debug, Clone, Default)]
 pub struct SubIndexSearcher {
@@ -58,8 +89,33 @@ pub struct SubIndexSearcher {
     lens: Vec<u32>,
     list_codes: Vec<u32>,
     list_offsets: Vec<u32>,
+    list_lens: Vec<u32>,
     postings: Vec<u32>,
+    pair_keys: Vec<u64>,
+    pair_offsets: Vec<u32>,
+    pair_postings: Vec<u32>,
+    columns: BitColumns,
     spans: Vec<DocSpan>,
+}
+
+/// The key of a code pair (a, b) in the pair lists.
+#[inline]
+fn pair_key(a: u32, b: u32) -> u64 {
+    (a as u64) << 32 | b as u64
+}
+
+/// Relative cost of one pass of the bitmap plans over one word (64 ids),
+/// in units of one list element handled by the list plans (a candidate
+/// tested by lookup): ≈ 0.4 ns against ≈ 6 ns, from `relmo bench index
+/// --plans` on a 2-core machine with AVX-512; twice that without AVX2 (the
+/// kernels' SSE2 build). It only chooses between plans that give identical
+/// hits.
+fn word_cost() -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        return 0.07;
+    }
+    0.14
 }
 
 impl SubIndexSearcher {
@@ -93,15 +149,75 @@ impl SubIndexSearcher {
             postings.extend(list.iter());
             list_offsets.push(postings.len() as u32);
         }
+        // pair lists: every id k whose successor holds a segment too, keyed
+        // by (w_k, w_{k+1}); a stable sort keeps each list's ids ascending
+        let mut pairs: Vec<(u64, u32)> = codes
+            .windows(2)
+            .enumerate()
+            .filter(|(_, w)| w[0] != GAP && w[1] != GAP)
+            .map(|(k, w)| (pair_key(w[0], w[1]), k as u32))
+            .collect();
+        pairs.sort_by_key(|p| p.0);
+        let mut pair_keys = Vec::new();
+        let mut pair_offsets = vec![0u32];
+        let mut pair_postings = Vec::with_capacity(pairs.len());
+        for (i, &(key, id)) in pairs.iter().enumerate() {
+            if i > 0 && pairs[i - 1].0 != key {
+                pair_offsets.push(i as u32);
+            }
+            if i == 0 || pairs[i - 1].0 != key {
+                pair_keys.push(key);
+            }
+            pair_postings.push(id);
+        }
+        pair_offsets.push(pair_postings.len() as u32);
+        if pair_keys.is_empty() {
+            pair_offsets.truncate(1);
+        }
+        let n_bits = index.projection().n_bits();
         SubIndexSearcher {
-            n_bits: index.projection().n_bits(),
+            n_bits,
+            columns: BitColumns::new(&codes, n_bits, GAP),
             codes,
             starts,
             lens,
             list_codes,
+            list_lens: list_offsets.windows(2).map(|w| w[1] - w[0]).collect(),
             list_offsets,
             postings,
+            pair_keys,
+            pair_offsets,
+            pair_postings,
             spans,
+        }
+    }
+
+    /// Bytes the snapshot holds (segment table, lists, pair lists, bit
+    /// columns).
+    pub fn heap_bytes(&self) -> usize {
+        4 * (self.codes.len()
+            + self.starts.len()
+            + self.lens.len()
+            + self.list_codes.len()
+            + self.list_offsets.len()
+            + self.list_lens.len()
+            + self.postings.len()
+            + self.pair_offsets.len()
+            + self.pair_postings.len())
+            + 8 * self.pair_keys.len()
+            + self.columns.heap_bytes()
+            + std::mem::size_of::<DocSpan>() * self.spans.len()
+    }
+
+    /// The pair list of (a, b): the sorted ids k with w_k = a and
+    /// w_{k+1} = b (empty when the pair does not occur).
+    pub fn pair_list(&self, a: u32, b: u32) -> &[u32] {
+        match self.pair_keys.binary_search(&pair_key(a, b)) {
+            Ok(i) => {
+                &self.pair_postings
+                    [self.pair_offsets[i] as usize..self.pair_offsets[i + 1] as usize]
+            }
+            Err(_) => &[],
         }
     }
 
@@ -199,6 +315,9 @@ impl SubIndexSearcher {
 
     /// |L(V)| = Σ_{v∈V} |L(v)|.
     pub fn fuzzy_list_len(&self, set: &CodeSet) -> usize {
+        if let (CodeSet::Pattern { care, value }, None) = (set, set.as_single(self.n_bits)) {
+            return bitmaps::pattern_count(&self.list_codes, &self.list_lens, *care, *value);
+        }
         let mut n = 0;
         self.for_each_list(set, |i| n += self.list_at(i).len());
         n
@@ -247,15 +366,53 @@ impl SubIndexSearcher {
     }
 
     /// Exact hits, seed chapter Eq. (1.7): H(v) = ⋂ₙ (L(vₙ) − n)
-    /// (algorithms.md §6.3), by shifted intersection of the sorted lists,
-    /// smallest list first, with galloping search. A hit k covers segments
-    /// k … k + N of one document (the gap ids keep chains inside documents).
-    /// `durations` (query frames per position) gives the score; pass `&[]`
-    /// for none.
+    /// (algorithms.md §6.3). A hit k covers segments k … k + N of one
+    /// document (the gap ids keep chains inside documents). `durations`
+    /// (query frames per position) gives the score; pass `&[]` for none.
+    /// The plan is chosen by [`Plan::Auto`]; see [`Self::exact_ids`].
     pub fn exact(&self, codes: &[u32], durations: &[u32]) -> Vec<SegmentHit> {
+        self.exact_with(codes, durations, Plan::Auto)
+    }
+
+    /// [`Self::exact`] with a given plan.
+    pub fn exact_with(&self, codes: &[u32], durations: &[u32], plan: Plan) -> Vec<SegmentHit> {
+        let n = codes.len();
+        let score = |k: u32| {
+            if durations.len() == n {
+                let k = k as usize;
+                length_score(durations, self.lens[k..k + n].iter().copied())
+            } else {
+                1.0
+            }
+        };
+        self.exact_ids(codes, plan)
+            .iter()
+            .map(|&k| self.hit(k, k + n as u32 - 1, score(k)))
+            .collect()
+    }
+
+    /// The exact hit set H(v) as the ascending global ids of the first
+    /// segments. [`Plan::Lists`]: shifted intersection of the sorted lists,
+    /// smallest first, with galloping search; [`Plan::Pairs`] (and `Auto`
+    /// for N ≥ 1): candidates from the smallest pair list L(vₙ, vₙ₊₁) − n,
+    /// the other positions tested by lookup; [`Plan::Bitmaps`]: the fuzzy
+    /// bitmap plan on singleton sets.
+    pub fn exact_ids(&self, codes: &[u32], plan: Plan) -> Vec<u32> {
         if codes.is_empty() {
             return Vec::new();
         }
+        match plan {
+            Plan::Bitmaps => {
+                let sets: Vec<CodeSet> = codes.iter().map(|&c| CodeSet::single(c)).collect();
+                let sizes: Vec<usize> = codes.iter().map(|&c| self.list(c).len()).collect();
+                self.fuzzy_ids_bitmaps(&sets, &sizes)
+            }
+            Plan::Pairs | Plan::Auto if codes.len() >= 2 => self.exact_ids_pairs(codes),
+            _ => self.exact_ids_lists(codes),
+        }
+    }
+
+    fn exact_ids_lists(&self, codes: &[u32]) -> Vec<u32> {
         let lists: Vec<&[u32]> = codes.iter().map(|&c| self.list(c)).collect();
         let mut order: Vec<usize> = (0..lists.len()).collect();
         order.sort_by_key(|&n| lists[n].len());
@@ -270,31 +427,76 @@ impl SubIndexSearcher {
             }
             retain_shifted(&mut h, lists[n], n as u32);
         }
-        let n = codes.len();
-        let score = |k: u32| {
-            if durations.len() == n {
-                let k = k as usize;
-                length_score(durations, self.lens[k..k + n].iter().copied())
-            } else {
-                1.0
+        h
+    }
+
+    fn exact_ids_pairs(&self, codes: &[u32]) -> Vec<u32> {
+        // the rarest pair; any pair that does not occur means no hit
+        let mut best: Option<(usize, &[u32])> = None;
+        for n in 0..codes.len() - 1 {
+            let list = self.pair_list(codes[n], codes[n + 1]);
+            if list.is_empty() {
+                return Vec::new();
             }
+            if best.is_none_or(|(_, b)| list.len() < b.len()) {
+                best = Some((n, list));
+            }
+        }
+        let Some((p, list)) = best else {
+            return Vec::new();
         };
-        h.iter()
-            .map(|&k| self.hit(k, k + n as u32 - 1, score(k)))
-            .collect()
+        let mut out = Vec::new();
+        for &x in list {
+            let Some(k) = x.checked_sub(p as u32) else {
+                continue;
+            };
+            // codes[m] is never GAP here (every code is in an occurring pair)
+            let ok = codes
+                .iter()
+                .enumerate()
+                .all(|(m, &c)| m == p || m == p + 1 || self.code(k + m as u32) == c);
+            if ok {
+                out.push(k);
+            }
+        }
+        out
     }
 
     /// Fuzzy hits, algorithms.md §6.3: H(V) = ⋂ₙ (L(Vₙ) − n) with
     /// L(Vₙ) = ⋃_{v∈Vₙ} L(v); database segment k + n has a code in Vₙ for
-    /// every n. Evaluated from the smallest fuzzy list, one list L(v) at a
-    /// time (no k-way merge); the other positions are tested by lookup, most
-    /// selective first, and the surviving ids are sorted at the end.
+    /// every n. See [`Self::fuzzy_ids`] for the plans.
     pub fn fuzzy(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
-        let pos = q.positions();
+        self.fuzzy_with(q, Plan::Auto)
+    }
+
+    /// [`Self::fuzzy`] with a given plan.
+    pub fn fuzzy_with(&self, q: &FuzzyQuery, plan: Plan) -> Vec<SegmentHit> {
+        let last = q.len().saturating_sub(1) as u32;
+        self.fuzzy_ids(q.positions(), plan)
+            .iter()
+            .map(|&k| self.hit(k, k + last, self.sync_score(q, k)))
+            .collect()
+    }
+
+    /// The fuzzy hit set H(V) as ascending global ids of first segments.
+    /// [`Plan::Lists`] (and `Pairs`): from the smallest fuzzy list, one list
+    /// L(v) at a time (no k-way merge), the other positions tested by
+    /// lookup, most selective first, the surviving ids sorted at the end;
+    /// [`Plan::Bitmaps`]: L(Vₙ) as bitmaps from the bit columns, ANDed
+    /// shifted by n, most selective first, stopping when nothing is left.
+    pub fn fuzzy_ids(&self, pos: &[CodeSet], plan: Plan) -> Vec<u32> {
         if pos.is_empty() {
             return Vec::new();
         }
-        let order = self.selectivity_order(pos);
+        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
+        let plan = match plan {
+            Plan::Auto => self.plan(pos, &sizes, Mode::Fuzzy),
+            p => p,
+        };
+        if plan == Plan::Bitmaps {
+            return self.fuzzy_ids_bitmaps(pos, &sizes);
+        }
+        let order = order_by(&sizes);
         let p = order[0];
         let mut ids = Vec::new();
         self.for_each_list(&pos[p], |i| {
@@ -311,27 +513,128 @@ impl SubIndexSearcher {
             }
         });
         ids.sort_unstable();
-        let last = pos.len() as u32 - 1;
-        ids.iter()
-            .map(|&k| self.hit(k, k + last, self.sync_score(q, k)))
-            .collect()
+        ids
+    }
+
+    fn fuzzy_ids_bitmaps(&self, pos: &[CodeSet], sizes: &[usize]) -> Vec<u32> {
+        let words = self.columns.n_words();
+        let mut acc = vec![!0u64; words];
+        let mut m = vec![0u64; words + pos.len() / 64 + 2];
+        for n in order_by(sizes) {
+            self.admissible_into(&pos[n], &mut m);
+            if !bitmaps::and_shifted(&mut acc, &m, n) {
+                return Vec::new();
+            }
+        }
+        let mut ids = Vec::new();
+        bitmaps::for_each_one(&acc, |k| ids.push(k));
+        ids
+    }
+
+    /// L(V) as a bitmap over the ids into `out[..n_words]`, the padding
+    /// after it zeroed.
+    fn admissible_into(&self, set: &CodeSet, out: &mut [u64]) {
+        match set {
+            CodeSet::Pattern { care, value } => {
+                self.columns.pattern_into(self.n_bits, *care, *value, out);
+            }
+            CodeSet::Set(_) => {
+                out.fill(0);
+                self.for_each_list(set, |i| {
+                    for &id in self.list_at(i) {
+                        out[id as usize / 64] |= 1 << (id % 64);
+                    }
+                });
+            }
+        }
+    }
+
+    /// The plan [`Plan::Auto`] picks, by a cost model in list elements: the
+    /// list plans touch the candidates of their pivot list(s) (the k + 1
+    /// smallest for k mismatches, the smallest otherwise); the bitmap plans
+    /// do one pass over the id space's words per position and pattern bit
+    /// (a set given by its codes is scattered from its lists instead).
+    /// `sizes` are the fuzzy list lengths |L(Vₙ)|. Exact queries use
+    /// [`Plan::Pairs`].
+    pub fn plan(&self, pos: &[CodeSet], sizes: &[usize], mode: Mode) -> Plan {
+        let words = self.columns.n_words() as f64;
+        let full = low_bits(self.n_bits);
+        // passes over the words: four pattern bits per pass, plus the AND
+        let materialise = |n: usize| match &pos[n] {
+            CodeSet::Pattern { care, .. } => {
+                words * f64::from((care & full).count_ones().max(1).div_ceil(4) + 1)
+            }
+            CodeSet::Set(_) => sizes[n] as f64 / word_cost(),
+        };
+        let mut sorted: Vec<usize> = sizes.to_vec();
+        sorted.sort_unstable();
+        let (lists, bits) = match mode {
+            Mode::Exact => return Plan::Pairs,
+            Mode::Fuzzy => {
+                // the bitmap plan usually stops after the few most selective positions
+                let mut order = order_by(sizes);
+                order.truncate(3);
+                let b: f64 = order.iter().map(|&n| materialise(n)).sum();
+                (sorted[0] as f64, b)
+            }
+            Mode::Mismatch { k } => {
+                let k = k.min(pos.len() - 1);
+                let l: usize = sorted[..=k].iter().sum();
+                let b: f64 = (0..pos.len())
+                    .map(|n| materialise(n) + words * (k as f64 + 2.0))
+                    .sum();
+                (l as f64 * 1.5, b)
+            }
+            Mode::Adaptive => {
+                let p = order_by(sizes)[0];
+                (sorted[0] as f64, materialise(p) + words)
+            }
+        };
+        if bits * word_cost() < lists {
+            Plan::Bitmaps
+        } else {
+            Plan::Lists
+        }
     }
 
     /// k-mismatch fuzzy hits (algorithms.md §6.5): windows of N + 1
     /// consecutive segments of one document where at most `k` positions n
     /// have a code outside Vₙ. (Exact queries are the case of singleton
-    /// sets.) Candidates come from the k + 1 smallest fuzzy lists — by the
-    /// pigeonhole principle every hit matches at least one of any k + 1
-    /// positions — and are verified by lookup. Returns nothing when
-    /// `k ≥ N + 1` (every window would match; [`super::Query::validate`]
-    /// rejects that).
+    /// sets.) Returns nothing when `k ≥ N + 1` (every window would match;
+    /// [`super::Query::validate`] rejects that). See [`Self::mismatch_ids`].
     pub fn mismatch(&self, q: &FuzzyQuery, k: usize) -> Vec<SegmentHit> {
-        let pos = q.positions();
+        self.mismatch_with(q, k, Plan::Auto)
+    }
+
+    /// [`Self::mismatch`] with a given plan.
+    pub fn mismatch_with(&self, q: &FuzzyQuery, k: usize, plan: Plan) -> Vec<SegmentHit> {
+        let last = q.len().saturating_sub(1) as u32;
+        self.mismatch_ids(q.positions(), k, plan)
+            .iter()
+            .map(|&s| self.hit(s, s + last, self.sync_score(q, s)))
+            .collect()
+    }
+
+    /// The k-mismatch hit set as ascending ids of first segments.
+    /// [`Plan::Lists`] (and `Pairs`): candidates from the k + 1 smallest
+    /// fuzzy lists — by the pigeonhole principle every hit matches at least
+    /// one of any k + 1 positions — verified by lookup; [`Plan::Bitmaps`]:
+    /// per id, the misses over all positions counted in k + 1 bit-sliced
+    /// saturating counters, windows touching a gap id excluded.
+    pub fn mismatch_ids(&self, pos: &[CodeSet], k: usize, plan: Plan) -> Vec<u32> {
         let n_pos = pos.len();
         if n_pos == 0 || k >= n_pos {
             return Vec::new();
         }
-        let order = self.selectivity_order(pos);
+        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
+        let plan = match plan {
+            Plan::Auto => self.plan(pos, &sizes, Mode::Mismatch { k }),
+            p => p,
+        };
+        if plan == Plan::Bitmaps {
+            return self.mismatch_ids_bitmaps(pos, k);
+        }
+        let order = order_by(&sizes);
         let mut ids: Vec<u32> = Vec::new();
         for &n in &order[..=k] {
             self.for_each_list(&pos[n], |i| {
@@ -359,10 +662,39 @@ impl SubIndexSearcher {
         // a window matching several of the k + 1 positions is found once per match
         ids.sort_unstable();
         ids.dedup();
-        let last = n_pos as u32 - 1;
-        ids.iter()
-            .map(|&k| self.hit(k, k + last, self.sync_score(q, k)))
-            .collect()
+        ids
+    }
+
+    fn mismatch_ids_bitmaps(&self, pos: &[CodeSet], k: usize) -> Vec<u32> {
+        let words = self.columns.n_words();
+        let mut m = vec![0u64; words + pos.len() / 64 + 2];
+        // windows whose N + 1 ids all hold segments (inside one document)
+        let mut window = vec![!0u64; words];
+        self.columns.valid_into(&mut m);
+        for n in 0..pos.len() {
+            if !bitmaps::and_shifted(&mut window, &m, n) {
+                return Vec::new();
+            }
+        }
+        // ge[j]: "at least j + 1 misses"
+        let mut ge = vec![0u64; (k + 1) * words];
+        for (n, set) in pos.iter().enumerate() {
+            self.admissible_into(set, &mut m);
+            bitmaps::shifted_words(&m, n, words, |w, x| {
+                let miss = !x & window[w];
+                for j in (1..=k).rev() {
+                    ge[j * words + w] |= ge[(j - 1) * words + w] & miss;
+                }
+                ge[w] |= miss;
+            });
+        }
+        let mut ids = Vec::new();
+        let over = &ge[k * words..];
+        for (w, x) in window.iter_mut().enumerate() {
+            *x &= !over[w];
+        }
+        bitmaps::for_each_one(&window, |s| ids.push(s));
+        ids
     }
 
     /// Adaptive fuzzy hits (algorithms.md §6.4, [25], [26]): segment indices
@@ -383,38 +715,92 @@ impl SubIndexSearcher {
     ///
     /// Algorithm: take the position p with the smallest fuzzy list; its
     /// maximal intervals of consecutive ids are the candidate blocks
-    /// (step 2 of §6.4), found from the ids whose predecessor is not in V_p,
-    /// without sorting the union; extend each to the left for p − 1 … 0 and
-    /// to the right for p + 1 … N, each block a maximal run found by lookup
-    /// (the linear merge of step 4, done from the pivot in both directions).
+    /// (step 2 of §6.4) — [`Plan::Lists`]: the ids of L(V_p) whose
+    /// predecessor is not in V_p, without sorting the union;
+    /// [`Plan::Bitmaps`]: the set bits of L(V_p) & ¬(L(V_p) shifted by one),
+    /// in order. Each is extended to the left for p − 1 … 0 and to the right
+    /// for p + 1 … N, each block a maximal run found by lookup (the linear
+    /// merge of step 4, done from the pivot in both directions).
     pub fn adaptive(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
-        let pos = q.positions();
-        if pos.is_empty() {
-            return Vec::new();
+        self.adaptive_with(q, Plan::Auto)
+    }
+
+    /// [`Self::adaptive`] with a given plan.
+    pub fn adaptive_with(&self, q: &FuzzyQuery, plan: Plan) -> Vec<SegmentHit> {
+        let mut out = Vec::new();
+        let sorted = self.adaptive_each(q.positions(), plan, |first, last, bounds| {
+            out.push(self.hit(first, last, self.adaptive_score(q, bounds)));
+        });
+        if !sorted {
+            out.sort_unstable_by_key(|h| (h.doc, h.first_segment));
         }
-        let order = self.selectivity_order(pos);
-        let p = order[0];
+        out
+    }
+
+    /// The adaptive hit set as ascending (first, last) global segment ids.
+    pub fn adaptive_spans(&self, pos: &[CodeSet], plan: Plan) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        if !self.adaptive_each(pos, plan, |first, last, _| out.push((first, last))) {
+            out.sort_unstable();
+        }
+        out
+    }
+
+    /// Calls `f(first, last, block bounds)` for every adaptive hit; returns
+    /// whether the calls came in increasing order of `first`.
+    fn adaptive_each(
+        &self,
+        pos: &[CodeSet],
+        plan: Plan,
+        mut f: impl FnMut(u32, u32, &[u32]),
+    ) -> bool {
+        if pos.is_empty() {
+            return true;
+        }
+        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
+        let plan = match plan {
+            Plan::Auto => self.plan(pos, &sizes, Mode::Adaptive),
+            p => p,
+        };
+        let p = order_by(&sizes)[0];
         let set = &pos[p];
         let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
-        let mut out = Vec::new();
+        let mut from_run = |a: u32| {
+            let mut b = a;
+            while self.member(b + 1, set) {
+                b += 1;
+            }
+            if let Some((first, last)) = self.chain(pos, p, a, b, &mut bounds) {
+                f(first, last, &bounds);
+            }
+        };
+        if plan == Plan::Bitmaps {
+            // the run starts, L(V_p) & ¬(L(V_p) shifted by one), in id order
+            let words = self.columns.n_words();
+            let mut m = vec![0u64; words + 1];
+            self.admissible_into(set, &mut m);
+            let mut carry = 0u64;
+            for x in &mut m[..words] {
+                let y = *x;
+                *x = y & !(y << 1 | carry);
+                carry = y >> 63;
+            }
+            bitmaps::for_each_one(&m[..words], &mut from_run);
+            return true;
+        }
         // every maximal run of V_p exactly once: from the ids of L(V_p) that
         // start a run (their predecessor is not in V_p), in any order
+        let mut n_lists = 0;
         self.for_each_list(set, |i| {
+            n_lists += 1;
             for &a in self.list_at(i) {
                 if a > 0 && self.member(a - 1, set) {
                     continue;
                 }
-                let mut b = a;
-                while self.member(b + 1, set) {
-                    b += 1;
-                }
-                if let Some((first, last)) = self.chain(pos, p, a, b, &mut bounds) {
-                    out.push(self.hit(first, last, self.adaptive_score(q, &bounds)));
-                }
+                from_run(a);
             }
         });
-        out.sort_unstable_by_key(|h| (h.doc, h.first_segment));
-        out
+        n_lists <= 1
     }
 
     /// Extends the maximal run [a, b] of V_p to a chain of maximal runs for
@@ -477,14 +863,6 @@ impl SubIndexSearcher {
         length_score(d, (0..d.len()).map(|n| frame(n + 1) - frame(n)))
     }
 
-    /// Positions sorted by the size of their fuzzy lists, smallest first.
-    fn selectivity_order(&self, pos: &[CodeSet]) -> Vec<usize> {
-        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
-        let mut order: Vec<usize> = (0..pos.len()).collect();
-        order.sort_by_key(|&n| (sizes[n], n));
-        order
-    }
-
     /// The 30 Hz codes of a document's frames `from..=to` (clamped),
     /// expanded from its segments, appended to `out`.
     pub fn frame_codes(&self, doc: DocId, from: u32, to: u32, out: &mut Vec<u32>) {
@@ -507,6 +885,13 @@ impl SubIndexSearcher {
     pub fn full_care(&self) -> u32 {
         low_bits(self.n_bits)
     }
+}
+
+/// Positions by increasing size, ties by position.
+fn order_by(sizes: &[usize]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..sizes.len()).collect();
+    order.sort_by_key(|&n| (sizes[n], n));
+    order
 }
 
 /// Keeps the h ∈ `h` (sorted) with h + shift ∈ `list` (sorted), by galloping.

@@ -1,0 +1,413 @@
+//! Bit columns of a sub-index snapshot: for each of the f code bits, one
+//! bitmap over the global segment ids (bit `id` set when the segment's code
+//! has that bit), and one bitmap of the ids that hold a segment at all.
+//!
+//! They are the bitmap-index form of the same inverted lists (column b is
+//! the union of the lists L(v) of every v with bit b set), used when a query's
+//! admissible sets are so large that walking their lists costs more than
+//! evaluating 64 segment ids per machine word:
+//!
+//! * the admissible ids of a pattern, L(V) for V = {c : c & care = value},
+//!   are the AND of |care| columns (or their complements) and `valid`;
+//! * the shifted intersection ⋂ₙ (L(Vₙ) − n) of Eq. (1.7) is an AND of
+//!   those bitmaps shifted right by n bits;
+//! * k mismatches are counted per id with k + 1 bit-sliced saturating
+//!   counters (bit j of the count "at least j + 1 misses").
+//!
+//! Each loop is a plain pass over words with no data-dependent branch, so
+//! the compiler vectorises it (compiled for AVX-512 and AVX2 too, chosen at
+//! run time like the DTW kernel of [`crate::templates`]); the results are exact (no approximation, the
+//! same hit sets as the list algorithms and the scans, which the tests
+//! check).
+
+/// The bit columns (module docs). Ids ≥ the id space are zero in every
+/// column, so a window running off the end never matches.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct BitColumns {
+    n_words: usize,
+    valid: Vec<u64>,
+    /// All ones (the neutral column of a pass).
+    ones: Vec<u64>,
+    /// Column b at `b * n_words .. (b + 1) * n_words`.
+    columns: Vec<u64>,
+}
+
+impl BitColumns {
+    /// The columns of `codes` (one per global id, `gap` at ids without a
+    /// segment), `n_bits` code bits. Linear in the id space.
+    pub(crate) fn new(codes: &[u32], n_bits: u32, gap: u32) -> BitColumns {
+        let n_words = codes.len().div_ceil(64);
+        let mut valid = vec![0u64; n_words];
+        let mut columns = vec![0u64; n_words * n_bits as usize];
+        for (id, &c) in codes.iter().enumerate() {
+            if c == gap {
+                continue;
+            }
+            let (w, bit) = (id / 64, 1u64 << (id % 64));
+            valid[w] |= bit;
+            let mut rest = c;
+            while rest != 0 {
+                let b = rest.trailing_zeros() as usize;
+                columns[b * n_words + w] |= bit;
+                rest &= rest - 1;
+            }
+        }
+        BitColumns {
+            n_words,
+            valid,
+            ones: vec![!0u64; n_words],
+            columns,
+        }
+    }
+
+    /// Words per bitmap.
+    pub(crate) fn n_words(&self) -> usize {
+        self.n_words
+    }
+
+    /// Bytes held.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        (self.valid.len() + self.ones.len() + self.columns.len()) * 8
+    }
+
+    fn column(&self, b: u32) -> &[u64] {
+        let b = b as usize;
+        &self.columns[b * self.n_words..(b + 1) * self.n_words]
+    }
+
+    /// The ids of segments with `code & care == value` (among `n_bits`-bit
+    /// codes), into `out[..n_words]`; `out[n_words..]` is zeroed (padding
+    /// for shifted reads).
+    pub(crate) fn pattern_into(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the feature was detected at run time.
+                return unsafe { self.pattern_into_avx512(n_bits, care, value, out) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the feature was detected at run time.
+                return unsafe { self.pattern_into_avx2(n_bits, care, value, out) };
+            }
+        }
+        self.pattern_into_kernel(n_bits, care, value, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn pattern_into_avx512(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
+        self.pattern_into_kernel(n_bits, care, value, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn pattern_into_avx2(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
+        self.pattern_into_kernel(n_bits, care, value, out)
+    }
+
+    /// The body of [`Self::pattern_into`], compiled once per instruction set.
+    #[inline(always)]
+    fn pattern_into_kernel(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
+        let full = super::query::low_bits(n_bits);
+        let n = self.n_words;
+        out[n..].fill(0);
+        let out = &mut out[..n];
+        if value & care & !full != 0 {
+            // a fixed bit the codes do not have: nothing matches
+            out.fill(0);
+            return;
+        }
+        // four columns per pass (the unused ones read `ones`): x ^ flip is
+        // the column where the bit must be 1, its complement where it must be 0
+        let mut cols: Vec<(&[u64], u64)> = Vec::with_capacity(32);
+        let mut rest = care & full;
+        while rest != 0 {
+            let b = rest.trailing_zeros();
+            let flip = if value >> b & 1 == 1 { 0 } else { !0u64 };
+            cols.push((self.column(b), flip));
+            rest &= rest - 1;
+        }
+        while cols.is_empty() || cols.len() % 4 != 0 {
+            cols.push((&self.ones, 0));
+        }
+        for (i, c) in cols.chunks_exact(4).enumerate() {
+            let [(a, fa), (b, fb), (c, fc), (d, fd)] = [c[0], c[1], c[2], c[3]];
+            let abcd = a.iter().zip(b).zip(c).zip(d);
+            if i == 0 {
+                for (o, ((((&a, &b), &c), &d), &v)) in out.iter_mut().zip(abcd.zip(&self.valid)) {
+                    *o = v & (a ^ fa) & (b ^ fb) & (c ^ fc) & (d ^ fd);
+                }
+            } else {
+                for (o, (((&a, &b), &c), &d)) in out.iter_mut().zip(abcd) {
+                    *o &= (a ^ fa) & (b ^ fb) & (c ^ fc) & (d ^ fd);
+                }
+            }
+        }
+    }
+
+    /// The ids that hold a segment, into `out[..n_words]`, padding zeroed.
+    pub(crate) fn valid_into(&self, out: &mut [u64]) {
+        let n = self.n_words;
+        out[..n].copy_from_slice(&self.valid);
+        out[n..].fill(0);
+    }
+}
+
+/// Word `w` of the bitmap `m` shifted right by `shift` bits (bit k of the
+/// result = bit k + shift of `m`), for every `w` at once: calls
+/// `f(word index, shifted word)`. `m` must be padded: `m.len() ≥ n + shift / 64 + 1`.
+#[inline]
+pub(crate) fn shifted_words(m: &[u64], shift: usize, n: usize, mut f: impl FnMut(usize, u64)) {
+    let (q, s) = (shift / 64, (shift % 64) as u32);
+    let lo = &m[q..q + n];
+    if s == 0 {
+        for (w, &x) in lo.iter().enumerate() {
+            f(w, x);
+        }
+    } else {
+        let hi = &m[q + 1..q + 1 + n];
+        for (w, (&x, &y)) in lo.iter().zip(hi).enumerate() {
+            f(w, (x >> s) | (y << (64 - s)));
+        }
+    }
+}
+
+/// acc &= (m >> shift), word by word; returns whether any bit survived.
+pub(crate) fn and_shifted(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the feature was detected at run time.
+            return unsafe { and_shifted_avx512(acc, m, shift) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the feature was detected at run time.
+            return unsafe { and_shifted_avx2(acc, m, shift) };
+        }
+    }
+    and_shifted_kernel(acc, m, shift)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn and_shifted_avx512(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
+    and_shifted_kernel(acc, m, shift)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn and_shifted_avx2(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
+    and_shifted_kernel(acc, m, shift)
+}
+
+/// The body of [`and_shifted`], compiled once per instruction set.
+#[inline(always)]
+fn and_shifted_kernel(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
+    let n = acc.len();
+    let (q, s) = (shift / 64, (shift % 64) as u32);
+    let lo = &m[q..q + n];
+    let mut any = 0u64;
+    if s == 0 {
+        for (a, &x) in acc.iter_mut().zip(lo) {
+            *a &= x;
+            any |= *a;
+        }
+    } else {
+        let hi = &m[q + 1..q + 1 + n];
+        for ((a, &x), &y) in acc.iter_mut().zip(lo).zip(hi) {
+            *a &= (x >> s) | (y << (64 - s));
+            any |= *a;
+        }
+    }
+    any != 0
+}
+
+/// Σ lens[i] over the codes with `codes[i] & care == value`: the size
+/// |L(V)| of a pattern from the table of occurring codes and their list
+/// lengths, one branch-free pass (vectorised, dispatched like the others).
+pub(crate) fn pattern_count(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the feature was detected at run time.
+            return unsafe { pattern_count_avx512(codes, lens, care, value) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the feature was detected at run time.
+            return unsafe { pattern_count_avx2(codes, lens, care, value) };
+        }
+    }
+    pattern_count_kernel(codes, lens, care, value)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn pattern_count_avx512(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize {
+    pattern_count_kernel(codes, lens, care, value)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pattern_count_avx2(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize {
+    pattern_count_kernel(codes, lens, care, value)
+}
+
+#[inline(always)]
+fn pattern_count_kernel(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize {
+    // u32 lanes: a list holds < 2^32 ids and the sum is taken per 2^16 codes
+    let mut total = 0usize;
+    for (c, l) in codes.chunks(1 << 16).zip(lens.chunks(1 << 16)) {
+        let mut sum = 0u64;
+        for (&c, &l) in c.iter().zip(l) {
+            sum += u64::from(if c & care == value { l } else { 0 });
+        }
+        total += sum as usize;
+    }
+    total
+}
+
+/// Calls `f(id)` for every set bit, in increasing order.
+#[inline]
+pub(crate) fn for_each_one(words: &[u64], mut f: impl FnMut(u32)) {
+    for (w, &x) in words.iter().enumerate() {
+        let mut x = x;
+        while x != 0 {
+            f((w * 64) as u32 + x.trailing_zeros());
+            x &= x - 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn count_ones(words: &[u64]) -> usize {
+        words.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    const GAP: u32 = u32::MAX;
+
+    fn ids(words: &[u64]) -> Vec<u32> {
+        let mut v = Vec::new();
+        for_each_one(words, |i| v.push(i));
+        v
+    }
+
+    #[test]
+    fn patterns_select_the_codes_bit_by_bit() {
+        // 130 ids (three words), codes cycling 0..8 with a gap every 7th id
+        let codes: Vec<u32> = (0..130u32)
+            .map(|i| if i % 7 == 6 { GAP } else { i % 8 })
+            .collect();
+        let cols = BitColumns::new(&codes, 3, GAP);
+        assert_eq!(cols.n_words(), 3);
+        let mut out = vec![!0u64; 5];
+        for care in 0..8u32 {
+            for value in 0..8u32 {
+                cols.pattern_into(3, care, value, &mut out);
+                let want: Vec<u32> = (0..130u32)
+                    .filter(|&i| {
+                        codes[i as usize] != GAP && codes[i as usize] & care == value & care
+                    })
+                    .collect();
+                assert_eq!(ids(&out), want, "care {care:03b} value {value:03b}");
+                assert_eq!(&out[3..], &[0, 0]);
+            }
+        }
+        // a fixed bit above the code width matches nothing
+        cols.pattern_into(3, 0b1000, 0b1000, &mut out);
+        assert_eq!(count_ones(&out), 0);
+        cols.valid_into(&mut out);
+        assert_eq!(count_ones(&out), 130 - 130 / 7 - usize::from(130 % 7 == 0));
+    }
+
+    /// The portable build of every kernel gives what the dispatched one
+    /// (AVX-512 or AVX2 where the CPU has them) gives.
+    #[test]
+    fn portable_kernels_equal_the_dispatched_ones() {
+        let codes: Vec<u32> = (0..1000u32)
+            .map(|i| {
+                if i % 13 == 0 {
+                    GAP
+                } else {
+                    i.wrapping_mul(2_654_435_761) >> 26
+                }
+            })
+            .collect();
+        let cols = BitColumns::new(&codes, 6, GAP);
+        let n = cols.n_words();
+        for (care, value) in [
+            (0u32, 0u32),
+            (0b1, 1),
+            (0b110101, 0b100001),
+            (63, 17),
+            (0b11, 0),
+        ] {
+            let (mut a, mut b) = (vec![0u64; n + 2], vec![0u64; n + 2]);
+            cols.pattern_into(6, care, value, &mut a);
+            cols.pattern_into_kernel(6, care, value, &mut b);
+            assert_eq!(a, b);
+            for shift in [0, 3, 64, 70] {
+                let (mut x, mut y) = (vec![!0u64; n], vec![!0u64; n]);
+                let mut m = a.clone();
+                m.resize(n + shift / 64 + 1, 0);
+                assert_eq!(
+                    and_shifted(&mut x, &m, shift),
+                    and_shifted_kernel(&mut y, &m, shift)
+                );
+                assert_eq!(x, y);
+            }
+            let lens: Vec<u32> = (0..codes.len() as u32).map(|i| i % 7).collect();
+            assert_eq!(
+                pattern_count(&codes, &lens, care, value),
+                pattern_count_kernel(&codes, &lens, care, value)
+            );
+        }
+    }
+
+    #[test]
+    fn pattern_counts_add_the_lengths_of_matching_codes() {
+        let codes: Vec<u32> = (0..300).map(|i| (i * 7) % 64).collect();
+        let lens: Vec<u32> = (0..300).map(|i| i % 5 + 1).collect();
+        for (care, value) in [(0, 0), (0b1, 1), (0b101, 0b100), (63, 21), (0b1000000, 0)] {
+            let want: usize = codes
+                .iter()
+                .zip(&lens)
+                .filter(|(&c, _)| c & care == value)
+                .map(|(_, &l)| l as usize)
+                .sum();
+            assert_eq!(
+                pattern_count(&codes, &lens, care, value),
+                want,
+                "{care:b} {value:b}"
+            );
+        }
+    }
+
+    #[test]
+    fn shifted_and_keeps_bits_whose_successor_is_set() {
+        for shift in [0usize, 1, 5, 63, 64, 65, 127, 130] {
+            let n = 3;
+            let pad = n + shift / 64 + 1;
+            let mut m = vec![0u64; pad];
+            let set: Vec<usize> = (0..(n * 64))
+                .filter(|i| i % 3 == 0 || i % 11 == 0)
+                .collect();
+            for &i in &set {
+                m[i / 64] |= 1 << (i % 64);
+            }
+            let mut acc = vec![!0u64; n];
+            let any = and_shifted(&mut acc, &m, shift);
+            let want: Vec<u32> = (0..(n * 64))
+                .filter(|&k| set.contains(&(k + shift)))
+                .map(|k| k as u32)
+                .collect();
+            assert_eq!(ids(&acc), want, "shift {shift}");
+            assert_eq!(any, !want.is_empty());
+            let mut got = vec![0u64; n];
+            shifted_words(&m, shift, n, |w, x| got[w] = x);
+            assert_eq!(got, acc, "shift {shift}");
+        }
+    }
+}
