@@ -426,6 +426,14 @@ proptest! {
             }
         };
         prop_assert_eq!(search_set(&index, &q), oracle(&rows, &layout, &q));
+        // the best `limit` hits are the first `limit` of the whole ranking
+        let s = index.searcher();
+        let all = s.search(&q).unwrap();
+        for limit in [0, 1, 3, all.len(), all.len() + 1] {
+            let (top, total) = s.search_top(&q, limit).unwrap();
+            prop_assert_eq!(total, all.len());
+            prop_assert_eq!(&top[..], &all[..limit.min(all.len())]);
+        }
     }
 
     #[test]

@@ -12,8 +12,9 @@
 //!   identical sets (checked on every query); the speed-up is the ratio of
 //!   their medians.
 //! * **ranked** — the whole answer of [`Searcher::search`]: the hit set plus
-//!   scores (§6.7), native frame ranges and the sort by score. This is what
-//!   the server and `relmo query` return.
+//!   scores (§6.7), native frame ranges and the sort by score; and the best
+//!   50 of it by [`Searcher::search_top`], what the server returns by
+//!   default (`limit` 50).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -279,6 +280,10 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
             let (want, ts) = best(r, || scan_hit_set(&searcher, &seqs, &q));
             let (ranked, tr) = best(r, || searcher.search(&q));
             let ranked = ranked?;
+            let (top, tt) = best(r, || searcher.search_top(&q, 50));
+            if top?.0[..] != ranked[..ranked.len().min(50)] {
+                bail!("{name}: the top 50 differ from the head of the ranking");
+            }
             if sorted(&got) != sorted(&want) || ranked.len() != want.len() {
                 bail!(
                     "{name}: the index found {} hits ({} ranked), the scan {}",
@@ -299,7 +304,7 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
                     }
                 }
             }
-            t.push(ti, ts, tr, want.len() <= 100);
+            t.push([ti, ts, tr, tt], want.len() <= 100);
             n_hits.push(want.len());
         }
         n_hits.sort_unstable();
@@ -307,7 +312,7 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
         let mean = n_hits.iter().sum::<usize>() as f64 / n_q.max(1) as f64;
         t.sort();
         println!(
-            "  {name:30} {n_q:4} q, hits/q mean {mean:6.0} median {:5} | hit set: index {:7.4} / {:7.4}, scan {:6.3} / {:6.3}, speed-up {:5.0}× | ranked {:7.4} / {:7.4} | {:3} q with ≤ 100 hits: {:5.0}×",
+            "  {name:30} {n_q:4} q, hits/q mean {mean:6.0} median {:5} | hit set: index {:7.4} / {:7.4}, scan {:6.3} / {:6.3}, speed-up {:5.0}× | ranked: all {:7.4} / {:7.4}, top 50 {:7.4} / {:7.4} | {:3} q with ≤ 100 hits: {:5.0}×",
             n_hits.get(n_q / 2).copied().unwrap_or(0),
             pct(&t.index, 0.5),
             pct(&t.index, 0.99),
@@ -316,6 +321,8 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
             pct(&t.scan, 0.5) / pct(&t.index, 0.5),
             pct(&t.ranked, 0.5),
             pct(&t.ranked, 0.99),
+            pct(&t.top, 0.5),
+            pct(&t.top, 0.99),
             t.sel_index.len(),
             pct(&t.sel_scan, 0.5) / pct(&t.sel_index, 0.5),
         );
@@ -354,15 +361,17 @@ struct Timings {
     index: Vec<f64>,
     scan: Vec<f64>,
     ranked: Vec<f64>,
+    top: Vec<f64>,
     sel_index: Vec<f64>,
     sel_scan: Vec<f64>,
 }
 
 impl Timings {
-    fn push(&mut self, index: f64, scan: f64, ranked: f64, selective: bool) {
+    fn push(&mut self, [index, scan, ranked, top]: [f64; 4], selective: bool) {
         self.index.push(index);
         self.scan.push(scan);
         self.ranked.push(ranked);
+        self.top.push(top);
         if selective {
             self.sel_index.push(index);
             self.sel_scan.push(scan);
@@ -374,6 +383,7 @@ impl Timings {
             &mut self.index,
             &mut self.scan,
             &mut self.ranked,
+            &mut self.top,
             &mut self.sel_index,
             &mut self.sel_scan,
         ] {

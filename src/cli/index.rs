@@ -312,12 +312,11 @@ pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
         q = q.with_dtw_rerank(rows.clone(), mask);
     }
     let t = Instant::now();
-    let hits = searcher.search(&q)?;
+    let (hits, n_hits) = searcher.search_top(&q, a.limit)?;
     let took_us = t.elapsed().as_micros() as u64;
     let docs = searcher.documents();
     let shown: Vec<serde_json::Value> = hits
         .iter()
-        .take(a.limit)
         .map(|h| {
             serde_json::json!({
                 "document": docs[&h.doc].name,
@@ -329,7 +328,7 @@ pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
         .collect();
     outln!(
         "{}",
-        serde_json::json!({"hits": shown, "n_hits": hits.len(), "took_us": took_us})
+        serde_json::json!({"hits": shown, "n_hits": n_hits, "took_us": took_us})
     );
     Ok(())
 }

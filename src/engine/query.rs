@@ -365,12 +365,10 @@ impl Engine {
             code: "invalid_query",
             message: e.to_string(),
         };
-        let hits = searcher.search(&query).map_err(bad)?;
-        let n_hits = hits.len();
+        let (hits, n_hits) = searcher.search_top(&query, limit).map_err(bad)?;
         let docs = searcher.documents();
         let hits = hits
             .iter()
-            .take(limit)
             .filter_map(|h| {
                 let d = docs.get(&h.doc)?;
                 let name = names.get(&d.name).cloned().unwrap_or_default();

@@ -274,6 +274,14 @@ impl Searcher {
     /// intervals ([`combine_and`]), optionally DTW re-ranked, sorted by score
     /// (descending), then document and start frame.
     pub fn search(&self, q: &Query) -> Result<Vec<Hit>, QueryError> {
+        Ok(self.search_top(q, usize::MAX)?.0)
+    }
+
+    /// The `limit` best hits of [`Self::search`] (the same hits in the same
+    /// order as its first `limit`) and the number of all hits. Selecting
+    /// the best is linear in the number of hits; only they are sorted and
+    /// given native frame ranges.
+    pub fn search_top(&self, q: &Query, limit: usize) -> Result<(Vec<Hit>, usize), QueryError> {
         q.validate(&self.layout)?;
         let mut hits: Option<Vec<Hit>> = None;
         for part in &q.parts {
@@ -288,11 +296,6 @@ impl Searcher {
             }
         }
         let mut hits = hits.unwrap_or_default();
-        for h in &mut hits {
-            let (s, e) = self.docs[&h.doc].native_range(h.start_frame, h.end_frame);
-            h.native_start_frame = s;
-            h.native_end_frame = e;
-        }
         if let Some(r) = &q.rerank {
             use rayon::prelude::*;
             let score = |h: &mut Hit| {
@@ -305,17 +308,29 @@ impl Searcher {
                 hits.iter_mut().for_each(score);
             }
         }
+        let total = hits.len();
         // scores are ≥ 0, so their bits order like the values; integer keys
-        // compare much faster than a chain of float comparisons
-        hits.sort_unstable_by_key(|h| {
+        // compare much faster than a chain of float comparisons. The key is
+        // unique per hit, so the order is total and deterministic.
+        let key = |h: &Hit| {
             (
                 u64::MAX - h.score.max(0.0).to_bits(),
                 h.doc,
                 h.start_frame,
                 h.end_frame,
             )
-        });
-        Ok(hits)
+        };
+        if limit < hits.len() {
+            hits.select_nth_unstable_by_key(limit, key);
+            hits.truncate(limit);
+        }
+        hits.sort_unstable_by_key(key);
+        for h in &mut hits {
+            let (s, e) = self.docs[&h.doc].native_range(h.start_frame, h.end_frame);
+            h.native_start_frame = s;
+            h.native_end_frame = e;
+        }
+        Ok((hits, total))
     }
 
     fn to_hit(&self, h: &SegmentHit, sub: usize) -> Hit {
