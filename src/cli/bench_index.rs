@@ -402,49 +402,52 @@ fn sorted(h: &HitSet) -> HitSet {
     h
 }
 
-/// The index's hit set of a query under `plan`: per part the hit ids of
-/// [`SubIndexSearcher`], mapped to documents by one pass over the document
-/// spans (the ids come sorted).
+/// The index's hit set of a query under `plan`: for one sub-index the hit
+/// ids of [`SubIndexSearcher`], mapped to documents by one pass over the
+/// document spans (the ids come sorted); for several, the frame intervals
+/// of [`Searcher::matches`] (the parts as a semi-join).
 fn index_hit_set(searcher: &Searcher, q: &Query, plan: Plan) -> HitSet {
-    let mut acc: Option<Vec<Hit>> = None;
-    for part in &q.parts {
-        let s = searcher.part(part.sub_index).expect("validated");
-        let pos = part.query.positions();
-        let last = pos.len().saturating_sub(1) as u32;
-        let docs = s.spans();
-        let mut i = 0;
-        let mut to_doc = |a: u32, b: u32| {
-            while docs[i].base + docs[i].n_segments <= a {
-                i += 1;
-            }
-            (docs[i].doc, a - docs[i].base, b - docs[i].base)
-        };
-        let found: HitSet = match q.mode {
-            Mode::Adaptive => s
-                .adaptive_spans(pos, plan)
-                .into_iter()
-                .map(|(a, b)| to_doc(a, b))
-                .collect(),
-            mode => {
-                let ids = match mode {
-                    Mode::Exact => {
-                        s.exact_ids(&part.query.as_exact(s.n_bits()).unwrap_or_default(), plan)
-                    }
-                    Mode::Mismatch { k } => s.mismatch_ids(pos, k, plan),
-                    _ => s.fuzzy_ids(pos, plan),
-                };
-                ids.into_iter().map(|k| to_doc(k, k + last)).collect()
-            }
-        };
-        if q.parts.len() == 1 {
-            return found;
-        }
-        acc = Some(and_frames(acc, s, &found));
+    if q.parts.len() > 1 {
+        return frames_of(searcher.matches(q, plan).ok());
     }
-    frames_of(acc)
+    let Some(part) = q.parts.first() else {
+        return Vec::new();
+    };
+    let s = searcher.part(part.sub_index).expect("validated");
+    let pos = part.query.positions();
+    let last = pos.len().saturating_sub(1) as u32;
+    let docs = s.spans();
+    let mut i = 0;
+    let mut to_doc = |a: u32, b: u32| {
+        while docs[i].base + docs[i].n_segments <= a {
+            i += 1;
+        }
+        (docs[i].doc, a - docs[i].base, b - docs[i].base)
+    };
+    let found: HitSet = match q.mode {
+        Mode::Adaptive => s
+            .adaptive_spans(pos, plan)
+            .into_iter()
+            .map(|(a, b)| to_doc(a, b))
+            .collect(),
+        mode => {
+            let ids = match mode {
+                Mode::Exact => s.exact_ids(
+                    &part.query.as_exact(s.n_bits()).unwrap_or_default(),
+                    plan,
+                    None,
+                ),
+                Mode::Mismatch { k } => s.mismatch_ids(pos, k, plan, None),
+                _ => s.fuzzy_ids(pos, plan, None),
+            };
+            ids.into_iter().map(|k| to_doc(k, k + last)).collect()
+        }
+    };
+    found
 }
 
-/// The scan's hit set of a query, combined like the index's.
+/// The scan's hit set of a query, combined like the index's: every part
+/// scanned in full, in query order, stopping when the AND is empty.
 fn scan_hit_set(searcher: &Searcher, seqs: &[Vec<(u32, Vec<u32>)>], q: &Query) -> HitSet {
     let mut acc: Option<Vec<Hit>> = None;
     for part in &q.parts {
@@ -463,7 +466,12 @@ fn scan_hit_set(searcher: &Searcher, seqs: &[Vec<(u32, Vec<u32>)>], q: &Query) -
         if q.parts.len() == 1 {
             return found;
         }
-        acc = Some(and_frames(acc, s, &found));
+        let combined = and_frames(acc, s, &found);
+        if combined.is_empty() {
+            // nothing can survive the AND (the index stops here too)
+            return Vec::new();
+        }
+        acc = Some(combined);
     }
     frames_of(acc)
 }

@@ -266,6 +266,37 @@ fn pattern_count_kernel(codes: &[u32], lens: &[u32], care: u32, value: u32) -> u
     total
 }
 
+/// Whether bit `id` is set (false past the end).
+#[inline]
+pub(crate) fn test(words: &[u64], id: u32) -> bool {
+    words
+        .get(id as usize / 64)
+        .is_some_and(|w| w >> (id % 64) & 1 == 1)
+}
+
+/// Sets bits `from ..= to` (clamped to the bitmap).
+pub(crate) fn set_range(words: &mut [u64], from: usize, to: usize) {
+    if words.is_empty() {
+        return;
+    }
+    let to = to.min(words.len() * 64 - 1);
+    if from > to {
+        return;
+    }
+    let (wa, wb) = (from / 64, to / 64);
+    let head = !0u64 << (from % 64);
+    let tail = !0u64 >> (63 - to % 64);
+    if wa == wb {
+        words[wa] |= head & tail;
+        return;
+    }
+    words[wa] |= head;
+    for w in &mut words[wa + 1..wb] {
+        *w = !0;
+    }
+    words[wb] |= tail;
+}
+
 /// Calls `f(id)` for every set bit, in increasing order.
 #[inline]
 pub(crate) fn for_each_one(words: &[u64], mut f: impl FnMut(u32)) {
@@ -363,6 +394,28 @@ mod tests {
                 pattern_count(&codes, &lens, care, value),
                 pattern_count_kernel(&codes, &lens, care, value)
             );
+        }
+    }
+
+    #[test]
+    fn ranges_set_exactly_their_bits() {
+        for (from, to) in [
+            (0, 0),
+            (3, 70),
+            (64, 127),
+            (5, 5),
+            (60, 200),
+            (190, 400),
+            (10, 9),
+        ] {
+            let mut w = vec![0u64; 3];
+            set_range(&mut w, from, to);
+            let want: Vec<u32> = (0..192u32)
+                .filter(|&i| i as usize >= from && i as usize <= to)
+                .collect();
+            assert_eq!(ids(&w), want, "{from}..={to}");
+            assert!(want.iter().all(|&i| test(&w, i)));
+            assert!(!test(&w, 192));
         }
     }
 

@@ -12,7 +12,7 @@ use super::error::{IndexError, QueryError};
 use super::lists::InvertedIndex;
 use super::query::{Mode, Query, QueryPart};
 use super::rank::dtw_score;
-use super::searcher::{SegmentHit, SubIndexSearcher};
+use super::searcher::{Plan, SegmentHit, SubIndexSearcher};
 use super::DocId;
 
 /// Most sub-indices an index may have.
@@ -237,6 +237,19 @@ impl Searcher {
     /// The hits of one part on its sub-index (unranked, by document and
     /// first segment for exact/fuzzy/mismatch).
     pub fn search_part(&self, part: &QueryPart, mode: Mode) -> Result<Vec<SegmentHit>, QueryError> {
+        self.search_part_within(part, mode, Plan::Auto, None)
+    }
+
+    /// [`Self::search_part`] under a plan, the first segments restricted to
+    /// `allowed` ([`SubIndexSearcher::window_filter`]; not for adaptive
+    /// hits, whose length is not known in advance).
+    fn search_part_within(
+        &self,
+        part: &QueryPart,
+        mode: Mode,
+        plan: Plan,
+        allowed: Option<&[u64]>,
+    ) -> Result<Vec<SegmentHit>, QueryError> {
         let s = self
             .parts
             .get(part.sub_index)
@@ -245,7 +258,8 @@ impl Searcher {
                 n: self.parts.len(),
             })?;
         let q = &part.query;
-        Ok(match mode {
+        let last = q.len().saturating_sub(1) as u32;
+        let ids = match mode {
             Mode::Exact => {
                 let codes = q
                     .as_exact(s.n_bits())
@@ -253,10 +267,10 @@ impl Searcher {
                         sub_index: part.sub_index,
                         position,
                     })?;
-                s.exact(&codes, q.durations())
+                s.exact_ids(&codes, plan, allowed)
             }
-            Mode::Fuzzy => s.fuzzy(q),
-            Mode::Adaptive => s.adaptive(q),
+            Mode::Fuzzy => s.fuzzy_ids(q.positions(), plan, allowed),
+            Mode::Adaptive => return Ok(s.adaptive_with(q, plan)),
             Mode::Mismatch { k } => {
                 if k >= q.len() {
                     return Err(QueryError::TooManyMismatches {
@@ -265,9 +279,61 @@ impl Searcher {
                         n_positions: q.len(),
                     });
                 }
-                s.mismatch(q, k)
+                s.mismatch_ids(q.positions(), k, plan, allowed)
             }
-        })
+        };
+        Ok(ids.iter().map(|&k| s.window_hit(q, k, k + last)).collect())
+    }
+
+    /// The unranked hits of a query under a plan: the parts most selective
+    /// first (smallest fuzzy list), each on its sub-index; after the first,
+    /// a part is answered only where the hits so far lie
+    /// ([`SubIndexSearcher::window_filter`], except for adaptive hits) and
+    /// AND-combined with them on frame intervals ([`combine_and`]). The
+    /// same hits as combining every part answered in full; sorted by
+    /// (document, start, end), scores without re-ranking, no native frames.
+    pub fn matches(&self, q: &Query, plan: Plan) -> Result<Vec<Hit>, QueryError> {
+        q.validate(&self.layout)?;
+        let mut order: Vec<(usize, usize)> = q
+            .parts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let s = &self.parts[p.sub_index];
+                let min = p
+                    .query
+                    .positions()
+                    .iter()
+                    .map(|v| s.fuzzy_list_len(v))
+                    .min();
+                (min.unwrap_or(0), i)
+            })
+            .collect();
+        order.sort_unstable();
+        let mut hits: Option<Vec<Hit>> = None;
+        for (_, i) in order {
+            let part = &q.parts[i];
+            let allowed = match (&hits, q.mode) {
+                (Some(h), mode) if mode != Mode::Adaptive => {
+                    let ranges: Vec<(DocId, u32, u32)> = h
+                        .iter()
+                        .map(|h| (h.doc, h.start_frame, h.end_frame))
+                        .collect();
+                    Some(self.parts[part.sub_index].window_filter(&ranges, part.query.len()))
+                }
+                _ => None,
+            };
+            let seg = self.search_part_within(part, q.mode, plan, allowed.as_deref())?;
+            let mine: Vec<Hit> = seg.iter().map(|h| self.to_hit(h, part.sub_index)).collect();
+            hits = Some(match hits {
+                None => mine,
+                Some(prev) => combine_and(&prev, &mine),
+            });
+            if hits.as_ref().is_some_and(Vec::is_empty) {
+                break;
+            }
+        }
+        Ok(hits.unwrap_or_default())
     }
 
     /// Answers a query: every part on its sub-index, AND-combined on frame
@@ -282,20 +348,7 @@ impl Searcher {
     /// the best is linear in the number of hits; only they are sorted and
     /// given native frame ranges.
     pub fn search_top(&self, q: &Query, limit: usize) -> Result<(Vec<Hit>, usize), QueryError> {
-        q.validate(&self.layout)?;
-        let mut hits: Option<Vec<Hit>> = None;
-        for part in &q.parts {
-            let seg = self.search_part(part, q.mode)?;
-            let mine: Vec<Hit> = seg.iter().map(|h| self.to_hit(h, part.sub_index)).collect();
-            hits = Some(match hits {
-                None => mine,
-                Some(prev) => combine_and(&prev, &mine),
-            });
-            if hits.as_ref().is_some_and(Vec::is_empty) {
-                break;
-            }
-        }
-        let mut hits = hits.unwrap_or_default();
+        let mut hits = self.matches(q, Plan::Auto)?;
         if let Some(r) = &q.rerank {
             use rayon::prelude::*;
             let score = |h: &mut Hit| {
@@ -429,7 +482,9 @@ pub fn combine_and(a: &[Hit], b: &[Hit]) -> Vec<Hit> {
             });
         }
     }
-    out.sort_by(|p, q| key(p).cmp(&key(q)).then(q.score.total_cmp(&p.score)));
+    // by interval, the best score first (scores are ≥ 0: their bits order
+    // like the values), then one hit per interval
+    out.sort_unstable_by_key(|h| (key(h), u64::MAX - h.score.max(0.0).to_bits()));
     out.dedup_by_key(|h| key(h));
     out
 }

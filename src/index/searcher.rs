@@ -96,6 +96,8 @@ pub struct SubIndexSearcher {
     pair_postings: Vec<u32>,
     columns: BitColumns,
     spans: Vec<DocSpan>,
+    /// Indices into `spans`, by document id.
+    by_doc: Vec<u32>,
 }
 
 /// The key of a code pair (a, b) in the pair lists.
@@ -140,6 +142,8 @@ impl SubIndexSearcher {
             });
         }
         spans.sort_unstable_by_key(|s| s.base);
+        let mut by_doc: Vec<u32> = (0..spans.len() as u32).collect();
+        by_doc.sort_unstable_by_key(|&i| spans[i as usize].doc);
         let mut list_codes = Vec::with_capacity(index.n_lists());
         let mut list_offsets = Vec::with_capacity(index.n_lists() + 1);
         let mut postings = Vec::with_capacity(index.n_segments() as usize);
@@ -189,6 +193,7 @@ impl SubIndexSearcher {
             pair_offsets,
             pair_postings,
             spans,
+            by_doc,
         }
     }
 
@@ -233,7 +238,48 @@ impl SubIndexSearcher {
 
     /// The span of a document.
     pub fn span(&self, doc: DocId) -> Option<&DocSpan> {
-        self.spans.iter().find(|s| s.doc == doc)
+        let i = self
+            .by_doc
+            .binary_search_by_key(&doc, |&i| self.spans[i as usize].doc)
+            .ok()?;
+        Some(&self.spans[self.by_doc[i] as usize])
+    }
+
+    /// The ids k where a window of `n_pos` consecutive segments k … k +
+    /// n_pos − 1 overlaps one of the 30 Hz frame ranges `(document, first,
+    /// last)`, as a bitmap over the ids: the `allowed` filter of
+    /// [`Self::fuzzy_ids`] that answers a query part only where the parts
+    /// before it have hits (the AND on frame intervals of §6.6 evaluated
+    /// as a semi-join; windows outside the ranges could not survive it).
+    pub fn window_filter(&self, ranges: &[(DocId, u32, u32)], n_pos: usize) -> Vec<u64> {
+        let mut out = vec![0u64; self.columns.n_words()];
+        // ranges usually come sorted by (document, first): the search for
+        // the next one starts where the last one's did
+        let mut prev: Option<(DocId, u32, usize)> = None;
+        for &(doc, first, last) in ranges {
+            let Some(span) = self.span(doc) else {
+                continue;
+            };
+            let (b, n) = (span.base as usize, span.n_segments as usize);
+            if n == 0 {
+                continue;
+            }
+            let starts = &self.starts[b..b + n];
+            let from = match prev {
+                Some((d, f, lo)) if d == doc && f <= first => lo,
+                _ => 0,
+            };
+            // the segments holding the first and the last frame
+            let lo = (from + starts[from..].partition_point(|&s| s <= first)).saturating_sub(1);
+            prev = Some((doc, first, lo));
+            let hi = lo
+                + starts[lo..]
+                    .partition_point(|&s| s <= last)
+                    .saturating_sub(1);
+            let from = b + lo.saturating_sub(n_pos.saturating_sub(1));
+            bitmaps::set_range(&mut out, from, b + hi);
+        }
+        out
     }
 
     /// The sorted list L(v) (empty when v does not occur).
@@ -356,6 +402,12 @@ impl SubIndexSearcher {
         }
     }
 
+    /// The hit of a fixed-length window of `q` (exact, fuzzy, k-mismatch):
+    /// global segments `first ..= last`, scored by segment-length agreement.
+    pub fn window_hit(&self, q: &FuzzyQuery, first: u32, last: u32) -> SegmentHit {
+        self.hit(first, last, self.sync_score(q, first))
+    }
+
     fn sync_score(&self, q: &FuzzyQuery, first: u32) -> f64 {
         let d = q.durations();
         if d.is_empty() {
@@ -385,7 +437,7 @@ impl SubIndexSearcher {
                 1.0
             }
         };
-        self.exact_ids(codes, plan)
+        self.exact_ids(codes, plan, None)
             .iter()
             .map(|&k| self.hit(k, k + n as u32 - 1, score(k)))
             .collect()
@@ -397,19 +449,26 @@ impl SubIndexSearcher {
     /// for N ≥ 1): candidates from the smallest pair list L(vₙ, vₙ₊₁) − n,
     /// the other positions tested by lookup; [`Plan::Bitmaps`]: the fuzzy
     /// bitmap plan on singleton sets.
-    pub fn exact_ids(&self, codes: &[u32], plan: Plan) -> Vec<u32> {
+    ///
+    /// `allowed` (a bitmap over the ids, see [`Self::window_filter`])
+    /// restricts the first segments; hits outside it are not reported.
+    pub fn exact_ids(&self, codes: &[u32], plan: Plan, allowed: Option<&[u64]>) -> Vec<u32> {
         if codes.is_empty() {
             return Vec::new();
         }
-        match plan {
+        let mut ids = match plan {
             Plan::Bitmaps => {
                 let sets: Vec<CodeSet> = codes.iter().map(|&c| CodeSet::single(c)).collect();
                 let sizes: Vec<usize> = codes.iter().map(|&c| self.list(c).len()).collect();
-                self.fuzzy_ids_bitmaps(&sets, &sizes)
+                return self.fuzzy_ids_bitmaps(&sets, &sizes, allowed);
             }
             Plan::Pairs | Plan::Auto if codes.len() >= 2 => self.exact_ids_pairs(codes),
             _ => self.exact_ids_lists(codes),
+        };
+        if let Some(a) = allowed {
+            ids.retain(|&k| bitmaps::test(a, k));
         }
+        ids
     }
 
     fn exact_ids_lists(&self, codes: &[u32]) -> Vec<u32> {
@@ -472,7 +531,7 @@ impl SubIndexSearcher {
     /// [`Self::fuzzy`] with a given plan.
     pub fn fuzzy_with(&self, q: &FuzzyQuery, plan: Plan) -> Vec<SegmentHit> {
         let last = q.len().saturating_sub(1) as u32;
-        self.fuzzy_ids(q.positions(), plan)
+        self.fuzzy_ids(q.positions(), plan, None)
             .iter()
             .map(|&k| self.hit(k, k + last, self.sync_score(q, k)))
             .collect()
@@ -484,7 +543,8 @@ impl SubIndexSearcher {
     /// lookup, most selective first, the surviving ids sorted at the end;
     /// [`Plan::Bitmaps`]: L(Vₙ) as bitmaps from the bit columns, ANDed
     /// shifted by n, most selective first, stopping when nothing is left.
-    pub fn fuzzy_ids(&self, pos: &[CodeSet], plan: Plan) -> Vec<u32> {
+    /// `allowed` restricts the first segments as in [`Self::exact_ids`].
+    pub fn fuzzy_ids(&self, pos: &[CodeSet], plan: Plan, allowed: Option<&[u64]>) -> Vec<u32> {
         if pos.is_empty() {
             return Vec::new();
         }
@@ -494,7 +554,7 @@ impl SubIndexSearcher {
             p => p,
         };
         if plan == Plan::Bitmaps {
-            return self.fuzzy_ids_bitmaps(pos, &sizes);
+            return self.fuzzy_ids_bitmaps(pos, &sizes, allowed);
         }
         let order = order_by(&sizes);
         let p = order[0];
@@ -504,9 +564,10 @@ impl SubIndexSearcher {
                 let Some(k) = x.checked_sub(p as u32) else {
                     continue;
                 };
-                if order[1..]
-                    .iter()
-                    .all(|&n| self.member(k + n as u32, &pos[n]))
+                if allowed.is_none_or(|a| bitmaps::test(a, k))
+                    && order[1..]
+                        .iter()
+                        .all(|&n| self.member(k + n as u32, &pos[n]))
                 {
                     ids.push(k);
                 }
@@ -516,9 +577,17 @@ impl SubIndexSearcher {
         ids
     }
 
-    fn fuzzy_ids_bitmaps(&self, pos: &[CodeSet], sizes: &[usize]) -> Vec<u32> {
+    fn fuzzy_ids_bitmaps(
+        &self,
+        pos: &[CodeSet],
+        sizes: &[usize],
+        allowed: Option<&[u64]>,
+    ) -> Vec<u32> {
         let words = self.columns.n_words();
-        let mut acc = vec![!0u64; words];
+        let mut acc = match allowed {
+            Some(a) => a[..words].to_vec(),
+            None => vec![!0u64; words],
+        };
         let mut m = vec![0u64; words + pos.len() / 64 + 2];
         for n in order_by(sizes) {
             self.admissible_into(&pos[n], &mut m);
@@ -609,7 +678,7 @@ impl SubIndexSearcher {
     /// [`Self::mismatch`] with a given plan.
     pub fn mismatch_with(&self, q: &FuzzyQuery, k: usize, plan: Plan) -> Vec<SegmentHit> {
         let last = q.len().saturating_sub(1) as u32;
-        self.mismatch_ids(q.positions(), k, plan)
+        self.mismatch_ids(q.positions(), k, plan, None)
             .iter()
             .map(|&s| self.hit(s, s + last, self.sync_score(q, s)))
             .collect()
@@ -621,7 +690,14 @@ impl SubIndexSearcher {
     /// one of any k + 1 positions — verified by lookup; [`Plan::Bitmaps`]:
     /// per id, the misses over all positions counted in k + 1 bit-sliced
     /// saturating counters, windows touching a gap id excluded.
-    pub fn mismatch_ids(&self, pos: &[CodeSet], k: usize, plan: Plan) -> Vec<u32> {
+    /// `allowed` restricts the first segments as in [`Self::exact_ids`].
+    pub fn mismatch_ids(
+        &self,
+        pos: &[CodeSet],
+        k: usize,
+        plan: Plan,
+        allowed: Option<&[u64]>,
+    ) -> Vec<u32> {
         let n_pos = pos.len();
         if n_pos == 0 || k >= n_pos {
             return Vec::new();
@@ -632,7 +708,7 @@ impl SubIndexSearcher {
             p => p,
         };
         if plan == Plan::Bitmaps {
-            return self.mismatch_ids_bitmaps(pos, k);
+            return self.mismatch_ids_bitmaps(pos, k, allowed);
         }
         let order = order_by(&sizes);
         let mut ids: Vec<u32> = Vec::new();
@@ -642,6 +718,9 @@ impl SubIndexSearcher {
                     let Some(start) = x.checked_sub(n as u32) else {
                         continue;
                     };
+                    if allowed.is_some_and(|a| !bitmaps::test(a, start)) {
+                        continue;
+                    }
                     let mut misses = 0;
                     for (m, set) in pos.iter().enumerate() {
                         let c = self.code(start + m as u32);
@@ -665,11 +744,14 @@ impl SubIndexSearcher {
         ids
     }
 
-    fn mismatch_ids_bitmaps(&self, pos: &[CodeSet], k: usize) -> Vec<u32> {
+    fn mismatch_ids_bitmaps(&self, pos: &[CodeSet], k: usize, allowed: Option<&[u64]>) -> Vec<u32> {
         let words = self.columns.n_words();
         let mut m = vec![0u64; words + pos.len() / 64 + 2];
         // windows whose N + 1 ids all hold segments (inside one document)
-        let mut window = vec![!0u64; words];
+        let mut window = match allowed {
+            Some(a) => a[..words].to_vec(),
+            None => vec![!0u64; words],
+        };
         self.columns.valid_into(&mut m);
         for n in 0..pos.len() {
             if !bitmaps::and_shifted(&mut window, &m, n) {
