@@ -266,6 +266,59 @@ fn pattern_count_kernel(codes: &[u32], lens: &[u32], care: u32, value: u32) -> u
     total
 }
 
+/// The run starts of `m`: bits set in `m` whose predecessor is not,
+/// m & ¬(m << 1) across words.
+pub(crate) fn run_starts(m: &[u64], out: &mut [u64]) {
+    let mut carry = 0u64;
+    for (o, &x) in out.iter_mut().zip(m) {
+        *o = x & !(x << 1 | carry);
+        carry = x >> 63;
+    }
+}
+
+/// For every run of ones in `m` that holds a bit of `alive` at its start,
+/// the bit just after the run's end: (m + alive) & ¬m, one multi-word
+/// addition whose carries run through the runs (the bit-parallel trick of
+/// Myers-style matchers). `alive` must lie on run starts of `m`; a carry out
+/// of the last word is dropped (callers pad with a zero word). Returns
+/// whether any bit is set.
+pub(crate) fn run_ends(m: &[u64], alive: &[u64], out: &mut [u64]) -> bool {
+    let mut carry = false;
+    let mut any = 0u64;
+    for ((o, &x), &a) in out.iter_mut().zip(m).zip(alive) {
+        let (s1, c1) = x.overflowing_add(a);
+        let (s2, c2) = s1.overflowing_add(u64::from(carry));
+        carry = c1 | c2;
+        *o = s2 & !x;
+        any |= *o;
+    }
+    any != 0
+}
+
+/// `m` with the bit order reversed over `m.len() * 64` bits: bit i of the
+/// result is bit `64 m.len() − 1 − i` of `m`.
+pub(crate) fn reversed(m: &[u64], out: &mut [u64]) {
+    for (o, &x) in out.iter_mut().zip(m.iter().rev()) {
+        *o = x.reverse_bits();
+    }
+}
+
+/// Whether any bit in `from ..= to` is set (bits past the end are unset).
+pub(crate) fn any_in(words: &[u64], from: u32, to: u32) -> bool {
+    let n_bits = words.len() * 64;
+    let (from, to) = (from as usize, (to as usize).min(n_bits.saturating_sub(1)));
+    if from > to || from >= n_bits {
+        return false;
+    }
+    let (wa, wb) = (from / 64, to / 64);
+    let head = !0u64 << (from % 64);
+    let tail = !0u64 >> (63 - to % 64);
+    if wa == wb {
+        return words[wa] & head & tail != 0;
+    }
+    words[wa] & head != 0 || words[wa + 1..wb].iter().any(|&w| w != 0) || words[wb] & tail != 0
+}
+
 /// Whether bit `id` is set (false past the end).
 #[inline]
 pub(crate) fn test(words: &[u64], id: u32) -> bool {
@@ -398,6 +451,35 @@ mod tests {
     }
 
     #[test]
+    fn run_ends_mark_the_bit_after_each_marked_run() {
+        // runs of ones across word boundaries, every other run marked
+        let n = 4;
+        let mut m = vec![0u64; n];
+        let runs = [(0usize, 3usize), (10, 70), (72, 72), (100, 190), (192, 250)];
+        for &(a, b) in &runs {
+            set_range(&mut m, a, b);
+        }
+        let mut alive = vec![0u64; n];
+        for &(a, _) in runs.iter().step_by(2) {
+            alive[a / 64] |= 1 << (a % 64);
+        }
+        let mut starts = vec![0u64; n];
+        run_starts(&m, &mut starts);
+        assert_eq!(
+            ids(&starts),
+            runs.iter().map(|r| r.0 as u32).collect::<Vec<_>>()
+        );
+        let mut out = vec![0u64; n];
+        assert!(run_ends(&m, &alive, &mut out));
+        let want: Vec<u32> = runs.iter().step_by(2).map(|r| r.1 as u32 + 1).collect();
+        assert_eq!(ids(&out), want);
+        let mut r = vec![0u64; n];
+        reversed(&m, &mut r);
+        let back: Vec<u32> = ids(&r).iter().map(|&i| 255 - i).rev().collect();
+        assert_eq!(back, ids(&m));
+    }
+
+    #[test]
     fn ranges_set_exactly_their_bits() {
         for (from, to) in [
             (0, 0),
@@ -416,6 +498,18 @@ mod tests {
             assert_eq!(ids(&w), want, "{from}..={to}");
             assert!(want.iter().all(|&i| test(&w, i)));
             assert!(!test(&w, 192));
+            for (a, b) in [
+                (0u32, 0u32),
+                (0, 191),
+                (4, 9),
+                (60, 66),
+                (120, 130),
+                (150, 300),
+                (191, 191),
+            ] {
+                let any = (a..=b).any(|i| test(&w, i));
+                assert_eq!(any_in(&w, a, b), any, "{from}..={to}: {a}..={b}");
+            }
         }
     }
 

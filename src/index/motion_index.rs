@@ -240,9 +240,10 @@ impl Searcher {
         self.search_part_within(part, mode, Plan::Auto, None)
     }
 
-    /// [`Self::search_part`] under a plan, the first segments restricted to
-    /// `allowed` ([`SubIndexSearcher::window_filter`]; not for adaptive
-    /// hits, whose length is not known in advance).
+    /// [`Self::search_part`] under a plan, restricted to `allowed`
+    /// ([`SubIndexSearcher::window_filter`]): the first segments of
+    /// fixed-length hits; for adaptive hits, whose length is not known in
+    /// advance, some segment of the hit.
     fn search_part_within(
         &self,
         part: &QueryPart,
@@ -270,7 +271,7 @@ impl Searcher {
                 s.exact_ids(&codes, plan, allowed)
             }
             Mode::Fuzzy => s.fuzzy_ids(q.positions(), plan, allowed),
-            Mode::Adaptive => return Ok(s.adaptive_with(q, plan)),
+            Mode::Adaptive => return Ok(s.adaptive_within(q, plan, allowed)),
             Mode::Mismatch { k } => {
                 if k >= q.len() {
                     return Err(QueryError::TooManyMismatches {
@@ -288,7 +289,7 @@ impl Searcher {
     /// The unranked hits of a query under a plan: the parts most selective
     /// first (smallest fuzzy list), each on its sub-index; after the first,
     /// a part is answered only where the hits so far lie
-    /// ([`SubIndexSearcher::window_filter`], except for adaptive hits) and
+    /// ([`SubIndexSearcher::window_filter`]) and
     /// AND-combined with them on frame intervals ([`combine_and`]). The
     /// same hits as combining every part answered in full; sorted by
     /// (document, start, end), scores without re-ranking, no native frames.
@@ -313,16 +314,18 @@ impl Searcher {
         let mut hits: Option<Vec<Hit>> = None;
         for (_, i) in order {
             let part = &q.parts[i];
-            let allowed = match (&hits, q.mode) {
-                (Some(h), mode) if mode != Mode::Adaptive => {
-                    let ranges: Vec<(DocId, u32, u32)> = h
-                        .iter()
-                        .map(|h| (h.doc, h.start_frame, h.end_frame))
-                        .collect();
-                    Some(self.parts[part.sub_index].window_filter(&ranges, part.query.len()))
-                }
-                _ => None,
-            };
+            let allowed = hits.as_ref().map(|h| {
+                let ranges: Vec<(DocId, u32, u32)> = h
+                    .iter()
+                    .map(|h| (h.doc, h.start_frame, h.end_frame))
+                    .collect();
+                // adaptive hits: one of their segments overlaps a range
+                let width = match q.mode {
+                    Mode::Adaptive => 1,
+                    _ => part.query.len(),
+                };
+                self.parts[part.sub_index].window_filter(&ranges, width)
+            });
             let seg = self.search_part_within(part, q.mode, plan, allowed.as_deref())?;
             let mine: Vec<Hit> = seg.iter().map(|h| self.to_hit(h, part.sub_index)).collect();
             hits = Some(match hits {

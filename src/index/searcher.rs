@@ -809,8 +809,20 @@ impl SubIndexSearcher {
 
     /// [`Self::adaptive`] with a given plan.
     pub fn adaptive_with(&self, q: &FuzzyQuery, plan: Plan) -> Vec<SegmentHit> {
+        self.adaptive_within(q, plan, None)
+    }
+
+    /// [`Self::adaptive_with`] keeping only the hits that hold at least one
+    /// segment of `allowed` (a bitmap over the ids, e.g.
+    /// [`Self::window_filter`] with windows of one segment).
+    pub fn adaptive_within(
+        &self,
+        q: &FuzzyQuery,
+        plan: Plan,
+        allowed: Option<&[u64]>,
+    ) -> Vec<SegmentHit> {
         let mut out = Vec::new();
-        let sorted = self.adaptive_each(q.positions(), plan, |first, last, bounds| {
+        let sorted = self.adaptive_each(q.positions(), plan, allowed, |first, last, bounds| {
             out.push(self.hit(first, last, self.adaptive_score(q, bounds)));
         });
         if !sorted {
@@ -821,10 +833,75 @@ impl SubIndexSearcher {
 
     /// The adaptive hit set as ascending (first, last) global segment ids.
     pub fn adaptive_spans(&self, pos: &[CodeSet], plan: Plan) -> Vec<(u32, u32)> {
+        if pos.is_empty() {
+            return Vec::new();
+        }
+        let plan = match plan {
+            Plan::Auto => {
+                let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
+                self.plan(pos, &sizes, Mode::Adaptive)
+            }
+            p => p,
+        };
+        if plan == Plan::Bitmaps {
+            return self.adaptive_spans_bitmaps(pos);
+        }
         let mut out = Vec::new();
-        if !self.adaptive_each(pos, plan, |first, last, _| out.push((first, last))) {
+        if !self.adaptive_each(pos, plan, None, |first, last, _| out.push((first, last))) {
             out.sort_unstable();
         }
+        out
+    }
+
+    /// The adaptive hits, word-parallel: a chain of maximal runs is followed
+    /// for every run start of V_0 at once — the runs of L(V_n) holding a
+    /// live start end one bit before (L(V_n) + live) & ¬L(V_n)
+    /// ([`bitmaps::run_ends`]); the live starts of block n + 1 are those
+    /// bits that start a run of V_{n+1}. That gives the ends of all complete
+    /// chains; the same on the reversed bitmaps with the positions in
+    /// reverse order gives their starts. A chain is determined by its start
+    /// and by its end, and a later start has a later end (maximal runs of
+    /// one set are ordered), so the i-th start and the i-th end make the
+    /// i-th hit.
+    fn adaptive_spans_bitmaps(&self, pos: &[CodeSet]) -> Vec<(u32, u32)> {
+        // one zero word past the id space takes the carry of a run that ends
+        // at the last id, and in reverse the start at id 0
+        let words = self.columns.n_words() + 1;
+        let mut fwd: Vec<Vec<u64>> = Vec::with_capacity(pos.len());
+        for set in pos {
+            let mut m = vec![0u64; words];
+            self.admissible_into(set, &mut m);
+            fwd.push(m);
+        }
+        let Some(ends) = chain_ends(&fwd) else {
+            return Vec::new();
+        };
+        let rev: Vec<Vec<u64>> = fwd
+            .iter()
+            .rev()
+            .map(|m| {
+                // and one zero word past the reversed ids for the id "−1"
+                let mut r = vec![0u64; words + 1];
+                bitmaps::reversed(m, &mut r[..words]);
+                r
+            })
+            .collect();
+        let Some(starts) = chain_ends(&rev) else {
+            return Vec::new();
+        };
+        let bits = (words * 64) as u32;
+        let mut firsts = Vec::new();
+        // reversed bit r is id bits − 1 − r, the id before the chain's
+        // start, so the start is bits − r
+        bitmaps::for_each_one(&starts, |r| firsts.push(bits - r));
+        firsts.reverse();
+        let mut out = Vec::with_capacity(firsts.len());
+        let mut i = 0;
+        bitmaps::for_each_one(&ends, |e| {
+            out.push((firsts[i], e - 1));
+            i += 1;
+        });
+        debug_assert_eq!(i, firsts.len());
         out
     }
 
@@ -834,8 +911,10 @@ impl SubIndexSearcher {
         &self,
         pos: &[CodeSet],
         plan: Plan,
+        allowed: Option<&[u64]>,
         mut f: impl FnMut(u32, u32, &[u32]),
     ) -> bool {
+        let keep = |first: u32, last: u32| allowed.is_none_or(|a| bitmaps::any_in(a, first, last));
         if pos.is_empty() {
             return true;
         }
@@ -844,32 +923,40 @@ impl SubIndexSearcher {
             Plan::Auto => self.plan(pos, &sizes, Mode::Adaptive),
             p => p,
         };
+        let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
+        if plan == Plan::Bitmaps {
+            // the hits word-parallel, then each one's blocks by lookup
+            for (first, last) in self.adaptive_spans_bitmaps(pos) {
+                if !keep(first, last) {
+                    continue;
+                }
+                let mut cur = first;
+                for (n, set) in pos.iter().enumerate() {
+                    bounds[n] = cur;
+                    while self.member(cur + 1, set) {
+                        cur += 1;
+                    }
+                    cur += 1;
+                }
+                bounds[pos.len()] = cur;
+                debug_assert_eq!(cur, last + 1);
+                f(first, last, &bounds);
+            }
+            return true;
+        }
         let p = order_by(&sizes)[0];
         let set = &pos[p];
-        let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
         let mut from_run = |a: u32| {
             let mut b = a;
             while self.member(b + 1, set) {
                 b += 1;
             }
             if let Some((first, last)) = self.chain(pos, p, a, b, &mut bounds) {
-                f(first, last, &bounds);
+                if keep(first, last) {
+                    f(first, last, &bounds);
+                }
             }
         };
-        if plan == Plan::Bitmaps {
-            // the run starts, L(V_p) & ¬(L(V_p) shifted by one), in id order
-            let words = self.columns.n_words();
-            let mut m = vec![0u64; words + 1];
-            self.admissible_into(set, &mut m);
-            let mut carry = 0u64;
-            for x in &mut m[..words] {
-                let y = *x;
-                *x = y & !(y << 1 | carry);
-                carry = y >> 63;
-            }
-            bitmaps::for_each_one(&m[..words], &mut from_run);
-            return true;
-        }
         // every maximal run of V_p exactly once: from the ids of L(V_p) that
         // start a run (their predecessor is not in V_p), in any order
         let mut n_lists = 0;
@@ -967,6 +1054,29 @@ impl SubIndexSearcher {
     pub fn full_care(&self) -> u32 {
         low_bits(self.n_bits)
     }
+}
+
+/// The bits just after the last block of every complete chain of maximal
+/// runs of `m[0]`, `m[1]`, … (see `adaptive_spans_bitmaps`); `None` when
+/// there is none.
+fn chain_ends(m: &[Vec<u64>]) -> Option<Vec<u64>> {
+    let words = m.first()?.len();
+    let mut alive = vec![0u64; words];
+    bitmaps::run_starts(&m[0], &mut alive);
+    let mut next = vec![0u64; words];
+    let mut starts = vec![0u64; words];
+    for (n, mn) in m.iter().enumerate() {
+        if !bitmaps::run_ends(mn, &alive, &mut next) {
+            return None;
+        }
+        if let Some(following) = m.get(n + 1) {
+            bitmaps::run_starts(following, &mut starts);
+            for ((a, &x), &r) in alive.iter_mut().zip(&next).zip(&starts) {
+                *a = x & r;
+            }
+        }
+    }
+    Some(next)
 }
 
 /// Positions by increasing size, ties by position.
