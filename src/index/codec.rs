@@ -53,7 +53,7 @@ fn put_v(out: &mut Vec<u8>, mut x: u64) {
 }
 
 impl MotionIndex {
-    /// Serialises the index ([module format](self)).
+    /// Serialises the index (format in the `codec` module's docs).
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = Vec::new();
         put_v(&mut b, self.next_doc as u64);
@@ -99,7 +99,7 @@ impl MotionIndex {
     }
 
     /// Reads an index written by [`MotionIndex::to_bytes`], checking it
-    /// completely (see the [module docs](self)).
+    /// completely (see the `codec` module's docs).
     pub fn from_bytes(bytes: &[u8]) -> Result<MotionIndex, IndexError> {
         let corrupt = |m: String| IndexError::Corrupt(m);
         if bytes.len() < 20 || &bytes[..8] != MAGIC {

@@ -16,7 +16,11 @@
 //! * [`Searcher`] / [`SubIndexSearcher`] (`searcher`): immutable query
 //!   snapshots with the hit algorithms: [`SubIndexSearcher::exact`]
 //!   (Eq. (1.7)), [`SubIndexSearcher::fuzzy`], [`SubIndexSearcher::adaptive`]
-//!   (§6.4), [`SubIndexSearcher::mismatch`] (§6.5).
+//!   (§6.4), [`SubIndexSearcher::mismatch`] (§6.5), each under a [`Plan`]:
+//!   the lists, pair lists for exact queries, or bit columns (`bitmaps`)
+//!   for broad ones — chosen by a cost model, identical hits.
+//!   [`Searcher::matches`] answers a query over several sub-indices as a
+//!   semi-join; [`Searcher::search_top`] ranks and keeps the best N.
 //! * [`Query`] (`query`): [`FuzzyQuery`] per sub-index, built from an
 //!   example clip and a [`FeatureMask`] (feature ids, [`BodyPart`]s or
 //!   sub-indices) or from explicit [`PartialVector`]s; several sub-indices

@@ -424,7 +424,7 @@ pub struct QueryPart {
     pub query: FuzzyQuery,
 }
 
-/// Frame-level DTW re-ranking on the selected features (§6.7, [10] (mem)).
+/// Frame-level DTW re-ranking on the selected features (§6.7, \[10\] (mem)).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct DtwRerank {
     /// The query's 30 Hz rows (all bits; only `mask` is compared).

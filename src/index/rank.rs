@@ -9,7 +9,7 @@
 //!   1 for identical durations, 0.5 when every block is twice (or half) as
 //!   long. A uniform time scaling by s scores 1/s (or s), so slower and
 //!   faster performances are penalised symmetrically.
-//! * [`dtw_score`]: optional re-ranking ([10] (mem)): classic DTW between
+//! * [`dtw_score`]: optional re-ranking (\[10\] (mem)): classic DTW between
 //!   the query's 30 Hz frames and the hit's frames on the selected features,
 //!   local cost = Hamming distance / number of selected features, steps
 //!   (1,0), (0,1), (1,1), total cost divided by n + m; score = 1 − cost.

@@ -779,7 +779,7 @@ impl SubIndexSearcher {
         ids
     }
 
-    /// Adaptive fuzzy hits (algorithms.md §6.4, [25], [26]): segment indices
+    /// Adaptive fuzzy hits (algorithms.md §6.4, \[25\], \[26\]): segment indices
     /// i_0 < i_1 < … < i_{N+1} of one document such that block n, segments
     /// i_n … i_{n+1} − 1, is a **maximal run** of consecutive segments with
     /// codes in Vₙ. Reported as (first segment i_0, last segment

@@ -331,7 +331,7 @@ pub struct TimelineRow {
 pub const MAX_TIMELINE_ROWS: usize = 60;
 
 /// Query hits on a timeline: one row per document (in the given order, at
-/// most [`MAX_TIMELINE_ROWS`]), its length as a light bar, each hit a bar
+/// most `MAX_TIMELINE_ROWS`), its length as a light bar, each hit a bar
 /// whose opacity grows with its score and labelled `#rank`. Time axis in
 /// seconds.
 pub fn hits_timeline(rows: &[TimelineRow], opts: &Options) -> Result<Picture, RenderError> {

@@ -119,7 +119,7 @@ pub struct Trees {
     pub motions: sled::Tree,
     /// id → [`SkeletonRecord`] (JSON).
     pub skeletons: sled::Tree,
-    /// motion id → feature matrix at the native rate ([`codec`]).
+    /// motion id → feature matrix at the native rate (the store's `codec` module).
     pub features: sled::Tree,
     /// content key → id (deduplication of identical uploads).
     pub hashes: sled::Tree,

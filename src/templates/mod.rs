@@ -13,9 +13,9 @@
 //! * [`Matcher`] (module [`matching`]): the subsequence DTW of §7.4 with the
 //!   local cost c^Q of eq. (1.9), computed with popcounts, O(K) memory per
 //!   document; [`DistanceCurve`] is Δ_C; [`extract_hits`] the §7.5 hits.
-//! * Module [`annotate`]: [`annotate`](annotate::annotate) (one motion, many
-//!   MTs), [`classify`](annotate::classify) (the best class and the ranking)
-//!   and [`retrieve`](annotate::retrieve) (one MT, many motions), with an
+//! * Module [`annotate`](mod@annotate): [`annotate`](fn@annotate::annotate) (one motion, many
+//!   MTs), [`classify`](fn@annotate::classify) (the best class and the ranking)
+//!   and [`retrieve`](fn@annotate::retrieve) (one MT, many motions), with an
 //!   optional lower-bound preselection ([`prefilter`]) or keyframe
 //!   pre-selection through the inverted-list index ([`keyframes`], §7.6).
 //! * Module [`eval`]: leave-one-actor-out classification and retrieval
