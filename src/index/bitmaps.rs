@@ -11,14 +11,57 @@
 //!   are the AND of |care| columns (or their complements) and `valid`;
 //! * the shifted intersection ⋂ₙ (L(Vₙ) − n) of Eq. (1.7) is an AND of
 //!   those bitmaps shifted right by n bits;
+//!   A pattern of at most four bits is read and ANDed in one pass
+//!   ([`BitColumns::and_pattern_shifted`]);
 //! * k mismatches are counted per id with k + 1 bit-sliced saturating
-//!   counters (bit j of the count "at least j + 1 misses").
+//!   counters (bit j of the count "at least j + 1 misses");
+//! * maximal runs (adaptive hits) are followed by multi-word addition,
+//!   [`run_ends`].
 //!
 //! Each loop is a plain pass over words with no data-dependent branch, so
 //! the compiler vectorises it (compiled for AVX-512 and AVX2 too, chosen at
-//! run time like the DTW kernel of [`crate::templates`]); the results are exact (no approximation, the
+//! run time: `dispatch!`); the results are exact (no approximation: the
 //! same hit sets as the list algorithms and the scans, which the tests
 //! check).
+
+/// Defines `fn $name(args) -> R` running `$kernel(args)` compiled for
+/// AVX-512 or AVX2 when the CPU has them (detected at run time, like the
+/// DTW kernel of [`crate::templates`]), else for the baseline target. The
+/// kernels are `#[inline(always)]` loops that the compiler vectorises for
+/// each; integer bit operations only, so every build gives the same bits.
+macro_rules! dispatch {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty = $kernel:path) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                unsafe fn avx512($($arg: $ty),*) -> $ret {
+                    $kernel($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) -> $ret {
+                    $kernel($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the feature was detected at run time.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the feature was detected at run time.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $kernel($($arg),*)
+        }
+    };
+}
+
+dispatch! {
+    /// [`BitColumns::pattern_into`] for the CPU.
+    fn pattern_into(cols: &BitColumns, n_bits: u32, care: u32, value: u32, out: &mut [u64]) -> ()
+        = BitColumns::pattern_into_kernel
+}
 
 /// The bit columns (module docs). Ids ≥ the id space are zero in every
 /// column, so a window running off the end never matches.
@@ -28,7 +71,8 @@ pub(crate) struct BitColumns {
     valid: Vec<u64>,
     /// All ones (the neutral column of a pass).
     ones: Vec<u64>,
-    /// Column b at `b * n_words .. (b + 1) * n_words`.
+    /// Column b at `b * (n_words + 1) ..`, `n_words` words and one zero
+    /// word of padding (so is `valid`), for shifted reads one word ahead.
     columns: Vec<u64>,
 }
 
@@ -37,8 +81,9 @@ impl BitColumns {
     /// segment), `n_bits` code bits. Linear in the id space.
     pub(crate) fn new(codes: &[u32], n_bits: u32, gap: u32) -> BitColumns {
         let n_words = codes.len().div_ceil(64);
-        let mut valid = vec![0u64; n_words];
-        let mut columns = vec![0u64; n_words * n_bits as usize];
+        let stride = n_words + 1;
+        let mut valid = vec![0u64; stride];
+        let mut columns = vec![0u64; stride * n_bits as usize];
         for (id, &c) in codes.iter().enumerate() {
             if c == gap {
                 continue;
@@ -48,14 +93,14 @@ impl BitColumns {
             let mut rest = c;
             while rest != 0 {
                 let b = rest.trailing_zeros() as usize;
-                columns[b * n_words + w] |= bit;
+                columns[b * stride + w] |= bit;
                 rest &= rest - 1;
             }
         }
         BitColumns {
             n_words,
             valid,
-            ones: vec![!0u64; n_words],
+            ones: vec![!0u64; stride],
             columns,
         }
     }
@@ -70,59 +115,26 @@ impl BitColumns {
         (self.valid.len() + self.ones.len() + self.columns.len()) * 8
     }
 
+    /// Column b with its padding word (`n_words + 1` words).
     fn column(&self, b: u32) -> &[u64] {
-        let b = b as usize;
-        &self.columns[b * self.n_words..(b + 1) * self.n_words]
+        let (b, stride) = (b as usize, self.n_words + 1);
+        &self.columns[b * stride..(b + 1) * stride]
     }
 
-    /// The ids of segments with `code & care == value` (among `n_bits`-bit
-    /// codes), into `out[..n_words]`; `out[n_words..]` is zeroed (padding
-    /// for shifted reads).
-    pub(crate) fn pattern_into(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the feature was detected at run time.
-                return unsafe { self.pattern_into_avx512(n_bits, care, value, out) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the feature was detected at run time.
-                return unsafe { self.pattern_into_avx2(n_bits, care, value, out) };
-            }
-        }
-        self.pattern_into_kernel(n_bits, care, value, out)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn pattern_into_avx512(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
-        self.pattern_into_kernel(n_bits, care, value, out)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn pattern_into_avx2(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
-        self.pattern_into_kernel(n_bits, care, value, out)
-    }
-
-    /// The body of [`Self::pattern_into`], compiled once per instruction set.
-    #[inline(always)]
-    fn pattern_into_kernel(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
+    /// The column slices and flips of a pattern (see `pattern_into`), four
+    /// per group, unused slots reading `ones`; `None` when a fixed bit lies
+    /// above the code width (nothing matches).
+    fn pattern_columns(&self, n_bits: u32, care: u32, value: u32) -> Option<Vec<(&[u64], u64)>> {
         let full = super::query::low_bits(n_bits);
-        let n = self.n_words;
-        out[n..].fill(0);
-        let out = &mut out[..n];
         if value & care & !full != 0 {
-            // a fixed bit the codes do not have: nothing matches
-            out.fill(0);
-            return;
+            return None;
         }
-        // four columns per pass (the unused ones read `ones`): x ^ flip is
-        // the column where the bit must be 1, its complement where it must be 0
         let mut cols: Vec<(&[u64], u64)> = Vec::with_capacity(32);
         let mut rest = care & full;
         while rest != 0 {
             let b = rest.trailing_zeros();
+            // x ^ flip is the column where the bit must be 1, its
+            // complement where it must be 0
             let flip = if value >> b & 1 == 1 { 0 } else { !0u64 };
             cols.push((self.column(b), flip));
             rest &= rest - 1;
@@ -130,6 +142,54 @@ impl BitColumns {
         while cols.is_empty() || cols.len() % 4 != 0 {
             cols.push((&self.ones, 0));
         }
+        Some(cols)
+    }
+
+    /// `acc &= (L(V) >> shift)` (or `acc = …` when `assign`) for a pattern
+    /// of at most four bits and `shift < 64`, without materialising L(V):
+    /// one pass reading each column at words w and w + 1. Returns whether
+    /// any bit of `acc` is set, or `None` when the pattern does not fit
+    /// (the caller materialises it instead).
+    pub(crate) fn and_pattern_shifted(
+        &self,
+        n_bits: u32,
+        (care, value): (u32, u32),
+        shift: usize,
+        acc: &mut [u64],
+        assign: bool,
+    ) -> Option<bool> {
+        if shift >= 64 {
+            return None;
+        }
+        let Some(cols) = self.pattern_columns(n_bits, care, value) else {
+            acc.fill(0);
+            return Some(false);
+        };
+        if cols.len() != 4 {
+            return None;
+        }
+        let g = [cols[0], cols[1], cols[2], cols[3]];
+        Some(and_group_shifted(&self.valid, g, shift as u32, acc, assign))
+    }
+
+    /// The ids of segments with `code & care == value` (among `n_bits`-bit
+    /// codes), into `out[..n_words]`; `out[n_words..]` is zeroed (padding
+    /// for shifted reads).
+    pub(crate) fn pattern_into(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
+        pattern_into(self, n_bits, care, value, out)
+    }
+
+    /// The body of [`Self::pattern_into`].
+    #[inline(always)]
+    fn pattern_into_kernel(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
+        let n = self.n_words;
+        out[n..].fill(0);
+        let out = &mut out[..n];
+        let Some(cols) = self.pattern_columns(n_bits, care, value) else {
+            out.fill(0);
+            return;
+        };
+        // four columns per pass
         for (i, c) in cols.chunks_exact(4).enumerate() {
             let [(a, fa), (b, fb), (c, fc), (d, fd)] = [c[0], c[1], c[2], c[3]];
             let abcd = a.iter().zip(b).zip(c).zip(d);
@@ -148,9 +208,68 @@ impl BitColumns {
     /// The ids that hold a segment, into `out[..n_words]`, padding zeroed.
     pub(crate) fn valid_into(&self, out: &mut [u64]) {
         let n = self.n_words;
-        out[..n].copy_from_slice(&self.valid);
+        out[..n].copy_from_slice(&self.valid[..n]);
         out[n..].fill(0);
     }
+}
+
+type Group<'a> = [(&'a [u64], u64); 4];
+
+/// One word of `valid` and of the four columns of a group, as zipped.
+type GroupWords<'a> = ((((&'a u64, &'a u64), &'a u64), &'a u64), &'a u64);
+
+dispatch! {
+    /// `acc (&)= (M >> s)` for M = valid & the four (flipped) columns of a
+    /// group: [`and_group_shifted_kernel`] for the CPU.
+    fn and_group_shifted(valid: &[u64], g: Group, s: u32, acc: &mut [u64], assign: bool) -> bool
+        = and_group_shifted_kernel
+}
+
+/// The body of [`BitColumns::and_pattern_shifted`]: `valid` and the four
+/// columns are padded (`acc.len() + 1` words).
+#[inline(always)]
+fn and_group_shifted_kernel(
+    valid: &[u64],
+    g: Group,
+    s: u32,
+    acc: &mut [u64],
+    assign: bool,
+) -> bool {
+    if assign {
+        group_pass::<true>(valid, g, s, acc)
+    } else {
+        group_pass::<false>(valid, g, s, acc)
+    }
+}
+
+#[inline(always)]
+fn group_pass<const ASSIGN: bool>(valid: &[u64], g: Group, s: u32, acc: &mut [u64]) -> bool {
+    let n = acc.len();
+    let [(a, fa), (b, fb), (c, fc), (d, fd)] = g;
+    let m = |((((&v, &a), &b), &c), &d): GroupWords| v & (a ^ fa) & (b ^ fb) & (c ^ fc) & (d ^ fd);
+    let at = |from: usize| {
+        valid[from..from + n]
+            .iter()
+            .zip(&a[from..from + n])
+            .zip(&b[from..from + n])
+            .zip(&c[from..from + n])
+            .zip(&d[from..from + n])
+    };
+    let mut any = 0u64;
+    let mut put = |o: &mut u64, x: u64| {
+        *o = if ASSIGN { x } else { *o & x };
+        any |= *o;
+    };
+    if s == 0 {
+        for (o, l) in acc.iter_mut().zip(at(0)) {
+            put(o, m(l));
+        }
+    } else {
+        for (o, (l, h)) in acc.iter_mut().zip(at(0).zip(at(1))) {
+            put(o, (m(l) >> s) | (m(h) << (64 - s)));
+        }
+    }
+    any != 0
 }
 
 /// Word `w` of the bitmap `m` shifted right by `shift` bits (bit k of the
@@ -172,35 +291,12 @@ pub(crate) fn shifted_words(m: &[u64], shift: usize, n: usize, mut f: impl FnMut
     }
 }
 
-/// acc &= (m >> shift), word by word; returns whether any bit survived.
-pub(crate) fn and_shifted(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the feature was detected at run time.
-            return unsafe { and_shifted_avx512(acc, m, shift) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the feature was detected at run time.
-            return unsafe { and_shifted_avx2(acc, m, shift) };
-        }
-    }
-    and_shifted_kernel(acc, m, shift)
+dispatch! {
+    /// acc &= (m >> shift), word by word; returns whether any bit survived.
+    pub(crate) fn and_shifted(acc: &mut [u64], m: &[u64], shift: usize) -> bool = and_shifted_kernel
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn and_shifted_avx512(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
-    and_shifted_kernel(acc, m, shift)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn and_shifted_avx2(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
-    and_shifted_kernel(acc, m, shift)
-}
-
-/// The body of [`and_shifted`], compiled once per instruction set.
+/// The body of [`and_shifted`].
 #[inline(always)]
 fn and_shifted_kernel(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
     let n = acc.len();
@@ -222,34 +318,12 @@ fn and_shifted_kernel(acc: &mut [u64], m: &[u64], shift: usize) -> bool {
     any != 0
 }
 
-/// Σ lens[i] over the codes with `codes[i] & care == value`: the size
-/// |L(V)| of a pattern from the table of occurring codes and their list
-/// lengths, one branch-free pass (vectorised, dispatched like the others).
-pub(crate) fn pattern_count(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the feature was detected at run time.
-            return unsafe { pattern_count_avx512(codes, lens, care, value) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the feature was detected at run time.
-            return unsafe { pattern_count_avx2(codes, lens, care, value) };
-        }
-    }
-    pattern_count_kernel(codes, lens, care, value)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn pattern_count_avx512(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize {
-    pattern_count_kernel(codes, lens, care, value)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn pattern_count_avx2(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize {
-    pattern_count_kernel(codes, lens, care, value)
+dispatch! {
+    /// Σ lens[i] over the codes with `codes[i] & care == value`: the size
+    /// |L(V)| of a pattern from the table of occurring codes and their list
+    /// lengths, one branch-free pass (vectorised, dispatched like the others).
+    pub(crate) fn pattern_count(codes: &[u32], lens: &[u32], care: u32, value: u32) -> usize
+        = pattern_count_kernel
 }
 
 #[inline(always)]
@@ -406,19 +480,25 @@ mod tests {
         assert_eq!(count_ones(&out), 130 - 130 / 7 - usize::from(130 % 7 == 0));
     }
 
+    /// `n` pseudo-random codes of `bits` bits, a gap at every id ≡ `at`
+    /// (mod `every`).
+    fn scrambled(n: u32, every: u32, at: u32, bits: u32) -> Vec<u32> {
+        (0..n)
+            .map(|i| {
+                if i % every == at {
+                    GAP
+                } else {
+                    i.wrapping_mul(2_654_435_761) >> (32 - bits)
+                }
+            })
+            .collect()
+    }
+
     /// The portable build of every kernel gives what the dispatched one
     /// (AVX-512 or AVX2 where the CPU has them) gives.
     #[test]
     fn portable_kernels_equal_the_dispatched_ones() {
-        let codes: Vec<u32> = (0..1000u32)
-            .map(|i| {
-                if i % 13 == 0 {
-                    GAP
-                } else {
-                    i.wrapping_mul(2_654_435_761) >> 26
-                }
-            })
-            .collect();
+        let codes = scrambled(1000, 13, 0, 6);
         let cols = BitColumns::new(&codes, 6, GAP);
         let n = cols.n_words();
         for (care, value) in [
@@ -511,6 +591,53 @@ mod tests {
                 assert_eq!(any_in(&w, a, b), any, "{from}..={to}: {a}..={b}");
             }
         }
+    }
+
+    /// The one-pass AND of a shifted pattern equals materialising the
+    /// pattern and ANDing it shifted, portable kernel included.
+    #[test]
+    fn fused_pattern_and_equals_the_two_passes() {
+        let codes = scrambled(700, 11, 5, 5);
+        let cols = BitColumns::new(&codes, 5, GAP);
+        let n = cols.n_words();
+        for (care, value) in [(0u32, 0u32), (0b1, 1), (0b10110, 0b00100), (0b1111, 0b1010)] {
+            let mut m = vec![0u64; n + 2];
+            cols.pattern_into(5, care, value, &mut m);
+            for shift in [0usize, 1, 17, 63] {
+                for assign in [false, true] {
+                    let start: Vec<u64> = (0..n as u64)
+                        .map(|w| w.wrapping_mul(0x9e37_79b9_7f4a_7c15))
+                        .collect();
+                    let mut want = if assign {
+                        vec![!0u64; n]
+                    } else {
+                        start.clone()
+                    };
+                    and_shifted(&mut want, &m, shift);
+                    let mut got = start.clone();
+                    let any = cols.and_pattern_shifted(5, (care, value), shift, &mut got, assign);
+                    assert_eq!(
+                        got, want,
+                        "{care:b} {value:b} shift {shift} assign {assign}"
+                    );
+                    assert_eq!(any, Some(want.iter().any(|&w| w != 0)));
+                    let cs = cols.pattern_columns(5, care, value).unwrap();
+                    let g = [cs[0], cs[1], cs[2], cs[3]];
+                    let mut portable = start.clone();
+                    and_group_shifted_kernel(&cols.valid, g, shift as u32, &mut portable, assign);
+                    assert_eq!(portable, want);
+                }
+            }
+        }
+        // more than four bits or a shift past a word: not fused
+        assert_eq!(
+            cols.and_pattern_shifted(5, (0b11111, 1), 0, &mut vec![0; n], true),
+            None
+        );
+        assert_eq!(
+            cols.and_pattern_shifted(5, (1, 1), 64, &mut vec![0; n], true),
+            None
+        );
     }
 
     #[test]

@@ -584,14 +584,38 @@ impl SubIndexSearcher {
         allowed: Option<&[u64]>,
     ) -> Vec<u32> {
         let words = self.columns.n_words();
-        let mut acc = match allowed {
-            Some(a) => a[..words].to_vec(),
-            None => vec![!0u64; words],
+        // the first position assigns acc unless a filter starts it
+        let (mut acc, mut first) = match allowed {
+            Some(a) => (a[..words].to_vec(), false),
+            None => (vec![0u64; words], true),
         };
-        let mut m = vec![0u64; words + pos.len() / 64 + 2];
+        let mut m: Vec<u64> = Vec::new();
         for n in order_by(sizes) {
-            self.admissible_into(&pos[n], &mut m);
-            if !bitmaps::and_shifted(&mut acc, &m, n) {
+            // patterns of ≤ 4 bits in one pass over the columns; others
+            // materialised, then ANDed shifted
+            let fused = match &pos[n] {
+                CodeSet::Pattern { care, value } => self.columns.and_pattern_shifted(
+                    self.n_bits,
+                    (*care, *value),
+                    n,
+                    &mut acc,
+                    first,
+                ),
+                CodeSet::Set(_) => None,
+            };
+            let any = match fused {
+                Some(any) => any,
+                None => {
+                    if first {
+                        acc.fill(!0);
+                    }
+                    m.resize(words + pos.len() / 64 + 2, 0);
+                    self.admissible_into(&pos[n], &mut m);
+                    bitmaps::and_shifted(&mut acc, &m, n)
+                }
+            };
+            first = false;
+            if !any {
                 return Vec::new();
             }
         }
