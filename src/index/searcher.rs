@@ -919,14 +919,10 @@ impl SubIndexSearcher {
         // start, so the start is bits − r
         bitmaps::for_each_one(&starts, |r| firsts.push(bits - r));
         firsts.reverse();
-        let mut out = Vec::with_capacity(firsts.len());
-        let mut i = 0;
-        bitmaps::for_each_one(&ends, |e| {
-            out.push((firsts[i], e - 1));
-            i += 1;
-        });
-        debug_assert_eq!(i, firsts.len());
-        out
+        let mut lasts = Vec::with_capacity(firsts.len());
+        bitmaps::for_each_one(&ends, |e| lasts.push(e - 1));
+        debug_assert_eq!(lasts.len(), firsts.len());
+        firsts.into_iter().zip(lasts).collect()
     }
 
     /// Calls `f(first, last, block bounds)` for every adaptive hit; returns
