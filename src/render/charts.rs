@@ -3,12 +3,11 @@
 
 use super::picture::{text_width, Align, Picture, PixelRect};
 use super::{
-    check_fps, ellipsize, tick_label, ticks, x_axis, Options, RenderError, Rgba, Scale, AXIS,
-    CLASS_COLOURS, LABEL_SIZE, MUTED, SMALL_SIZE, TEXT, TITLE_SIZE,
+    check_fps, draw_title, ellipsize, tick_label, ticks, x_axis, Options, RenderError, Rgba, Scale,
+    AXIS, CLASS_COLOURS, LABEL_SIZE, LEFT_MARGIN, MUTED, SMALL_SIZE, TEXT,
 };
 use crate::templates::annotate::Annotation;
 
-const LEFT_MARGIN: i32 = 10;
 const RIGHT_MARGIN: i32 = 24;
 const GRID: Rgba = Rgba::grey(0xe4);
 
@@ -121,7 +120,7 @@ pub fn curves(chart: &CurveChart, opts: &Options) -> Result<Picture, RenderError
         .max()
         .unwrap_or(0);
     let dur = (n as f64 / chart.fps).max(1.0 / chart.fps);
-    let t = opts.clone().title.unwrap_or_else(|| {
+    draw_title(&mut pic, opts, || {
         format!(
             "Δ curves of {} class{} ({} at τ = {})",
             chart.series.len(),
@@ -130,14 +129,6 @@ pub fn curves(chart: &CurveChart, opts: &Options) -> Result<Picture, RenderError
             chart.tau
         )
     });
-    pic.text(
-        LEFT_MARGIN,
-        16,
-        ellipsize(&t, 120),
-        TITLE_SIZE,
-        TEXT,
-        Align::Left,
-    );
     let lane_labels: Vec<String> = chart
         .series
         .iter()
@@ -357,21 +348,13 @@ pub fn hits_timeline(rows: &[TimelineRow], opts: &Options) -> Result<Picture, Re
     let width = opts.width as i32;
     let mut pic = Picture::new(opts.width, 100);
     let n_hits: usize = rows.iter().map(|r| r.hits.len()).sum();
-    let t = opts.title.clone().unwrap_or_else(|| {
+    draw_title(&mut pic, opts, || {
         format!(
             "{} in {}",
             super::count_noun(n_hits, "hit"),
             super::count_noun(rows.len(), "document")
         )
     });
-    pic.text(
-        LEFT_MARGIN,
-        16,
-        ellipsize(&t, 120),
-        TITLE_SIZE,
-        TEXT,
-        Align::Left,
-    );
     let scores: Vec<f64> = rows
         .iter()
         .flat_map(|r| r.hits.iter().map(|h| h.score))

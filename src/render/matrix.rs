@@ -3,8 +3,8 @@
 
 use super::picture::{text_width, Align, Picture, PixelRect};
 use super::{
-    check_fps, x_axis, Options, RenderError, Rgba, Scale, LABEL_SIZE, MUTED, SMALL_SIZE, TEXT,
-    TITLE_SIZE,
+    check_fps, x_axis, Options, RenderError, Rgba, Scale, LABEL_SIZE, LEFT_MARGIN, MUTED,
+    SMALL_SIZE, TEXT,
 };
 use crate::features::{FeatureMatrix, FeatureSet, SubIndex};
 use crate::templates::{quantize_value, MotionTemplate, Quantized};
@@ -14,7 +14,6 @@ const GROUP_HEADER_H: i32 = 18;
 const GROUP_GAP: i32 = 6;
 const TOP: i32 = 62;
 const RIGHT_MARGIN: i32 = 24;
-const LEFT_MARGIN: i32 = 10;
 const GRID: Rgba = Rgba::grey(0xd0);
 const OFF: Rgba = Rgba::rgb(0xff, 0xff, 0xff);
 const ON: Rgba = Rgba::rgb(0, 0, 0);
@@ -133,15 +132,7 @@ fn label_width(ids: &[u8], set: &FeatureSet) -> i32 {
 }
 
 fn title(pic: &mut Picture, opts: &Options, default: String, subtitle: &str) {
-    let t = opts.title.clone().unwrap_or(default);
-    pic.text(
-        LEFT_MARGIN,
-        16,
-        super::ellipsize(&t, 120),
-        TITLE_SIZE,
-        TEXT,
-        Align::Left,
-    );
+    super::draw_title(pic, opts, || default);
     pic.text(LEFT_MARGIN, 38, subtitle, SMALL_SIZE, MUTED, Align::Left);
 }
 

@@ -269,6 +269,23 @@ pub fn count_noun(n: usize, word: &str) -> String {
     }
 }
 
+/// Left margin of every chart (titles, legends, row labels).
+pub(crate) const LEFT_MARGIN: i32 = 10;
+
+/// Draws a chart's title at the top left: the caller's
+/// [`Options::title`], else `default()`, shortened to 120 characters.
+pub(crate) fn draw_title(pic: &mut Picture, opts: &Options, default: impl FnOnce() -> String) {
+    let t = opts.title.clone().unwrap_or_else(default);
+    pic.text(
+        LEFT_MARGIN,
+        16,
+        ellipsize(&t, 120),
+        TITLE_SIZE,
+        TEXT,
+        picture::Align::Left,
+    );
+}
+
 /// Shortens `s` to at most `max` characters (with an ellipsis).
 pub(crate) fn ellipsize(s: &str, max: usize) -> String {
     if s.chars().count() <= max {
