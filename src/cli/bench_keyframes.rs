@@ -59,6 +59,23 @@ struct Comparison {
     lines: Vec<String>,
 }
 
+impl Comparison {
+    /// "full DP … s; keyframes … s (…× faster), … % of the DP cells, k/n of
+    /// the full DP's hits kept (… %)".
+    fn summary(&self) -> String {
+        format!(
+            "full DP {:.3} s; keyframes {:.3} s ({:.1}× faster), {:.1} % of the DP cells, {}/{} of the full DP's hits kept ({:.1} %)",
+            self.t_full,
+            self.t_kf,
+            self.t_full / self.t_kf.max(1e-12),
+            100.0 * self.computed as f64 / self.total.max(1) as f64,
+            self.n_kept,
+            self.n_full,
+            100.0 * self.n_kept as f64 / self.n_full.max(1) as f64
+        )
+    }
+}
+
 fn compare(
     templates: &[(MotionTemplate, Matcher)],
     docs: &[&[u64]],
@@ -138,14 +155,8 @@ pub fn run(
     }
     writeln!(
         out,
-        "retrieval at τ = {tau} over all classes, one core: full DP {:.3} s; keyframes {:.3} s ({:.1}× faster), {:.1} % of the DP cells, {}/{} of the full DP's hits kept ({:.1} %)",
-        c.t_full,
-        c.t_kf,
-        c.t_full / c.t_kf.max(1e-12),
-        100.0 * c.computed as f64 / c.total.max(1) as f64,
-        c.n_kept,
-        c.n_full,
-        100.0 * c.n_kept as f64 / c.n_full.max(1) as f64
+        "retrieval at τ = {tau} over all classes, one core: {}",
+        c.summary()
     )?;
 
     // 2. The same material as one long stream (a recording session).
@@ -156,14 +167,9 @@ pub fn run(
     let c = pool.install(|| compare(&templates, &one, &searcher, &params, &kp));
     writeln!(
         out,
-        "one long stream ({} frames), one core: full DP {:.3} s; keyframes {:.3} s ({:.1}× faster), {:.1} % of the DP cells, {}/{} of the full DP's hits kept",
+        "one long stream ({} frames), one core: {}",
         stream.len(),
-        c.t_full,
-        c.t_kf,
-        c.t_full / c.t_kf.max(1e-12),
-        100.0 * c.computed as f64 / c.total.max(1) as f64,
-        c.n_kept,
-        c.n_full,
+        c.summary()
     )?;
 
     // 3. Leave one actor out: relevant clips found by the full DP and by the
