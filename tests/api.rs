@@ -98,19 +98,9 @@ impl TestApp {
 }
 
 fn stick_parts() -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
-    vec![
-        (
-            "motion",
-            Some("stick.amc"),
-            std::fs::read(common::fixture("stick.amc")).unwrap(),
-        ),
-        (
-            "skeleton",
-            Some("stick.asf"),
-            std::fs::read(common::fixture("stick.asf")).unwrap(),
-        ),
-        ("label", None, b"synthetic".to_vec()),
-    ]
+    let mut parts = common::stick_upload();
+    parts.push(("label", None, b"synthetic".to_vec()));
+    parts
 }
 
 fn local_stick() -> relmo::mocap::Motion {

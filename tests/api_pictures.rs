@@ -137,18 +137,7 @@ impl TestApp {
 
     /// Uploads the stick fixture and returns its motion id.
     async fn stick(&self) -> String {
-        let (ct, body) = common::multipart(&[
-            (
-                "motion",
-                Some("stick.amc"),
-                std::fs::read(common::fixture("stick.amc")).unwrap(),
-            ),
-            (
-                "skeleton",
-                Some("stick.asf"),
-                std::fs::read(common::fixture("stick.asf")).unwrap(),
-            ),
-        ]);
+        let (ct, body) = common::multipart(&common::stick_upload());
         let r = self
             .send(
                 Request::post("/v1/motions")

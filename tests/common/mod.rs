@@ -182,6 +182,23 @@ pub fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// The upload form fields of the stick fixture: `motion` (stick.amc) and
+/// `skeleton` (stick.asf).
+pub fn stick_upload() -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
+    vec![
+        (
+            "motion",
+            Some("stick.amc"),
+            std::fs::read(fixture("stick.amc")).unwrap(),
+        ),
+        (
+            "skeleton",
+            Some("stick.asf"),
+            std::fs::read(fixture("stick.asf")).unwrap(),
+        ),
+    ]
+}
+
 /// A `multipart/form-data` body of `(field, file name, bytes)` parts, and
 /// its content type.
 pub fn multipart(parts: &[(&str, Option<&str>, Vec<u8>)]) -> (String, Vec<u8>) {
