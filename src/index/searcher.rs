@@ -548,11 +548,7 @@ impl SubIndexSearcher {
         if pos.is_empty() {
             return Vec::new();
         }
-        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
-        let plan = match plan {
-            Plan::Auto => self.plan(pos, &sizes, Mode::Fuzzy),
-            p => p,
-        };
+        let (sizes, plan) = self.sizes_and_plan(pos, plan, Mode::Fuzzy);
         if plan == Plan::Bitmaps {
             return self.fuzzy_ids_bitmaps(pos, &sizes, allowed);
         }
@@ -642,6 +638,17 @@ impl SubIndexSearcher {
         }
     }
 
+    /// The fuzzy list sizes |L(Vₙ)| of the positions, and `plan` with
+    /// [`Plan::Auto`] resolved by [`Self::plan`].
+    fn sizes_and_plan(&self, pos: &[CodeSet], plan: Plan, mode: Mode) -> (Vec<usize>, Plan) {
+        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
+        let plan = match plan {
+            Plan::Auto => self.plan(pos, &sizes, mode),
+            p => p,
+        };
+        (sizes, plan)
+    }
+
     /// The plan [`Plan::Auto`] picks, by a cost model in list elements: the
     /// list plans touch the candidates of their pivot list(s) (the k + 1
     /// smallest for k mismatches, the smallest otherwise); the bitmap plans
@@ -726,11 +733,7 @@ impl SubIndexSearcher {
         if n_pos == 0 || k >= n_pos {
             return Vec::new();
         }
-        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
-        let plan = match plan {
-            Plan::Auto => self.plan(pos, &sizes, Mode::Mismatch { k }),
-            p => p,
-        };
+        let (sizes, plan) = self.sizes_and_plan(pos, plan, Mode::Mismatch { k });
         if plan == Plan::Bitmaps {
             return self.mismatch_ids_bitmaps(pos, k, allowed);
         }
@@ -860,13 +863,7 @@ impl SubIndexSearcher {
         if pos.is_empty() {
             return Vec::new();
         }
-        let plan = match plan {
-            Plan::Auto => {
-                let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
-                self.plan(pos, &sizes, Mode::Adaptive)
-            }
-            p => p,
-        };
+        let (_, plan) = self.sizes_and_plan(pos, plan, Mode::Adaptive);
         if plan == Plan::Bitmaps {
             return self.adaptive_spans_bitmaps(pos);
         }
@@ -938,11 +935,7 @@ impl SubIndexSearcher {
         if pos.is_empty() {
             return true;
         }
-        let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
-        let plan = match plan {
-            Plan::Auto => self.plan(pos, &sizes, Mode::Adaptive),
-            p => p,
-        };
+        let (sizes, plan) = self.sizes_and_plan(pos, plan, Mode::Adaptive);
         let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
         if plan == Plan::Bitmaps {
             // the hits word-parallel, then each one's blocks by lookup
