@@ -10,9 +10,8 @@
 //! * the admissible ids of a pattern, L(V) for V = {c : c & care = value},
 //!   are the AND of |care| columns (or their complements) and `valid`;
 //! * the shifted intersection ⋂ₙ (L(Vₙ) − n) of Eq. (1.7) is an AND of
-//!   those bitmaps shifted right by n bits;
-//!   A pattern of at most four bits is read and ANDed in one pass
-//!   ([`BitColumns::and_pattern_shifted`]);
+//!   those bitmaps shifted right by n bits, computed block by block with
+//!   every position's block built in L1 ([`and_terms`]);
 //! * k mismatches are counted per id with k + 1 bit-sliced saturating
 //!   counters (bit j of the count "at least j + 1 misses");
 //! * maximal runs (adaptive hits) are followed by multi-word addition,
@@ -145,31 +144,47 @@ impl BitColumns {
         Some(cols)
     }
 
-    /// `acc &= (L(V) >> shift)` (or `acc = …` when `assign`) for a pattern
-    /// of at most four bits and `shift < 64`, without materialising L(V):
-    /// one pass reading each column at words w and w + 1. Returns whether
-    /// any bit of `acc` is set, or `None` when the pattern does not fit
-    /// (the caller materialises it instead).
-    pub(crate) fn and_pattern_shifted(
+    /// The term of the pattern V = {c : c & care = value} read shifted by
+    /// `shift` (for [`and_terms`]): the AND of the care columns, each
+    /// flipped where the bit must be 0, and of `valid` unless some care bit
+    /// must be 1 (a set bit implies a segment). `None` when a fixed bit
+    /// lies above the code width (nothing matches).
+    pub(crate) fn pattern_term(
         &self,
         n_bits: u32,
-        (care, value): (u32, u32),
+        care: u32,
+        value: u32,
         shift: usize,
-        acc: &mut [u64],
-        assign: bool,
-    ) -> Option<bool> {
-        if shift >= 64 {
+    ) -> Option<Term<'_>> {
+        let full = super::query::low_bits(n_bits);
+        if value & care & !full != 0 {
             return None;
         }
-        let Some(cols) = self.pattern_columns(n_bits, care, value) else {
-            acc.fill(0);
-            return Some(false);
-        };
-        if cols.len() != 4 {
-            return None;
+        let (care, value) = (care & full, value & care & full);
+        let mut flat: Vec<(&[u64], u64)> = Vec::with_capacity(GROUP * MAX_GROUPS);
+        if value == 0 {
+            flat.push((&self.valid, 0));
         }
-        let g = [cols[0], cols[1], cols[2], cols[3]];
-        Some(and_group_shifted(&self.valid, g, shift as u32, acc, assign))
+        let mut rest = care;
+        while rest != 0 {
+            let b = rest.trailing_zeros();
+            let flip = if value >> b & 1 == 1 { 0 } else { !0u64 };
+            flat.push((self.column(b), flip));
+            rest &= rest - 1;
+        }
+        let mut groups: [Group; MAX_GROUPS] = [[(&[], 0); GROUP]; MAX_GROUPS];
+        let mut n = 0;
+        for (g, chunk) in groups.iter_mut().zip(flat.chunks(GROUP)) {
+            g[..chunk.len()].copy_from_slice(chunk);
+            g[chunk.len()..].fill(chunk[0]);
+            n += 1;
+        }
+        Some(Term {
+            groups,
+            n,
+            len: self.n_words + 1,
+            shift,
+        })
     }
 
     /// The ids of segments with `code & care == value` (among `n_bits`-bit
@@ -213,60 +228,134 @@ impl BitColumns {
     }
 }
 
-type Group<'a> = [(&'a [u64], u64); 4];
-
-/// One word of `valid` and of the four columns of a group, as zipped.
-type GroupWords<'a> = ((((&'a u64, &'a u64), &'a u64), &'a u64), &'a u64);
-
-dispatch! {
-    /// `acc (&)= (M >> s)` for M = valid & the four (flipped) columns of a
-    /// group: [`and_group_shifted_kernel`] for the CPU.
-    fn and_group_shifted(valid: &[u64], g: Group, s: u32, acc: &mut [u64], assign: bool) -> bool
-        = and_group_shifted_kernel
+/// One factor of the shifted AND of [`and_terms`]: a bitmap M over the
+/// ids, read shifted right by `shift` bits (bit k of the factor is bit
+/// k + shift of M). Words past the end of M are zero (ids without a
+/// segment).
+#[derive(Clone, Copy)]
+pub(crate) struct Term<'a> {
+    /// M is the AND of the first `n` groups of (flipped) columns, every
+    /// column `len` words long.
+    groups: [Group<'a>; MAX_GROUPS],
+    n: usize,
+    len: usize,
+    shift: usize,
 }
 
-/// The body of [`BitColumns::and_pattern_shifted`]: `valid` and the four
-/// columns are padded (`acc.len() + 1` words).
-#[inline(always)]
-fn and_group_shifted_kernel(
-    valid: &[u64],
-    g: Group,
-    s: u32,
-    acc: &mut [u64],
-    assign: bool,
-) -> bool {
-    if assign {
-        group_pass::<true>(valid, g, s, acc)
-    } else {
-        group_pass::<false>(valid, g, s, acc)
+/// At most this many columns are ANDed in one loop over the words.
+const GROUP: usize = 5;
+
+/// Groups of a term: `valid` and 32 code bits at most.
+const MAX_GROUPS: usize = 33usize.div_ceil(GROUP);
+
+impl<'a> Term<'a> {
+    /// The term of a materialised bitmap `m` (zero past its end).
+    pub(crate) fn bitmap(m: &'a [u64], shift: usize) -> Term<'a> {
+        let mut groups: [Group; MAX_GROUPS] = [[(&[], 0); GROUP]; MAX_GROUPS];
+        groups[0] = [(m, 0); GROUP];
+        Term {
+            groups,
+            n: 1,
+            len: m.len(),
+            shift,
+        }
+    }
+
+    /// Words `lo ..` of M into `out` (zero past the end), one loop over the
+    /// words per group of columns (so the columns of a group stay in
+    /// registers and each is read once).
+    #[inline(always)]
+    fn words_into(&self, lo: usize, out: &mut [u64]) {
+        let (groups, n, len) = (&self.groups, self.n, self.len);
+        let avail = len.saturating_sub(lo).min(out.len());
+        let (head, tail) = out.split_at_mut(avail);
+        tail.fill(0);
+        if avail == 0 {
+            return;
+        }
+        for (i, g) in groups[..n].iter().enumerate() {
+            let [(a, fa), (b, fb), (c, fc), (d, fd), (e, fe)] =
+                g.map(|(c, f)| (&c[lo..lo + avail], f));
+            let words = head.iter_mut().zip(a.iter().zip(b).zip(c).zip(d).zip(e));
+            for (o, ((((&a, &b), &c), &d), &e)) in words {
+                let x = (a ^ fa) & (b ^ fb) & (c ^ fc) & (d ^ fd) & (e ^ fe);
+                *o = if i == 0 { x } else { *o & x };
+            }
+        }
     }
 }
 
+/// A group of columns with their flips, ANDed in one loop.
+type Group<'a> = [(&'a [u64], u64); GROUP];
+
+/// Words per block of [`and_terms`]: a block that is empty skips the
+/// remaining terms, and a term's columns at one block are still in L1 for
+/// the next term (the positions of one query read the same columns at
+/// nearby words). Measured on the benchmark's corpus: 32–128 words pay more
+/// per block than they save, 2048 lose the L1 reuse.
+const BLOCK: usize = 256;
+
+dispatch! {
+    /// `acc &= ⋀ₜ (Mₜ >> shiftₜ)` over the terms (`acc =` when `assign`),
+    /// the shifted intersection ⋂ₙ (L(Vₙ) − n) of Eq. (1.7) as bitmaps,
+    /// computed block by block ([`BLOCK`] words), terms in the order given
+    /// (most selective first): each term's block is built from its columns
+    /// in a buffer (every column word read once) and ANDed in shifted, and
+    /// a block left as soon as it is empty. Returns
+    /// whether any bit of `acc` is set. With no terms, `acc` is unchanged
+    /// (or zero when `assign`).
+    pub(crate) fn and_terms(terms: &[Term], acc: &mut [u64], assign: bool) -> bool = and_terms_kernel
+}
+
+/// The body of [`and_terms`].
 #[inline(always)]
-fn group_pass<const ASSIGN: bool>(valid: &[u64], g: Group, s: u32, acc: &mut [u64]) -> bool {
-    let n = acc.len();
-    let [(a, fa), (b, fb), (c, fc), (d, fd)] = g;
-    let m = |((((&v, &a), &b), &c), &d): GroupWords| v & (a ^ fa) & (b ^ fb) & (c ^ fc) & (d ^ fd);
-    let at = |from: usize| {
-        valid[from..from + n]
-            .iter()
-            .zip(&a[from..from + n])
-            .zip(&b[from..from + n])
-            .zip(&c[from..from + n])
-            .zip(&d[from..from + n])
-    };
+fn and_terms_kernel(terms: &[Term], acc: &mut [u64], assign: bool) -> bool {
+    let mut any = false;
+    let mut buf = [0u64; BLOCK + 1];
+    for (b, out) in acc.chunks_mut(BLOCK).enumerate() {
+        let w0 = b * BLOCK;
+        let m = &mut buf[..=out.len()];
+        if assign && terms.is_empty() {
+            out.fill(0);
+        }
+        let mut live = true;
+        for (i, t) in terms.iter().enumerate() {
+            let (q, s) = (t.shift / 64, (t.shift % 64) as u32);
+            t.words_into(w0 + q, m);
+            live = if assign && i == 0 {
+                and_block::<true>(out, m, s)
+            } else {
+                and_block::<false>(out, m, s)
+            };
+            if !live {
+                break;
+            }
+        }
+        any |= if terms.is_empty() {
+            out.iter().any(|&w| w != 0)
+        } else {
+            live
+        };
+    }
+    any
+}
+
+/// `out (&)= (m >> s)` for `m` one word longer than `out`; whether any bit
+/// of `out` is set.
+#[inline(always)]
+fn and_block<const ASSIGN: bool>(out: &mut [u64], m: &[u64], s: u32) -> bool {
     let mut any = 0u64;
     let mut put = |o: &mut u64, x: u64| {
         *o = if ASSIGN { x } else { *o & x };
         any |= *o;
     };
     if s == 0 {
-        for (o, l) in acc.iter_mut().zip(at(0)) {
-            put(o, m(l));
+        for (o, &x) in out.iter_mut().zip(m) {
+            put(o, x);
         }
     } else {
-        for (o, (l, h)) in acc.iter_mut().zip(at(0).zip(at(1))) {
-            put(o, (m(l) >> s) | (m(h) << (64 - s)));
+        for (o, (&x, &y)) in out.iter_mut().zip(m.iter().zip(&m[1..])) {
+            put(o, (x >> s) | (y << (64 - s)));
         }
     }
     any != 0
@@ -422,6 +511,35 @@ pub(crate) fn set_range(words: &mut [u64], from: usize, to: usize) {
         *w = !0;
     }
     words[wb] |= tail;
+}
+
+/// The set bits of `words` in increasing order; runs of eight empty
+/// words are skipped at once.
+pub(crate) fn ids_of(words: &[u64]) -> Vec<u32> {
+    let mut ids = Vec::new();
+    let mut push = |w: usize, x: u64| {
+        let mut x = x;
+        while x != 0 {
+            ids.push((w * 64) as u32 + x.trailing_zeros());
+            x &= x - 1;
+        }
+    };
+    let chunks = words.chunks_exact(8);
+    let rest = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        let chunk: &[u64; 8] = chunk.try_into().expect("eight words");
+        if chunk.iter().fold(0, |a, &w| a | w) == 0 {
+            continue;
+        }
+        for (j, &x) in chunk.iter().enumerate() {
+            push(c * 8 + j, x);
+        }
+    }
+    let base = words.len() - rest.len();
+    for (j, &x) in rest.iter().enumerate() {
+        push(base + j, x);
+    }
+    ids
 }
 
 /// Calls `f(id)` for every set bit, in increasing order.
@@ -593,51 +711,98 @@ mod tests {
         }
     }
 
-    /// The one-pass AND of a shifted pattern equals materialising the
-    /// pattern and ANDing it shifted, portable kernel included.
+    /// The blocked AND of shifted terms equals materialising every
+    /// pattern and ANDing it shifted, one term after another; patterns and
+    /// materialised bitmaps, shifts inside and across words and past the
+    /// end, several blocks, the portable kernel included.
     #[test]
-    fn fused_pattern_and_equals_the_two_passes() {
-        let codes = scrambled(700, 11, 5, 5);
-        let cols = BitColumns::new(&codes, 5, GAP);
+    fn blocked_terms_equal_shifted_ands_one_by_one() {
+        let codes = scrambled((160 * BLOCK + 77) as u32, 11, 5, 7);
+        let cols = BitColumns::new(&codes, 7, GAP);
         let n = cols.n_words();
-        for (care, value) in [(0u32, 0u32), (0b1, 1), (0b10110, 0b00100), (0b1111, 0b1010)] {
-            let mut m = vec![0u64; n + 2];
-            cols.pattern_into(5, care, value, &mut m);
-            for shift in [0usize, 1, 17, 63] {
-                for assign in [false, true] {
-                    let start: Vec<u64> = (0..n as u64)
-                        .map(|w| w.wrapping_mul(0x9e37_79b9_7f4a_7c15))
-                        .collect();
-                    let mut want = if assign {
-                        vec![!0u64; n]
+        assert!(n > 2 * BLOCK);
+        // up to five columns are read directly, more go through the buffer
+        let pats = [
+            (0u32, 0u32),
+            (0b1, 1),
+            (0b10110, 0b00100),
+            (0b1111, 0b1010),
+            (0b11111, 7),
+            (0b1111, 0),
+            (0b111_1111, 0b101_0101),
+            (0b11_1111, 0),
+        ];
+        let shifts = [
+            0usize,
+            1,
+            17,
+            63,
+            64,
+            130,
+            64 * BLOCK + 3,
+            64 * n - 2,
+            64 * n + 70,
+        ];
+        let longest = shifts.iter().max().unwrap() / 64 + 2;
+        let mats: Vec<Vec<u64>> = pats
+            .iter()
+            .map(|&(care, value)| {
+                let mut m = vec![0u64; n + longest];
+                cols.pattern_into(7, care, value, &mut m);
+                m
+            })
+            .collect();
+        let start: Vec<u64> = (0..n as u64)
+            .map(|w| w.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1 << (w % 64))
+            .collect();
+        for (case, &a) in shifts.iter().enumerate() {
+            // two to four terms: patterns and materialised bitmaps
+            let picks: Vec<(usize, usize, bool)> = (0..2 + case % 3)
+                .map(|j| {
+                    (
+                        (case + 2 * j) % pats.len(),
+                        shifts[(case * 3 + j * 5) % shifts.len()].min(a + 40 * j),
+                        j % 2 == 1,
+                    )
+                })
+                .collect();
+            let terms: Vec<Term> = picks
+                .iter()
+                .map(|&(p, shift, mat)| {
+                    if mat {
+                        Term::bitmap(&mats[p][..n + 1], shift)
                     } else {
-                        start.clone()
-                    };
-                    and_shifted(&mut want, &m, shift);
-                    let mut got = start.clone();
-                    let any = cols.and_pattern_shifted(5, (care, value), shift, &mut got, assign);
-                    assert_eq!(
-                        got, want,
-                        "{care:b} {value:b} shift {shift} assign {assign}"
-                    );
-                    assert_eq!(any, Some(want.iter().any(|&w| w != 0)));
-                    let cs = cols.pattern_columns(5, care, value).unwrap();
-                    let g = [cs[0], cs[1], cs[2], cs[3]];
-                    let mut portable = start.clone();
-                    and_group_shifted_kernel(&cols.valid, g, shift as u32, &mut portable, assign);
-                    assert_eq!(portable, want);
+                        cols.pattern_term(7, pats[p].0, pats[p].1, shift).unwrap()
+                    }
+                })
+                .collect();
+            for assign in [false, true] {
+                let mut want = if assign {
+                    vec![!0u64; n]
+                } else {
+                    start.clone()
+                };
+                for &(p, shift, _) in &picks {
+                    and_shifted(&mut want, &mats[p], shift);
                 }
+                let mut got = start.clone();
+                let any = and_terms(&terms, &mut got, assign);
+                assert_eq!(got, want, "case {case} {picks:?} assign {assign}");
+                assert_eq!(any, count_ones(&want) > 0);
+                assert_eq!(ids_of(&got), ids(&want));
+                let mut portable = start.clone();
+                and_terms_kernel(&terms, &mut portable, assign);
+                assert_eq!(portable, want);
             }
         }
-        // more than four bits or a shift past a word: not fused
-        assert_eq!(
-            cols.and_pattern_shifted(5, (0b11111, 1), 0, &mut vec![0; n], true),
-            None
-        );
-        assert_eq!(
-            cols.and_pattern_shifted(5, (1, 1), 64, &mut vec![0; n], true),
-            None
-        );
+        // no terms: unchanged, or nothing when assigning
+        let mut acc = start.clone();
+        assert!(and_terms(&[], &mut acc, false));
+        assert_eq!(acc, start);
+        assert!(!and_terms(&[], &mut acc, true));
+        assert_eq!(acc, vec![0; n]);
+        // a fixed bit above the code width admits nothing
+        assert!(cols.pattern_term(7, 1 << 7, 1 << 7, 0).is_none());
     }
 
     #[test]

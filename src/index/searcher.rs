@@ -542,7 +542,8 @@ impl SubIndexSearcher {
     /// L(v) at a time (no k-way merge), the other positions tested by
     /// lookup, most selective first, the surviving ids sorted at the end;
     /// [`Plan::Bitmaps`]: L(Vₙ) as bitmaps from the bit columns, ANDed
-    /// shifted by n, most selective first, stopping when nothing is left.
+    /// shifted by n, most selective first, block by block with a block left
+    /// as soon as nothing in it is left ([`bitmaps::and_terms`]).
     /// `allowed` restricts the first segments as in [`Self::exact_ids`].
     pub fn fuzzy_ids(&self, pos: &[CodeSet], plan: Plan, allowed: Option<&[u64]>) -> Vec<u32> {
         if pos.is_empty() {
@@ -580,44 +581,40 @@ impl SubIndexSearcher {
         allowed: Option<&[u64]>,
     ) -> Vec<u32> {
         let words = self.columns.n_words();
-        // the first position assigns acc unless a filter starts it
-        let (mut acc, mut first) = match allowed {
+        let order = order_by(sizes);
+        // sets given by their codes are scattered into bitmaps; patterns
+        // are read from the columns
+        let mats: Vec<Vec<u64>> = order
+            .iter()
+            .filter(|&&n| matches!(pos[n], CodeSet::Set(_)))
+            .map(|&n| {
+                let mut m = vec![0u64; words + 1];
+                self.admissible_into(&pos[n], &mut m);
+                m
+            })
+            .collect();
+        let mut mats = mats.iter();
+        let mut terms = Vec::with_capacity(pos.len());
+        for &n in &order {
+            let term = match &pos[n] {
+                CodeSet::Pattern { care, value } => {
+                    self.columns.pattern_term(self.n_bits, *care, *value, n)
+                }
+                CodeSet::Set(_) => mats.next().map(|m| bitmaps::Term::bitmap(m, n)),
+            };
+            let Some(term) = term else {
+                return Vec::new();
+            };
+            terms.push(term);
+        }
+        let (mut acc, assign) = match allowed {
             Some(a) => (a[..words].to_vec(), false),
             None => (vec![0u64; words], true),
         };
-        let mut m: Vec<u64> = Vec::new();
-        for n in order_by(sizes) {
-            // patterns of ≤ 4 bits in one pass over the columns; others
-            // materialised, then ANDed shifted
-            let fused = match &pos[n] {
-                CodeSet::Pattern { care, value } => self.columns.and_pattern_shifted(
-                    self.n_bits,
-                    (*care, *value),
-                    n,
-                    &mut acc,
-                    first,
-                ),
-                CodeSet::Set(_) => None,
-            };
-            let any = match fused {
-                Some(any) => any,
-                None => {
-                    if first {
-                        acc.fill(!0);
-                    }
-                    m.resize(words + pos.len() / 64 + 2, 0);
-                    self.admissible_into(&pos[n], &mut m);
-                    bitmaps::and_shifted(&mut acc, &m, n)
-                }
-            };
-            first = false;
-            if !any {
-                return Vec::new();
-            }
+        if !bitmaps::and_terms(&terms, &mut acc, assign) {
+            return Vec::new();
         }
-        let mut ids = Vec::new();
-        bitmaps::for_each_one(&acc, |k| ids.push(k));
-        ids
+        bitmaps::ids_of(&acc)
     }
 
     /// L(V) as a bitmap over the ids into `out[..n_words]`, the padding
