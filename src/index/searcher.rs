@@ -543,7 +543,7 @@ impl SubIndexSearcher {
     /// lookup, most selective first, the surviving ids sorted at the end;
     /// [`Plan::Bitmaps`]: L(Vₙ) as bitmaps from the bit columns, ANDed
     /// shifted by n, most selective first, block by block with a block left
-    /// as soon as nothing in it is left ([`bitmaps::and_terms`]).
+    /// as soon as nothing in it is left (the bit columns' `and_terms`).
     /// `allowed` restricts the first segments as in [`Self::exact_ids`].
     pub fn fuzzy_ids(&self, pos: &[CodeSet], plan: Plan, allowed: Option<&[u64]>) -> Vec<u32> {
         if pos.is_empty() {
