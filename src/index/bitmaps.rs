@@ -795,6 +795,24 @@ mod tests {
                 assert_eq!(portable, want);
             }
         }
+        // a term reaching past the end after one that filled the buffer:
+        // its words past the columns are zero, not the last term's
+        for tail in [64 * n - 2, 64 * n + 70, 64 * (n - 3)] {
+            for mat in [false, true] {
+                let second = if mat {
+                    Term::bitmap(&mats[1][..n + 1], tail)
+                } else {
+                    cols.pattern_term(7, pats[1].0, pats[1].1, tail).unwrap()
+                };
+                let terms = [cols.pattern_term(7, 0, 0, 0).unwrap(), second];
+                let mut want = vec![!0u64; n];
+                and_shifted(&mut want, &mats[0], 0);
+                and_shifted(&mut want, &mats[1], tail);
+                let mut got = vec![0u64; n];
+                and_terms(&terms, &mut got, true);
+                assert_eq!(got, want, "past the end at {tail}, bitmap {mat}");
+            }
+        }
         // no terms: unchanged, or nothing when assigning
         let mut acc = start.clone();
         assert!(and_terms(&[], &mut acc, false));
