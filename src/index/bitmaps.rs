@@ -161,27 +161,24 @@ impl BitColumns {
             return None;
         }
         let (care, value) = (care & full, value & care & full);
-        let mut flat: Vec<(&[u64], u64)> = Vec::with_capacity(GROUP * MAX_GROUPS);
-        if value == 0 {
-            flat.push((&self.valid, 0));
-        }
-        let mut rest = care;
-        while rest != 0 {
-            let b = rest.trailing_zeros();
-            let flip = if value >> b & 1 == 1 { 0 } else { !0u64 };
-            flat.push((self.column(b), flip));
-            rest &= rest - 1;
-        }
-        let mut groups: [Group; MAX_GROUPS] = [[(&[], 0); GROUP]; MAX_GROUPS];
-        let mut n = 0;
-        for (g, chunk) in groups.iter_mut().zip(flat.chunks(GROUP)) {
-            g[..chunk.len()].copy_from_slice(chunk);
-            g[chunk.len()..].fill(chunk[0]);
-            n += 1;
+        let valid = (value == 0).then_some((self.valid.as_slice(), 0u64));
+        let bits = (0..32)
+            .filter(|b| care >> b & 1 == 1)
+            .map(|b| (self.column(b), if value >> b & 1 == 1 { 0 } else { !0u64 }));
+        let mut groups: Vec<Group> = Vec::with_capacity(MAX_GROUPS);
+        let mut k = GROUP;
+        for c in valid.into_iter().chain(bits) {
+            if k == GROUP {
+                groups.push([c; GROUP]);
+                k = 0;
+            }
+            if let Some(g) = groups.last_mut() {
+                g[k] = c;
+            }
+            k += 1;
         }
         Some(Term {
             groups,
-            n,
             len: self.n_words + 1,
             shift,
         })
@@ -232,12 +229,12 @@ impl BitColumns {
 /// ids, read shifted right by `shift` bits (bit k of the factor is bit
 /// k + shift of M). Words past the end of M are zero (ids without a
 /// segment).
-#[derive(Clone, Copy)]
+#[derive(Clone)]
 pub(crate) struct Term<'a> {
-    /// M is the AND of the first `n` groups of (flipped) columns, every
-    /// column `len` words long.
-    groups: [Group<'a>; MAX_GROUPS],
-    n: usize,
+    /// M is the AND of the groups of (flipped) columns, every column `len`
+    /// words long. A group that is not full repeats its first column
+    /// (x & x = x).
+    groups: Vec<Group<'a>>,
     len: usize,
     shift: usize,
 }
@@ -251,11 +248,8 @@ const MAX_GROUPS: usize = 33usize.div_ceil(GROUP);
 impl<'a> Term<'a> {
     /// The term of a materialised bitmap `m` (zero past its end).
     pub(crate) fn bitmap(m: &'a [u64], shift: usize) -> Term<'a> {
-        let mut groups: [Group; MAX_GROUPS] = [[(&[], 0); GROUP]; MAX_GROUPS];
-        groups[0] = [(m, 0); GROUP];
         Term {
-            groups,
-            n: 1,
+            groups: vec![[(m, 0); GROUP]],
             len: m.len(),
             shift,
         }
@@ -266,14 +260,14 @@ impl<'a> Term<'a> {
     /// registers and each is read once).
     #[inline(always)]
     fn words_into(&self, lo: usize, out: &mut [u64]) {
-        let (groups, n, len) = (&self.groups, self.n, self.len);
+        let (groups, len) = (&self.groups, self.len);
         let avail = len.saturating_sub(lo).min(out.len());
         let (head, tail) = out.split_at_mut(avail);
         tail.fill(0);
         if avail == 0 {
             return;
         }
-        for (i, g) in groups[..n].iter().enumerate() {
+        for (i, g) in groups.iter().enumerate() {
             let [(a, fa), (b, fb), (c, fc), (d, fd), (e, fe)] =
                 g.map(|(c, f)| (&c[lo..lo + avail], f));
             let words = head.iter_mut().zip(a.iter().zip(b).zip(c).zip(d).zip(e));
@@ -303,26 +297,34 @@ dispatch! {
     /// in a buffer (every column word read once) and ANDed in shifted, and
     /// a block left as soon as it is empty. Returns
     /// whether any bit of `acc` is set. With no terms, `acc` is unchanged
-    /// (or zero when `assign`).
-    pub(crate) fn and_terms(terms: &[Term], acc: &mut [u64], assign: bool) -> bool = and_terms_kernel
+    /// (or zero when `assign`). `scratch` holds the block buffer: at least
+    /// [`scratch_words`] words.
+    pub(crate) fn and_terms(terms: &[Term], acc: &mut [u64], scratch: &mut [u64], assign: bool) -> bool = and_terms_kernel
+}
+
+/// The scratch words [`and_terms`] needs for a bitmap of `words` words:
+/// one block and a word.
+pub(crate) fn scratch_words(words: usize) -> usize {
+    BLOCK.min(words) + 1
 }
 
 /// The body of [`and_terms`].
 #[inline(always)]
-fn and_terms_kernel(terms: &[Term], acc: &mut [u64], assign: bool) -> bool {
+fn and_terms_kernel(terms: &[Term], acc: &mut [u64], scratch: &mut [u64], assign: bool) -> bool {
+    if terms.is_empty() {
+        if assign {
+            acc.fill(0);
+        }
+        return acc.iter().any(|&w| w != 0);
+    }
     let mut any = false;
-    let mut buf = [0u64; BLOCK + 1];
     for (b, out) in acc.chunks_mut(BLOCK).enumerate() {
         let w0 = b * BLOCK;
-        let m = &mut buf[..=out.len()];
-        if assign && terms.is_empty() {
-            out.fill(0);
-        }
-        let mut live = true;
+        let m = &mut scratch[..=out.len()];
         for (i, t) in terms.iter().enumerate() {
             let (q, s) = (t.shift / 64, (t.shift % 64) as u32);
             t.words_into(w0 + q, m);
-            live = if assign && i == 0 {
+            let live = if assign && i == 0 {
                 and_block::<true>(out, m, s)
             } else {
                 and_block::<false>(out, m, s)
@@ -330,12 +332,10 @@ fn and_terms_kernel(terms: &[Term], acc: &mut [u64], assign: bool) -> bool {
             if !live {
                 break;
             }
+            if i + 1 == terms.len() {
+                any = true;
+            }
         }
-        any |= if terms.is_empty() {
-            out.iter().any(|&w| w != 0)
-        } else {
-            live
-        };
     }
     any
 }
@@ -786,12 +786,13 @@ mod tests {
                     and_shifted(&mut want, &mats[p], shift);
                 }
                 let mut got = start.clone();
-                let any = and_terms(&terms, &mut got, assign);
+                let mut scratch = vec![0u64; scratch_words(n)];
+                let any = and_terms(&terms, &mut got, &mut scratch, assign);
                 assert_eq!(got, want, "case {case} {picks:?} assign {assign}");
                 assert_eq!(any, count_ones(&want) > 0);
                 assert_eq!(ids_of(&got), ids(&want));
                 let mut portable = start.clone();
-                and_terms_kernel(&terms, &mut portable, assign);
+                and_terms_kernel(&terms, &mut portable, &mut scratch, assign);
                 assert_eq!(portable, want);
             }
         }
@@ -809,15 +810,15 @@ mod tests {
                 and_shifted(&mut want, &mats[0], 0);
                 and_shifted(&mut want, &mats[1], tail);
                 let mut got = vec![0u64; n];
-                and_terms(&terms, &mut got, true);
+                and_terms(&terms, &mut got, &mut vec![!0; scratch_words(n)], true);
                 assert_eq!(got, want, "past the end at {tail}, bitmap {mat}");
             }
         }
         // no terms: unchanged, or nothing when assigning
         let mut acc = start.clone();
-        assert!(and_terms(&[], &mut acc, false));
+        assert!(and_terms(&[], &mut acc, &mut [], false));
         assert_eq!(acc, start);
-        assert!(!and_terms(&[], &mut acc, true));
+        assert!(!and_terms(&[], &mut acc, &mut [], true));
         assert_eq!(acc, vec![0; n]);
         // a fixed bit above the code width admits nothing
         assert!(cols.pattern_term(7, 1 << 7, 1 << 7, 0).is_none());

@@ -607,14 +607,20 @@ impl SubIndexSearcher {
             };
             terms.push(term);
         }
-        let (mut acc, assign) = match allowed {
-            Some(a) => (a[..words].to_vec(), false),
-            None => (vec![0u64; words], true),
+        // the bitmap and the block buffer in one allocation
+        let mut words_and_scratch = vec![0u64; words + bitmaps::scratch_words(words)];
+        let (acc, scratch) = words_and_scratch.split_at_mut(words);
+        let assign = match allowed {
+            Some(a) => {
+                acc.copy_from_slice(&a[..words]);
+                false
+            }
+            None => true,
         };
-        if !bitmaps::and_terms(&terms, &mut acc, assign) {
+        if !bitmaps::and_terms(&terms, acc, scratch, assign) {
             return Vec::new();
         }
-        bitmaps::ids_of(&acc)
+        bitmaps::ids_of(acc)
     }
 
     /// L(V) as a bitmap over the ids into `out[..n_words]`, the padding
