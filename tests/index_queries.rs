@@ -68,6 +68,16 @@ impl Db {
     fn seg(&self, doc: DocId, i: u32) -> Segment {
         self.segs.iter().find(|(d, _)| *d == doc).unwrap().1[i as usize]
     }
+
+    /// The length score of a hit, exp(−mean |ln(ℓ′/ℓ)|), written out.
+    fn length_score(&self, h: &SegmentHit, durations: &[u32]) -> f64 {
+        let mean: f64 = (h.first_segment..=h.last_segment)
+            .zip(durations)
+            .map(|(i, &l)| (self.seg(h.doc, i).len as f64 / l as f64).ln().abs())
+            .sum::<f64>()
+            / durations.len() as f64;
+        (-mean).exp()
+    }
 }
 
 fn scan_with(
@@ -137,13 +147,7 @@ proptest! {
         }
         let got = s.exact(&v, &durations);
         for h in &got {
-            // exp(−mean |ln(ℓ′/ℓ)|), written out
-            let mean: f64 = (h.first_segment..=h.last_segment)
-                .zip(&durations)
-                .map(|(i, &l)| (db.seg(h.doc, i).len as f64 / l as f64).ln().abs())
-                .sum::<f64>()
-                / durations.len() as f64;
-            prop_assert!((h.score - (-mean).exp()).abs() < 1e-12);
+            prop_assert!((h.score - db.length_score(h, &durations)).abs() < 1e-12);
         }
     }
 
@@ -158,6 +162,32 @@ proptest! {
         for plan in PLANS {
             let got = db.index.searcher().fuzzy_with(&FuzzyQuery::new(q.clone()), plan);
             check(&db, &got, want.clone())?;
+        }
+    }
+
+    #[test]
+    fn window_hits_equal_one_window_hit_at_a_time(
+        frames in docs_strategy(),
+        removed in prop::collection::vec(any::<bool>(), 6),
+        q in prop::collection::vec(set_strategy(), 1..5),
+        shuffle in any::<u64>(),
+    ) {
+        let db = Db::new(&frames, &removed);
+        let durations: Vec<u32> = (0..q.len() as u32).map(|i| i % 4 + 1).collect();
+        let fq = FuzzyQuery::new(q.clone()).with_durations(durations.clone()).unwrap();
+        let part = db.index.searcher();
+        let mut ids = part.fuzzy_ids(&q, Plan::Auto, None);
+        // ascending as every hit set comes, then in a scrambled order
+        for round in 0..2 {
+            let last = q.len() as u32 - 1;
+            let want: Vec<SegmentHit> = ids.iter().map(|&k| part.window_hit(&fq, k, k + last)).collect();
+            let got = part.window_hits(&fq, &ids);
+            prop_assert_eq!(&got, &want, "round {}", round);
+            for h in &got {
+                prop_assert!((h.score - db.length_score(h, &durations)).abs() < 1e-12);
+            }
+            let n = ids.len().max(1) as u64;
+            ids.sort_by_key(|&k| ((u64::from(k) * 0x9e37_79b9) ^ shuffle) % (n * 7 + 1));
         }
     }
 

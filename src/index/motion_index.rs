@@ -259,7 +259,6 @@ impl Searcher {
                 n: self.parts.len(),
             })?;
         let q = &part.query;
-        let last = q.len().saturating_sub(1) as u32;
         let ids = match mode {
             Mode::Exact => {
                 let codes = q
@@ -283,7 +282,7 @@ impl Searcher {
                 s.mismatch_ids(q.positions(), k, plan, allowed)
             }
         };
-        Ok(ids.iter().map(|&k| s.window_hit(q, k, k + last)).collect())
+        Ok(s.window_hits(q, &ids))
     }
 
     /// The unranked hits of a query under a plan: the parts most selective

@@ -18,27 +18,60 @@
 /// `query` is empty. `hit` yields ℓ′_0 … ℓ′_N (extra or missing items are
 /// ignored / counted as a perfect match).
 pub fn length_score(query: &[u32], hit: impl IntoIterator<Item = u32>) -> f64 {
-    if query.is_empty() {
-        return 1.0;
+    LengthScorer::new(query).score(hit)
+}
+
+/// [`length_score`] of one query against many hits: the logs of the
+/// query's durations taken once (the same arithmetic in the same order, so
+/// the same scores to the bit).
+#[derive(Debug, Clone)]
+pub struct LengthScorer {
+    ln_query: Vec<f64>,
+}
+
+impl LengthScorer {
+    /// The scorer of the query durations ℓ_0 … ℓ_N.
+    pub fn new(query: &[u32]) -> LengthScorer {
+        LengthScorer {
+            ln_query: query.iter().map(|&l| ln(l.max(1))).collect(),
+        }
     }
-    let mut sum = 0.0;
-    for (&l, h) in query.iter().zip(hit) {
-        sum += (ln(h.max(1)) - ln(l.max(1))).abs();
+
+    /// [`length_score`] of the hit durations ℓ′_0 … ℓ′_N.
+    pub fn score(&self, hit: impl IntoIterator<Item = u32>) -> f64 {
+        if self.ln_query.is_empty() {
+            return 1.0;
+        }
+        let table = ln_table();
+        let mut sum = 0.0;
+        for (&lq, h) in self.ln_query.iter().zip(hit) {
+            sum += (ln_in(table, h.max(1)) - lq).abs();
+        }
+        (-sum / self.ln_query.len() as f64).exp()
     }
-    (-sum / query.len() as f64).exp()
 }
 
 /// ln(x), tabulated for the short durations that dominate (ranking scores
 /// every hit, so this is on the hot path).
 #[inline]
 fn ln(x: u32) -> f64 {
-    const N: usize = 1024;
-    static TABLE: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
-    let t = TABLE.get_or_init(|| (0..N).map(|i| (i.max(1) as f64).ln()).collect());
-    match t.get(x as usize) {
+    ln_in(ln_table(), x)
+}
+
+/// ln(x) from `table` ([`ln_table`]) where it holds x.
+#[inline]
+fn ln_in(table: &[f64], x: u32) -> f64 {
+    match table.get(x as usize) {
         Some(&v) => v,
         None => (x as f64).ln(),
     }
+}
+
+/// ln(i) for i < 1024 (ln 0 read as ln 1).
+fn ln_table() -> &'static [f64] {
+    const N: usize = 1024;
+    static TABLE: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| (0..N).map(|i| (i.max(1) as f64).ln()).collect())
 }
 
 /// The normalised DTW cost of two frame sequences on the bits of `mask`

@@ -24,7 +24,7 @@
 
 use super::bitmaps::{self, BitColumns};
 use super::query::{low_bits, CodeSet, FuzzyQuery};
-use super::rank::length_score;
+use super::rank::{length_score, LengthScorer};
 use super::{DocId, Mode};
 
 /// The code stored at ids that belong to no segment (the gaps between
@@ -390,8 +390,11 @@ impl SubIndexSearcher {
     }
 
     fn hit(&self, first: u32, last: u32, score: f64) -> SegmentHit {
-        let span = self.doc_of(first);
-        debug_assert!(last < span.base + span.n_segments);
+        self.hit_in(self.doc_of(first), first, last, score)
+    }
+
+    fn hit_in(&self, span: &DocSpan, first: u32, last: u32, score: f64) -> SegmentHit {
+        debug_assert!(first >= span.base && last < span.base + span.n_segments);
         SegmentHit {
             doc: span.doc,
             first_segment: first - span.base,
@@ -406,6 +409,31 @@ impl SubIndexSearcher {
     /// global segments `first ..= last`, scored by segment-length agreement.
     pub fn window_hit(&self, q: &FuzzyQuery, first: u32, last: u32) -> SegmentHit {
         self.hit(first, last, self.sync_score(q, first))
+    }
+
+    /// [`Self::window_hit`] of every id in `firsts` (windows of `q.len()`
+    /// segments), in order: the documents found by one walk over the spans
+    /// when the ids ascend (as every hit set does), the query's log
+    /// durations taken once.
+    pub fn window_hits(&self, q: &FuzzyQuery, firsts: &[u32]) -> Vec<SegmentHit> {
+        let d = q.durations();
+        let scorer = LengthScorer::new(d);
+        let last = q.len().saturating_sub(1) as u32;
+        let mut i = 0;
+        firsts
+            .iter()
+            .map(|&k| {
+                if self.spans[i].base > k {
+                    i = self.spans.partition_point(|s| s.base <= k) - 1;
+                }
+                while i + 1 < self.spans.len() && self.spans[i + 1].base <= k {
+                    i += 1;
+                }
+                let f = k as usize;
+                let score = scorer.score(self.lens[f..f + d.len()].iter().copied());
+                self.hit_in(&self.spans[i], k, k + last, score)
+            })
+            .collect()
     }
 
     fn sync_score(&self, q: &FuzzyQuery, first: u32) -> f64 {
