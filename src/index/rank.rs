@@ -18,7 +18,12 @@
 /// `query` is empty. `hit` yields ℓ′_0 … ℓ′_N (extra or missing items are
 /// ignored / counted as a perfect match).
 pub fn length_score(query: &[u32], hit: impl IntoIterator<Item = u32>) -> f64 {
-    LengthScorer::new(query).score(hit)
+    let table = ln_table();
+    mean_log_ratio_score(
+        query.iter().map(|&l| ln_in(table, l.max(1))),
+        query.len(),
+        hit,
+    )
 }
 
 /// [`length_score`] of one query against many hits: the logs of the
@@ -39,16 +44,27 @@ impl LengthScorer {
 
     /// [`length_score`] of the hit durations ℓ′_0 … ℓ′_N.
     pub fn score(&self, hit: impl IntoIterator<Item = u32>) -> f64 {
-        if self.ln_query.is_empty() {
-            return 1.0;
-        }
-        let table = ln_table();
-        let mut sum = 0.0;
-        for (&lq, h) in self.ln_query.iter().zip(hit) {
-            sum += (ln_in(table, h.max(1)) - lq).abs();
-        }
-        (-sum / self.ln_query.len() as f64).exp()
+        mean_log_ratio_score(self.ln_query.iter().copied(), self.ln_query.len(), hit)
     }
+}
+
+/// exp(−(1/n) Σ |ln ℓ′ − ln ℓ|) from the query's logs `ln_query` (n of
+/// them) and the hit's durations; 1 when n = 0.
+#[inline]
+fn mean_log_ratio_score(
+    ln_query: impl Iterator<Item = f64>,
+    n: usize,
+    hit: impl IntoIterator<Item = u32>,
+) -> f64 {
+    if n == 0 {
+        return 1.0;
+    }
+    let table = ln_table();
+    let mut sum = 0.0;
+    for (lq, h) in ln_query.zip(hit) {
+        sum += (ln_in(table, h.max(1)) - lq).abs();
+    }
+    (-sum / n as f64).exp()
 }
 
 /// ln(x), tabulated for the short durations that dominate (ranking scores

@@ -457,10 +457,11 @@ impl SubIndexSearcher {
     /// [`Self::exact`] with a given plan.
     pub fn exact_with(&self, codes: &[u32], durations: &[u32], plan: Plan) -> Vec<SegmentHit> {
         let n = codes.len();
+        let scorer = LengthScorer::new(durations);
         let score = |k: u32| {
             if durations.len() == n {
                 let k = k as usize;
-                length_score(durations, self.lens[k..k + n].iter().copied())
+                scorer.score(self.lens[k..k + n].iter().copied())
             } else {
                 1.0
             }
@@ -880,8 +881,9 @@ impl SubIndexSearcher {
         allowed: Option<&[u64]>,
     ) -> Vec<SegmentHit> {
         let mut out = Vec::new();
+        let scorer = LengthScorer::new(q.durations());
         let sorted = self.adaptive_each(q.positions(), plan, allowed, |first, last, bounds| {
-            out.push(self.hit(first, last, self.adaptive_score(q, bounds)));
+            out.push(self.hit(first, last, self.adaptive_score(&scorer, q, bounds)));
         });
         if !sorted {
             out.sort_unstable_by_key(|h| (h.doc, h.first_segment));
@@ -1059,7 +1061,7 @@ impl SubIndexSearcher {
         Some((start, end))
     }
 
-    fn adaptive_score(&self, q: &FuzzyQuery, bounds: &[u32]) -> f64 {
+    fn adaptive_score(&self, scorer: &LengthScorer, q: &FuzzyQuery, bounds: &[u32]) -> f64 {
         let d = q.durations();
         if d.is_empty() {
             return 1.0;
@@ -1073,7 +1075,7 @@ impl SubIndexSearcher {
                 self.starts[bounds[n] as usize]
             }
         };
-        length_score(d, (0..d.len()).map(|n| frame(n + 1) - frame(n)))
+        scorer.score((0..d.len()).map(|n| frame(n + 1) - frame(n)))
     }
 
     /// The 30 Hz codes of a document's frames `from..=to` (clamped),
