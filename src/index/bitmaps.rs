@@ -482,6 +482,24 @@ pub(crate) fn any_in(words: &[u64], from: u32, to: u32) -> bool {
     words[wa] & head != 0 || words[wa + 1..wb].iter().any(|&w| w != 0) || words[wb] & tail != 0
 }
 
+/// The first id ≥ `from` whose bit is unset (`words.len() * 64` when there
+/// is none).
+pub(crate) fn next_zero(words: &[u64], from: u32) -> u32 {
+    let mut w = from as usize / 64;
+    let Some(&first) = words.get(w) else {
+        return from.max((words.len() * 64) as u32);
+    };
+    let mut x = !first & (!0u64 << (from % 64));
+    while x == 0 {
+        w += 1;
+        match words.get(w) {
+            Some(&y) => x = !y,
+            None => return (words.len() * 64) as u32,
+        }
+    }
+    (w * 64) as u32 + x.trailing_zeros()
+}
+
 /// Whether bit `id` is set (false past the end).
 #[inline]
 pub(crate) fn test(words: &[u64], id: u32) -> bool {
@@ -822,6 +840,19 @@ mod tests {
         assert_eq!(acc, vec![0; n]);
         // a fixed bit above the code width admits nothing
         assert!(cols.pattern_term(7, 1 << 7, 1 << 7, 0).is_none());
+    }
+
+    #[test]
+    fn next_zero_finds_the_first_unset_bit_from_a_start() {
+        let mut w = vec![0u64; 4];
+        set_range(&mut w, 3, 130);
+        set_range(&mut w, 140, 255);
+        assert_eq!(next_zero(&[!0u64; 2], 5), 128);
+        for from in 0..300u32 {
+            let want = (from..).find(|&i| !test(&w, i)).unwrap();
+            // bits past the end count as unset, as in `test`
+            assert_eq!(next_zero(&w, from), want, "from {from}");
+        }
     }
 
     #[test]

@@ -918,6 +918,12 @@ impl SubIndexSearcher {
     /// one set are ordered), so the i-th start and the i-th end make the
     /// i-th hit.
     fn adaptive_spans_bitmaps(&self, pos: &[CodeSet]) -> Vec<(u32, u32)> {
+        self.adaptive_spans_and_sets(pos).0
+    }
+
+    /// [`Self::adaptive_spans_bitmaps`] and the bitmaps L(Vₙ) it built
+    /// (each with a zero word past the id space).
+    fn adaptive_spans_and_sets(&self, pos: &[CodeSet]) -> (Vec<(u32, u32)>, Vec<Vec<u64>>) {
         // one zero word past the id space takes the carry of a run that ends
         // at the last id, and in reverse the start at id 0
         let words = self.columns.n_words() + 1;
@@ -928,7 +934,7 @@ impl SubIndexSearcher {
             fwd.push(m);
         }
         let Some(ends) = chain_ends(&fwd) else {
-            return Vec::new();
+            return (Vec::new(), fwd);
         };
         let rev: Vec<Vec<u64>> = fwd
             .iter()
@@ -941,7 +947,7 @@ impl SubIndexSearcher {
             })
             .collect();
         let Some(starts) = chain_ends(&rev) else {
-            return Vec::new();
+            return (Vec::new(), fwd);
         };
         let bits = (words * 64) as u32;
         let mut firsts = Vec::new();
@@ -952,7 +958,7 @@ impl SubIndexSearcher {
         let mut lasts = Vec::with_capacity(firsts.len());
         bitmaps::for_each_one(&ends, |e| lasts.push(e - 1));
         debug_assert_eq!(lasts.len(), firsts.len());
-        firsts.into_iter().zip(lasts).collect()
+        (firsts.into_iter().zip(lasts).collect(), fwd)
     }
 
     /// Calls `f(first, last, block bounds)` for every adaptive hit; returns
@@ -971,18 +977,17 @@ impl SubIndexSearcher {
         let (sizes, plan) = self.sizes_and_plan(pos, plan, Mode::Adaptive);
         let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
         if plan == Plan::Bitmaps {
-            // the hits word-parallel, then each one's blocks by lookup
-            for (first, last) in self.adaptive_spans_bitmaps(pos) {
+            // the hits word-parallel, then each one's blocks by bit scans:
+            // block n runs from its start to the next id outside L(Vₙ)
+            let (spans, sets) = self.adaptive_spans_and_sets(pos);
+            for (first, last) in spans {
                 if !keep(first, last) {
                     continue;
                 }
                 let mut cur = first;
-                for (n, set) in pos.iter().enumerate() {
+                for (n, m) in sets.iter().enumerate() {
                     bounds[n] = cur;
-                    while self.member(cur + 1, set) {
-                        cur += 1;
-                    }
-                    cur += 1;
+                    cur = bitmaps::next_zero(m, cur + 1);
                 }
                 bounds[pos.len()] = cur;
                 debug_assert_eq!(cur, last + 1);
