@@ -559,11 +559,7 @@ impl SubIndexSearcher {
 
     /// [`Self::fuzzy`] with a given plan.
     pub fn fuzzy_with(&self, q: &FuzzyQuery, plan: Plan) -> Vec<SegmentHit> {
-        let last = q.len().saturating_sub(1) as u32;
-        self.fuzzy_ids(q.positions(), plan, None)
-            .iter()
-            .map(|&k| self.hit(k, k + last, self.sync_score(q, k)))
-            .collect()
+        self.window_hits(q, &self.fuzzy_ids(q.positions(), plan, None))
     }
 
     /// The fuzzy hit set H(V) as ascending global ids of first segments.
@@ -740,11 +736,7 @@ impl SubIndexSearcher {
 
     /// [`Self::mismatch`] with a given plan.
     pub fn mismatch_with(&self, q: &FuzzyQuery, k: usize, plan: Plan) -> Vec<SegmentHit> {
-        let last = q.len().saturating_sub(1) as u32;
-        self.mismatch_ids(q.positions(), k, plan, None)
-            .iter()
-            .map(|&s| self.hit(s, s + last, self.sync_score(q, s)))
-            .collect()
+        self.window_hits(q, &self.mismatch_ids(q.positions(), k, plan, None))
     }
 
     /// The k-mismatch hit set as ascending ids of first segments.
@@ -829,13 +821,11 @@ impl SubIndexSearcher {
                 ge[w] |= miss;
             });
         }
-        let mut ids = Vec::new();
         let over = &ge[k * words..];
         for (w, x) in window.iter_mut().enumerate() {
             *x &= !over[w];
         }
-        bitmaps::for_each_one(&window, |s| ids.push(s));
-        ids
+        bitmaps::ids_of(&window)
     }
 
     /// Adaptive fuzzy hits (algorithms.md §6.4, \[25\], \[26\]): segment indices
