@@ -68,8 +68,6 @@ dispatch! {
 pub(crate) struct BitColumns {
     n_words: usize,
     valid: Vec<u64>,
-    /// All ones (the neutral column of a pass).
-    ones: Vec<u64>,
     /// Column b at `b * (n_words + 1) ..`, `n_words` words and one zero
     /// word of padding (so is `valid`), for shifted reads one word ahead.
     columns: Vec<u64>,
@@ -99,7 +97,6 @@ impl BitColumns {
         BitColumns {
             n_words,
             valid,
-            ones: vec![!0u64; stride],
             columns,
         }
     }
@@ -111,37 +108,13 @@ impl BitColumns {
 
     /// Bytes held.
     pub(crate) fn heap_bytes(&self) -> usize {
-        (self.valid.len() + self.ones.len() + self.columns.len()) * 8
+        (self.valid.len() + self.columns.len()) * 8
     }
 
     /// Column b with its padding word (`n_words + 1` words).
     fn column(&self, b: u32) -> &[u64] {
         let (b, stride) = (b as usize, self.n_words + 1);
         &self.columns[b * stride..(b + 1) * stride]
-    }
-
-    /// The column slices and flips of a pattern (see `pattern_into`), four
-    /// per group, unused slots reading `ones`; `None` when a fixed bit lies
-    /// above the code width (nothing matches).
-    fn pattern_columns(&self, n_bits: u32, care: u32, value: u32) -> Option<Vec<(&[u64], u64)>> {
-        let full = super::query::low_bits(n_bits);
-        if value & care & !full != 0 {
-            return None;
-        }
-        let mut cols: Vec<(&[u64], u64)> = Vec::with_capacity(32);
-        let mut rest = care & full;
-        while rest != 0 {
-            let b = rest.trailing_zeros();
-            // x ^ flip is the column where the bit must be 1, its
-            // complement where it must be 0
-            let flip = if value >> b & 1 == 1 { 0 } else { !0u64 };
-            cols.push((self.column(b), flip));
-            rest &= rest - 1;
-        }
-        while cols.is_empty() || cols.len() % 4 != 0 {
-            cols.push((&self.ones, 0));
-        }
-        Some(cols)
     }
 
     /// The term of the pattern V = {c : c & care = value} read shifted by
@@ -191,29 +164,16 @@ impl BitColumns {
         pattern_into(self, n_bits, care, value, out)
     }
 
-    /// The body of [`Self::pattern_into`].
+    /// The body of [`Self::pattern_into`]: the pattern's [`Term`] read
+    /// unshifted.
     #[inline(always)]
     fn pattern_into_kernel(&self, n_bits: u32, care: u32, value: u32, out: &mut [u64]) {
         let n = self.n_words;
-        out[n..].fill(0);
-        let out = &mut out[..n];
-        let Some(cols) = self.pattern_columns(n_bits, care, value) else {
-            out.fill(0);
-            return;
-        };
-        // four columns per pass
-        for (i, c) in cols.chunks_exact(4).enumerate() {
-            let [(a, fa), (b, fb), (c, fc), (d, fd)] = [c[0], c[1], c[2], c[3]];
-            let abcd = a.iter().zip(b).zip(c).zip(d);
-            if i == 0 {
-                for (o, ((((&a, &b), &c), &d), &v)) in out.iter_mut().zip(abcd.zip(&self.valid)) {
-                    *o = v & (a ^ fa) & (b ^ fb) & (c ^ fc) & (d ^ fd);
-                }
-            } else {
-                for (o, (((&a, &b), &c), &d)) in out.iter_mut().zip(abcd) {
-                    *o &= (a ^ fa) & (b ^ fb) & (c ^ fc) & (d ^ fd);
-                }
-            }
+        let (head, tail) = out.split_at_mut(n);
+        tail.fill(0);
+        match self.pattern_term(n_bits, care, value, 0) {
+            Some(t) => t.words_into(0, head),
+            None => head.fill(0),
         }
     }
 
@@ -531,14 +491,21 @@ pub(crate) fn set_range(words: &mut [u64], from: usize, to: usize) {
     words[wb] |= tail;
 }
 
-/// The set bits of `words` in increasing order; runs of eight empty
-/// words are skipped at once.
+/// The set bits of `words` in increasing order.
 pub(crate) fn ids_of(words: &[u64]) -> Vec<u32> {
     let mut ids = Vec::new();
-    let mut push = |w: usize, x: u64| {
+    for_each_one(words, |k| ids.push(k));
+    ids
+}
+
+/// Calls `f(id)` for every set bit, in increasing order; runs of eight
+/// empty words are skipped at once.
+#[inline]
+pub(crate) fn for_each_one(words: &[u64], mut f: impl FnMut(u32)) {
+    let mut each = |w: usize, x: u64| {
         let mut x = x;
         while x != 0 {
-            ids.push((w * 64) as u32 + x.trailing_zeros());
+            f((w * 64) as u32 + x.trailing_zeros());
             x &= x - 1;
         }
     };
@@ -550,25 +517,12 @@ pub(crate) fn ids_of(words: &[u64]) -> Vec<u32> {
             continue;
         }
         for (j, &x) in chunk.iter().enumerate() {
-            push(c * 8 + j, x);
+            each(c * 8 + j, x);
         }
     }
     let base = words.len() - rest.len();
     for (j, &x) in rest.iter().enumerate() {
-        push(base + j, x);
-    }
-    ids
-}
-
-/// Calls `f(id)` for every set bit, in increasing order.
-#[inline]
-pub(crate) fn for_each_one(words: &[u64], mut f: impl FnMut(u32)) {
-    for (w, &x) in words.iter().enumerate() {
-        let mut x = x;
-        while x != 0 {
-            f((w * 64) as u32 + x.trailing_zeros());
-            x &= x - 1;
-        }
+        each(base + j, x);
     }
 }
 
@@ -582,10 +536,11 @@ mod tests {
 
     const GAP: u32 = u32::MAX;
 
+    /// The set bits, bit by bit (the oracle of `for_each_one` / `ids_of`).
     fn ids(words: &[u64]) -> Vec<u32> {
-        let mut v = Vec::new();
-        for_each_one(words, |i| v.push(i));
-        v
+        (0..(words.len() * 64) as u32)
+            .filter(|&i| test(words, i))
+            .collect()
     }
 
     #[test]
