@@ -191,6 +191,50 @@ proptest! {
         }
     }
 
+    /// The `allowed` filter of a part answered after others: by brute
+    /// force, every window of `n_pos` segments (cut at its document's end)
+    /// whose frames meet one of the ranges. Ranges sorted as hits come, and
+    /// scrambled; overlapping, nested and touching; of removed and unknown
+    /// documents.
+    #[test]
+    fn window_filter_marks_every_window_meeting_a_range(
+        frames in docs_strategy(),
+        removed in prop::collection::vec(any::<bool>(), 6),
+        picks in prop::collection::vec((0u32..8, 0u32..60, 0u32..12), 0..12),
+        n_pos in 1usize..5,
+        sort in any::<bool>(),
+    ) {
+        let db = Db::new(&frames, &removed);
+        let part = db.index.searcher();
+        // documents are 3d + 1; frames inside each document
+        let mut ranges: Vec<(DocId, u32, u32)> = picks
+            .iter()
+            .filter_map(|&(d, f, len)| {
+                let n = frames.get(d as usize).map_or(10, |f| f.len() as u32);
+                (n > 0).then(|| (d * 3 + 1, f % n, (f % n + len).min(n - 1)))
+            })
+            .collect();
+        if sort {
+            ranges.sort_unstable();
+        }
+        let got = part.window_filter(&ranges, n_pos);
+        let got: BTreeSet<u32> = (0..got.len() as u32 * 64)
+            .filter(|&k| got[k as usize / 64] >> (k % 64) & 1 == 1)
+            .collect();
+        let mut want = BTreeSet::new();
+        for (doc, segs) in &db.segs {
+            let base = part.span(*doc).unwrap().base;
+            for k in 0..segs.len() {
+                let last = (k + n_pos - 1).min(segs.len() - 1);
+                let (start, end) = (segs[k].start, segs[last].end());
+                if ranges.iter().any(|&(d, f, l)| d == *doc && f <= end && l >= start) {
+                    want.insert(base + k as u32);
+                }
+            }
+        }
+        prop_assert_eq!(got, want);
+    }
+
     #[test]
     fn mismatch_hits_equal_the_scan(
         frames in docs_strategy(),
@@ -724,16 +768,27 @@ fn hit_strategy() -> impl Strategy<Value = Vec<(DocId, u32, u32, u8)>> {
     prop::collection::vec((0u32..3, 0u32..200, 0u32..40, 1u8..5), 0..60)
 }
 
-fn to_hits(v: &[(DocId, u32, u32, u8)]) -> Vec<relmo::index::Hit> {
+/// Hits whose segment range in sub-index `slot` records their position in
+/// `v` (so the test can tell which pair an AND hit came from).
+fn to_hits(v: &[(DocId, u32, u32, u8)], slot: usize) -> Vec<relmo::index::Hit> {
     v.iter()
-        .map(|&(doc, s, len, score)| relmo::index::Hit {
-            doc,
-            start_frame: s,
-            end_frame: s + len,
-            native_start_frame: 0,
-            native_end_frame: 0,
-            segments: Default::default(),
-            score: score as f64 / 4.0,
+        .enumerate()
+        .map(|(i, &(doc, s, len, score))| {
+            let mut segments: [Option<relmo::index::SegmentRange>; relmo::index::MAX_SUB_INDICES] =
+                Default::default();
+            segments[slot] = Some(relmo::index::SegmentRange {
+                first: i as u32,
+                last: i as u32,
+            });
+            relmo::index::Hit {
+                doc,
+                start_frame: s,
+                end_frame: s + len,
+                native_start_frame: 0,
+                native_end_frame: 0,
+                segments,
+                score: score as f64 / 4.0,
+            }
         })
         .collect()
 }
@@ -742,25 +797,33 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(500))]
 
     /// Every overlapping pair once, by brute force over all pairs: the
-    /// intersection, the product of the scores, the best score per interval.
+    /// intersection, the product of the scores, the best score per interval
+    /// and among equal scores the first pair, with the segments of both.
     #[test]
     fn and_combination_equals_all_overlapping_pairs(a in hit_strategy(), b in hit_strategy()) {
-        let (ha, hb) = (to_hits(&a), to_hits(&b));
-        let mut want: std::collections::BTreeMap<(DocId, u32, u32), f64> = Default::default();
-        for x in &ha {
-            for y in &hb {
+        let (ha, hb) = (to_hits(&a, 0), to_hits(&b, 1));
+        type Best = (f64, u32, u32);
+        let mut want: std::collections::BTreeMap<(DocId, u32, u32), Best> = Default::default();
+        for (i, x) in ha.iter().enumerate() {
+            for (j, y) in hb.iter().enumerate() {
                 if x.doc == y.doc && x.start_frame <= y.end_frame && y.start_frame <= x.end_frame {
                     let k = (x.doc, x.start_frame.max(y.start_frame), x.end_frame.min(y.end_frame));
-                    let s = want.entry(k).or_insert(0.0);
-                    *s = s.max(x.score * y.score);
+                    let cand = (x.score * y.score, i as u32, j as u32);
+                    let e = want.entry(k).or_insert(cand);
+                    if cand.0 > e.0 {
+                        *e = cand;
+                    }
                 }
             }
         }
-        let got: Vec<((DocId, u32, u32), f64)> = relmo::index::combine_and(&ha, &hb)
+        let got: Vec<((DocId, u32, u32), Best)> = relmo::index::combine_and(&ha, &hb)
             .iter()
-            .map(|h| ((h.doc, h.start_frame, h.end_frame), h.score))
+            .map(|h| {
+                let (sa, sb) = (h.segments[0].unwrap(), h.segments[1].unwrap());
+                ((h.doc, h.start_frame, h.end_frame), (h.score, sa.first, sb.first))
+            })
             .collect();
-        let want: Vec<((DocId, u32, u32), f64)> = want.into_iter().collect();
+        let want: Vec<((DocId, u32, u32), Best)> = want.into_iter().collect();
         prop_assert_eq!(got, want);
     }
 }

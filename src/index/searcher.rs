@@ -253,31 +253,64 @@ impl SubIndexSearcher {
     /// as a semi-join; windows outside the ranges could not survive it).
     pub fn window_filter(&self, ranges: &[(DocId, u32, u32)], n_pos: usize) -> Vec<u64> {
         let mut out = vec![0u64; self.columns.n_words()];
-        // ranges usually come sorted by (document, first): the search for
-        // the next one starts where the last one's did
-        let mut prev: Option<(DocId, u32, usize)> = None;
-        for &(doc, first, last) in ranges {
-            let Some(span) = self.span(doc) else {
-                continue;
-            };
-            let (b, n) = (span.base as usize, span.n_segments as usize);
-            if n == 0 {
-                continue;
+        let back = n_pos.saturating_sub(1);
+        // the current document (its span's base and segment starts) and the
+        // segment found for the previous range's first frame: ranges
+        // usually come sorted by (document, first), so each search gallops
+        // on from there
+        let mut doc_at: Option<DocId> = None;
+        let mut segments: Option<(usize, &[u32])> = None;
+        let mut prev: Option<(u32, usize)> = None;
+        let mut mark = |doc: DocId, first: u32, last: u32| {
+            if doc_at != Some(doc) {
+                segments = self.span(doc).filter(|s| s.n_segments > 0).map(|s| {
+                    let (b, n) = (s.base as usize, s.n_segments as usize);
+                    (b, &self.starts[b..b + n])
+                });
+                doc_at = Some(doc);
+                prev = None;
             }
-            let starts = &self.starts[b..b + n];
+            let Some((b, starts)) = segments else {
+                return;
+            };
+            // the segment holding a frame: the last one starting at or before it
+            let holding = |from: usize, f: u32| match f.checked_add(1) {
+                Some(f1) => gallop(starts, from, f1).saturating_sub(1),
+                None => starts.len() - 1,
+            };
             let from = match prev {
-                Some((d, f, lo)) if d == doc && f <= first => lo,
+                Some((f, lo)) if f <= first => lo,
                 _ => 0,
             };
-            // the segments holding the first and the last frame
-            let lo = (from + starts[from..].partition_point(|&s| s <= first)).saturating_sub(1);
-            prev = Some((doc, first, lo));
-            let hi = lo
-                + starts[lo..]
-                    .partition_point(|&s| s <= last)
-                    .saturating_sub(1);
-            let from = b + lo.saturating_sub(n_pos.saturating_sub(1));
-            bitmaps::set_range(&mut out, from, b + hi);
+            let lo = holding(from, first);
+            prev = Some((first, lo));
+            let hi = holding(lo, last).max(lo);
+            bitmaps::set_range(&mut out, b + lo.saturating_sub(back), b + hi);
+        };
+        // overlapping or touching ranges of one document are marked as
+        // their union: the segments meeting a union of frame ranges are
+        // the union of the segments meeting each (hits overlap heavily)
+        let mut run: Option<(DocId, u32, u32)> = None;
+        for &(doc, first, last) in ranges {
+            match &mut run {
+                Some((d, f, l))
+                    if *d == doc
+                        && first <= l.saturating_add(1)
+                        && last.saturating_add(1) >= *f =>
+                {
+                    *f = (*f).min(first);
+                    *l = (*l).max(last);
+                }
+                _ => {
+                    if let Some((d, f, l)) = run {
+                        mark(d, f, l);
+                    }
+                    run = Some((doc, first, last));
+                }
+            }
+        }
+        if let Some((d, f, l)) = run {
+            mark(d, f, l);
         }
         out
     }
