@@ -503,6 +503,20 @@ proptest! {
         // the best `limit` hits are the first `limit` of the whole ranking
         let s = index.searcher();
         let all = s.search(&q).unwrap();
+        // the ranking is the unranked evaluation's hits in rank order: score
+        // descending, then document, start, end (one-part queries are
+        // ranked on their segment hits, not through `matches`)
+        let mut want = s.matches(&q, Plan::Auto).unwrap();
+        want.sort_by(|a, b| {
+            b.score
+                .total_cmp(&a.score)
+                .then((a.doc, a.start_frame, a.end_frame).cmp(&(b.doc, b.start_frame, b.end_frame)))
+        });
+        let strip = |h: &relmo::index::Hit| (h.doc, h.start_frame, h.end_frame, h.score, h.segments);
+        prop_assert_eq!(
+            all.iter().map(strip).collect::<Vec<_>>(),
+            want.iter().map(strip).collect::<Vec<_>>()
+        );
         for limit in [0, 1, 3, all.len(), all.len() + 1] {
             let (top, total) = s.search_top(&q, limit).unwrap();
             prop_assert_eq!(total, all.len());

@@ -348,8 +348,24 @@ impl Searcher {
     /// The `limit` best hits of [`Self::search`] (the same hits in the same
     /// order as its first `limit`) and the number of all hits. Selecting
     /// the best is linear in the number of hits; only they are sorted and
-    /// given native frame ranges.
+    /// given native frame ranges. A query of one part without re-ranking
+    /// ranks that part's segment hits as they come (a third of a [`Hit`]'s
+    /// bytes) and makes hits of the best only: for a broad mask that is
+    /// tens of thousands of hits never built.
     pub fn search_top(&self, q: &Query, limit: usize) -> Result<(Vec<Hit>, usize), QueryError> {
+        if let ([part], None) = (&q.parts[..], &q.rerank) {
+            q.validate(&self.layout)?;
+            let mut seg = self.search_part_within(part, q.mode, Plan::Auto, None)?;
+            let total = seg.len();
+            keep_best(&mut seg, limit, |h| {
+                rank_key(h.score, h.doc, h.start_frame, h.end_frame)
+            });
+            let hits = seg
+                .iter()
+                .map(|h| self.with_native_range(self.to_hit(h, part.sub_index)))
+                .collect();
+            return Ok((hits, total));
+        }
         let mut hits = self.matches(q, Plan::Auto)?;
         if let Some(r) = &q.rerank {
             use rayon::prelude::*;
@@ -364,28 +380,22 @@ impl Searcher {
             }
         }
         let total = hits.len();
-        // scores are ≥ 0, so their bits order like the values; integer keys
-        // compare much faster than a chain of float comparisons. The key is
-        // unique per hit, so the order is total and deterministic.
-        let key = |h: &Hit| {
-            (
-                u64::MAX - h.score.max(0.0).to_bits(),
-                h.doc,
-                h.start_frame,
-                h.end_frame,
-            )
-        };
-        if limit < hits.len() {
-            hits.select_nth_unstable_by_key(limit, key);
-            hits.truncate(limit);
-        }
-        hits.sort_unstable_by_key(key);
-        for h in &mut hits {
-            let (s, e) = self.docs[&h.doc].native_range(h.start_frame, h.end_frame);
-            h.native_start_frame = s;
-            h.native_end_frame = e;
-        }
+        keep_best(&mut hits, limit, |h| {
+            rank_key(h.score, h.doc, h.start_frame, h.end_frame)
+        });
+        let hits = hits
+            .into_iter()
+            .map(|h| self.with_native_range(h))
+            .collect();
         Ok((hits, total))
+    }
+
+    /// `h` with its frame range at the document's native rate.
+    fn with_native_range(&self, mut h: Hit) -> Hit {
+        let (s, e) = self.docs[&h.doc].native_range(h.start_frame, h.end_frame);
+        h.native_start_frame = s;
+        h.native_end_frame = e;
+        h
     }
 
     fn to_hit(&self, h: &SegmentHit, sub: usize) -> Hit {
@@ -426,6 +436,25 @@ impl Searcher {
         }
         rows
     }
+}
+
+/// The ranking order of [`Searcher::search`]: score descending, then
+/// document, start and end frame. Scores are ≥ 0, so their bits order like
+/// the values, and integer keys compare much faster than a chain of float
+/// comparisons. The key is unique per hit of one query, so the order is
+/// total and deterministic.
+fn rank_key(score: f64, doc: DocId, start: u32, end: u32) -> (u64, DocId, u32, u32) {
+    (u64::MAX - score.max(0.0).to_bits(), doc, start, end)
+}
+
+/// Keeps the `limit` smallest of `v` by `key`, sorted: a linear selection,
+/// then a sort of only those.
+fn keep_best<T, K: Ord>(v: &mut Vec<T>, limit: usize, key: impl Fn(&T) -> K + Copy) {
+    if limit < v.len() {
+        v.select_nth_unstable_by_key(limit, key);
+        v.truncate(limit);
+    }
+    v.sort_unstable_by_key(key);
 }
 
 /// AND of two hit sets on frame intervals (algorithms.md §6.6): for every
