@@ -523,8 +523,8 @@ pub fn combine_and(a: &[Hit], b: &[Hit]) -> Vec<Hit> {
             ));
         }
     }
-    // each x adds a run ascending in start, so the merge sort's run
-    // detection does most of the work (the keys are unique: (a, b) ends them)
+    // the keys are unique ((a, b) ends them), so the unstable sort gives
+    // one order; it finds an already sorted input in one pass
     pairs.sort_unstable();
     pairs.dedup_by_key(|p| (p.0, p.1, p.2));
     pairs
