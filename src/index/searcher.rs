@@ -449,9 +449,15 @@ impl SubIndexSearcher {
     /// when the ids ascend (as every hit set does), the query's log
     /// durations taken once.
     pub fn window_hits(&self, q: &FuzzyQuery, firsts: &[u32]) -> Vec<SegmentHit> {
-        let d = q.durations();
+        self.scored_windows(firsts, q.len(), q.durations())
+    }
+
+    /// The hits of the windows of `n` segments starting at `firsts`, in
+    /// order, scored against `d` (the query frames per position, or none:
+    /// score 1); the body of [`Self::window_hits`] and of exact hits.
+    fn scored_windows(&self, firsts: &[u32], n: usize, d: &[u32]) -> Vec<SegmentHit> {
         let scorer = LengthScorer::new(d);
-        let last = q.len().saturating_sub(1) as u32;
+        let last = n.saturating_sub(1) as u32;
         let mut i = 0;
         firsts
             .iter()
@@ -490,19 +496,9 @@ impl SubIndexSearcher {
     /// [`Self::exact`] with a given plan.
     pub fn exact_with(&self, codes: &[u32], durations: &[u32], plan: Plan) -> Vec<SegmentHit> {
         let n = codes.len();
-        let scorer = LengthScorer::new(durations);
-        let score = |k: u32| {
-            if durations.len() == n {
-                let k = k as usize;
-                scorer.score(self.lens[k..k + n].iter().copied())
-            } else {
-                1.0
-            }
-        };
-        self.exact_ids(codes, plan, None)
-            .iter()
-            .map(|&k| self.hit(k, k + n as u32 - 1, score(k)))
-            .collect()
+        // durations of another length than the query give no score
+        let d = if durations.len() == n { durations } else { &[] };
+        self.scored_windows(&self.exact_ids(codes, plan, None), n, d)
     }
 
     /// The exact hit set H(v) as the ascending global ids of the first
