@@ -21,6 +21,8 @@ pub struct Config {
     pub store: StoreConfig,
     /// Upload processing.
     pub ingest: IngestConfig,
+    /// Sizes checked before anything is allocated.
+    pub limits: LimitsConfig,
     /// Logging.
     pub log: LogConfig,
 }
@@ -39,6 +41,12 @@ pub struct ServerConfig {
     pub cors_origins: Vec<String>,
     /// API key for writes; empty = none.
     pub api_key: String,
+    /// Seconds to receive a request's headers.
+    pub header_read_timeout_s: u64,
+    /// Seconds an idle keep-alive connection stays open.
+    pub idle_timeout_s: u64,
+    /// Most open connections.
+    pub max_connections: usize,
 }
 
 /// `[store]`.
@@ -47,6 +55,8 @@ pub struct ServerConfig {
 pub struct StoreConfig {
     /// Data directory (sled store + raw uploads).
     pub data_dir: PathBuf,
+    /// Free MiB the data directory must keep; below, writes get 507.
+    pub min_free_mb: u64,
 }
 
 /// `[ingest]`.
@@ -57,6 +67,43 @@ pub struct IngestConfig {
     pub threads: usize,
     /// Most motion files per upload request.
     pub max_files_per_request: usize,
+    /// Most upload tasks queued or running.
+    pub queue_capacity: usize,
+    /// Tasks ingested at once.
+    pub workers: usize,
+    /// Most MiB of request bodies read and parsed at once.
+    pub max_inflight_mb: u64,
+    /// Retry-After seconds when the queue is full.
+    pub retry_after_s: u64,
+    /// Seconds SIGTERM waits for running ingest tasks.
+    pub shutdown_grace_s: u64,
+}
+
+/// `[limits]`: every size a file or request declares is checked against
+/// these before anything is allocated (config keys `limits.*`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsConfig {
+    /// Lowest frame rate (Hz) in a file or the `fps` field.
+    pub min_fps: f64,
+    /// Highest frame rate (Hz).
+    pub max_fps: f64,
+    /// Most frames per motion file.
+    pub max_frames: usize,
+    /// Most numbers (frames × channels) per motion file.
+    pub max_values: usize,
+    /// Most joints in a skeleton.
+    pub max_joints: usize,
+    /// Deepest joint chain.
+    pub max_depth: usize,
+    /// Longest template example, seconds.
+    pub max_example_s: f64,
+    /// Most examples per template.
+    pub max_examples_per_template: usize,
+    /// Most DTW cells per request.
+    pub max_dp_cells: u64,
+    /// Most trajectory frames per response.
+    pub max_response_frames: usize,
 }
 
 /// `[log]`.
@@ -124,6 +171,36 @@ impl Config {
                 "log.format \"{}\" is not \"text\" or \"json\"",
                 self.log.format
             )));
+        }
+        let l = &self.limits;
+        if !(l.min_fps.is_finite() && l.min_fps > 0.0 && l.max_fps.is_finite() && l.max_fps >= l.min_fps) {
+            return Err(ConfigError(format!(
+                "limits.min_fps {} and limits.max_fps {} must be positive with min ≤ max",
+                l.min_fps, l.max_fps
+            )));
+        }
+        if !(l.max_example_s.is_finite() && l.max_example_s > 0.0) {
+            return Err(ConfigError("limits.max_example_s must be positive".into()));
+        }
+        for (key, v) in [
+            ("limits.max_frames", l.max_frames),
+            ("limits.max_values", l.max_values),
+            ("limits.max_joints", l.max_joints),
+            ("limits.max_depth", l.max_depth),
+            ("limits.max_examples_per_template", l.max_examples_per_template),
+            ("limits.max_response_frames", l.max_response_frames),
+            ("ingest.queue_capacity", self.ingest.queue_capacity),
+            ("ingest.workers", self.ingest.workers),
+            ("server.max_connections", self.server.max_connections),
+        ] {
+            if v == 0 {
+                return Err(ConfigError(format!("{key} must be at least 1")));
+            }
+        }
+        if l.max_dp_cells == 0 || self.ingest.max_inflight_mb == 0 {
+            return Err(ConfigError(
+                "limits.max_dp_cells and ingest.max_inflight_mb must be at least 1".into(),
+            ));
         }
         if self.ingest.max_files_per_request == 0 {
             return Err(ConfigError(

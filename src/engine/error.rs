@@ -31,6 +31,30 @@ pub enum Error {
     /// The request conflicts with the current state.
     #[error("{0}")]
     Conflict(String),
+    /// A size or rate beyond a configured limit (`limit` is its config key,
+    /// e.g. `limits.max_fps`); nothing was allocated or stored.
+    #[error("{message} (limit {limit})")]
+    LimitExceeded {
+        /// The config key of the limit.
+        limit: &'static str,
+        /// What exceeded it, by how much.
+        message: String,
+    },
+    /// The server is at capacity (queue full, too much being read): try
+    /// again after `retry_after_s`. Nothing was kept.
+    #[error("{message}")]
+    Unavailable {
+        /// What is full.
+        message: String,
+        /// Seconds to wait before retrying.
+        retry_after_s: u64,
+    },
+    /// The disk is full (or below `store.min_free_mb`): nothing was kept.
+    #[error("{0}")]
+    InsufficientStorage(String),
+    /// The work was stopped because its client went away or its deadline passed.
+    #[error("the request was cancelled: {0}")]
+    Cancelled(String),
     /// Storage failed.
     #[error(transparent)]
     Store(#[from] StoreError),

@@ -30,6 +30,8 @@ pub struct ApiError {
     pub status: StatusCode,
     /// The body.
     pub body: ErrorBody,
+    /// Seconds for a `Retry-After` header (503s).
+    pub retry_after_s: Option<u64>,
 }
 
 impl ApiError {
@@ -42,7 +44,14 @@ impl ApiError {
                 message: message.into(),
                 details: None,
             },
+            retry_after_s: None,
         }
+    }
+
+    /// Adds a `Retry-After` header.
+    pub fn with_retry_after(mut self, seconds: u64) -> ApiError {
+        self.retry_after_s = Some(seconds.max(1));
+        self
     }
 
     /// Adds details.
@@ -91,6 +100,26 @@ impl From<Error> for ApiError {
                 ApiError::new(StatusCode::NOT_FOUND, "not_found", e.to_string())
             }
             Error::Conflict(m) => ApiError::new(StatusCode::CONFLICT, "conflict", m),
+            Error::LimitExceeded { limit, ref message } => ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "limit_exceeded",
+                message.clone(),
+            )
+            .with_details(serde_json::json!({ "limit": limit })),
+            Error::Unavailable {
+                ref message,
+                retry_after_s,
+            } => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "overloaded", message.clone())
+                .with_retry_after(retry_after_s),
+            Error::InsufficientStorage(m) => {
+                tracing::error!(error = %m, "disk full");
+                ApiError::new(StatusCode::INSUFFICIENT_STORAGE, "insufficient_storage", m)
+            }
+            Error::Cancelled(m) => ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "cancelled",
+                format!("the request was cancelled: {m}"),
+            ),
             Error::Store(_) | Error::Internal(_) => {
                 tracing::error!(error = %e, "internal error");
                 ApiError::new(
@@ -105,7 +134,12 @@ impl From<Error> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (self.status, Json(self.body)).into_response()
+        let mut res = (self.status, Json(self.body)).into_response();
+        if let Some(s) = self.retry_after_s {
+            res.headers_mut()
+                .insert(axum::http::header::RETRY_AFTER, s.into());
+        }
+        res
     }
 }
 
@@ -136,4 +170,8 @@ pub enum CommonErrors {
     /// An internal failure (logged).
     #[response(status = 500)]
     Internal(ErrorBody),
+    /// At capacity (the upload queue is full, too many bodies being read) or
+    /// cancelled: retry after the `Retry-After` header's seconds.
+    #[response(status = 503, headers(("Retry-After" = u64, description = "Seconds to wait before retrying")))]
+    Unavailable(ErrorBody),
 }
