@@ -1,6 +1,6 @@
 //! The `relmo serve` binary as a process: SIGKILL during an ingest loses
-//! nothing acknowledged and shows nothing half-written; SIGTERM drains and
-//! flushes.
+//! nothing acknowledged, shows nothing half-written and resumes the task;
+//! SIGTERM drains and flushes.
 
 mod common;
 
@@ -173,16 +173,19 @@ async fn sigkill_during_ingest_keeps_acknowledged_motions_whole() {
             m["n_frames"].as_u64().unwrap()
         );
     }
-    let (_, t) = get(&c, format!("{}/v1/tasks/{task_id}", s.base)).await;
-    if t["state"] != "succeeded" {
-        assert_eq!(t["state"], "failed", "{t}");
-        assert!(
-            t["errors"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|e| e["code"] == "interrupted"),
-            "{t}"
-        );
-    }
+    // The interrupted task ran again from its stored bytes: every file of
+    // the acknowledged upload is stored, and the task says so.
+    let start = Instant::now();
+    let t = loop {
+        let (_, t) = get(&c, format!("{}/v1/tasks/{task_id}", s.base)).await;
+        if t["state"] == "succeeded" || t["state"] == "failed" {
+            break t;
+        }
+        assert!(start.elapsed() < Duration::from_secs(120), "{t}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert_eq!(t["state"], "succeeded", "{t}");
+    assert_eq!(t["motion_ids"].as_array().unwrap().len(), n, "{t}");
+    let (_, page) = get(&c, format!("{}/v1/motions?limit=1000", s.base)).await;
+    assert_eq!(page["total"].as_u64(), Some(n as u64), "{page}");
 }

@@ -22,6 +22,7 @@ mod plot;
 mod positions;
 mod progress;
 mod serve;
+mod store;
 mod templates;
 
 use clap::{Parser, Subcommand};
@@ -40,8 +41,12 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Print the server's OpenAPI document (JSON).
     Openapi,
-    /// Rebuild feature matrices and the index from the stored files (server stopped).
-    Reindex(serve::ReindexArgs),
+    /// Rebuild the whole database from DATA_DIR/blobs alone (server stopped); bad items are skipped and listed.
+    Reindex(store::ReindexArgs),
+    /// Copy the store's files to a folder, consistently (the server may run).
+    Backup(store::BackupArgs),
+    /// Restore a backup into an empty data directory and rebuild its database.
+    Restore(store::RestoreArgs),
     /// Print the joint positions of a motion as JSON (forward kinematics).
     Positions(positions::PositionsArgs),
     /// Print the 39 relational features of a motion as CSV (frame,F1,…,F39).
@@ -81,7 +86,9 @@ pub fn main() -> std::process::ExitCode {
     let result = match &cli.command {
         Command::Serve(a) => serve::run(a),
         Command::Openapi => serve::print_openapi(),
-        Command::Reindex(a) => serve::reindex(a),
+        Command::Reindex(a) => store::reindex(a),
+        Command::Backup(a) => store::backup(a),
+        Command::Restore(a) => store::restore(a),
         Command::Positions(a) => positions::run(a),
         Command::Features(a) => features::run(a),
         Command::LearnThreshold(a) => features::run_learn_threshold(a),
@@ -156,6 +163,7 @@ impl MotionInput {
             fps: self.fps,
             metres_per_unit,
             joint_map,
+            limits: Default::default(),
         })
     }
 

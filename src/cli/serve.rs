@@ -75,35 +75,3 @@ pub fn print_openapi() -> anyhow::Result<()> {
     outln!("{spec}");
     Ok(())
 }
-
-/// Arguments of `relmo reindex`.
-#[derive(Debug, clap::Args)]
-pub struct ReindexArgs {
-    /// A configuration file (TOML) layered over the defaults.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Data directory; overrides store.data_dir.
-    #[arg(long)]
-    data_dir: Option<PathBuf>,
-}
-
-/// Rebuilds every feature matrix and the index from the stored files (run
-/// it with the server stopped: sled allows one process per store).
-pub fn reindex(args: &ReindexArgs) -> anyhow::Result<()> {
-    let mut cfg = Config::load(args.config.as_deref())?;
-    if let Some(d) = &args.data_dir {
-        cfg.store.data_dir = d.clone();
-    }
-    let data = cfg.store.data_dir.clone();
-    let engine =
-        Engine::open(cfg).with_context(|| format!("opening the store at {}", data.display()))?;
-    let t0 = std::time::Instant::now();
-    let r = engine.reindex()?;
-    outln!(
-        "reindexed {} motions ({} frames) in {:.2} s",
-        r.motions,
-        r.frames,
-        t0.elapsed().as_secs_f64()
-    );
-    Ok(())
-}

@@ -59,6 +59,18 @@ pub enum ClientError {
         /// The server's details (e.g. per-file errors), or null.
         details: Value,
     },
+    /// The server is at capacity (503) and asked to retry after
+    /// `retry_after_s` seconds; the client waits and retries on its own
+    /// ([`Client::upload`]) and gives this up only after its patience ran out.
+    #[error("{url}: the server is busy ({message}); retry after {retry_after_s} s")]
+    Busy {
+        /// The full URL.
+        url: String,
+        /// Seconds the server asked to wait.
+        retry_after_s: u64,
+        /// The server's message.
+        message: String,
+    },
     /// The server answered something this client cannot read.
     #[error("{url}: unexpected response: {reason}")]
     BadResponse {
@@ -274,6 +286,11 @@ impl Client {
             source,
         })?;
         let status = resp.status();
+        let retry_after = resp
+            .headers()
+            .get(reqwest::header::RETRY_AFTER)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.trim().parse::<u64>().ok());
         let bytes = resp.bytes().map_err(|source| ClientError::Transport {
             method,
             url: url.clone(),
@@ -297,6 +314,13 @@ impl Client {
             return Ok(body);
         }
         let text = |k: &str| body.get(k).and_then(Value::as_str).map(str::to_string);
+        if let (503, Some(secs)) = (status.as_u16(), retry_after) {
+            return Err(ClientError::Busy {
+                url,
+                retry_after_s: secs,
+                message: text("message").unwrap_or_else(|| "503".into()),
+            });
+        }
         Err(ClientError::Api {
             status: status.as_u16(),
             code: text("code").unwrap_or_else(|| "http_error".into()),
@@ -342,7 +366,28 @@ impl Client {
     /// `POST /v1/motions`: uploads motion files; the server parses them while
     /// the request waits (a bad file rejects the whole request, see
     /// [`ClientError::file_errors`]) and answers with the task that stores them.
+    ///
+    /// A 503 with `Retry-After` (the server's queue is full) is waited out
+    /// and retried, for up to [`Client::BUSY_PATIENCE`] in all.
     pub fn upload(&self, up: &UploadRequest) -> Result<Task, ClientError> {
+        let start = std::time::Instant::now();
+        loop {
+            match self.upload_once(up) {
+                Err(ClientError::Busy { retry_after_s, .. })
+                    if start.elapsed() + std::time::Duration::from_secs(retry_after_s)
+                        < Client::BUSY_PATIENCE =>
+                {
+                    std::thread::sleep(std::time::Duration::from_secs(retry_after_s.clamp(1, 60)));
+                }
+                other => return other,
+            }
+        }
+    }
+
+    /// How long [`Client::upload`] keeps retrying a busy server.
+    pub const BUSY_PATIENCE: std::time::Duration = std::time::Duration::from_secs(900);
+
+    fn upload_once(&self, up: &UploadRequest) -> Result<Task, ClientError> {
         use reqwest::blocking::multipart::{Form, Part};
         let mut form = Form::new();
         for f in &up.motions {

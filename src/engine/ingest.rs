@@ -1,16 +1,32 @@
-//! Uploads: parse while the request waits (bad files → 400, nothing stored),
-//! then kinematics, features and storage as a task.
+//! Uploads: checked while the request waits (a file that does not parse is
+//! answered 400 with its line, and nothing is kept), then made durable, then
+//! stored by a task.
+//!
+//! The order is what makes a 202 mean "kept": the request
+//! 1. claims a place in the bounded queue (`ingest.queue_capacity`; full →
+//!    503 with Retry-After, nothing written),
+//! 2. parses every file (CPU pool) and checks it against the limits,
+//! 3. checks the free space, writes every blob (synced, pinned against
+//!    concurrent deletes) and the task file with its [`IngestSpec`] (synced),
+//! 4. answers 202.
+//!
+//! A fixed number of workers (`ingest.workers`) then run the tasks in order:
+//! each item is read back from its blob (checked against its hash), parsed,
+//! run through kinematics and features on the CPU pool and stored in one
+//! transaction with its sidecar record. After a crash, tasks still enqueued
+//! or processing run again at start-up ([`Engine::resume_tasks`]).
 
 use std::sync::Arc;
 
 use super::error::FileError;
+use super::tasks::{IngestSpec, ItemSpec};
 use super::{Engine, Error, TaskState, TaskView};
-use crate::features::{FeatureMatrix, FeatureSet};
+use crate::features::FeatureSet;
 use crate::mocap::load::{
     load_amc, load_motion, load_skeleton, standard_trajectories, Format, LoadOptions, Source,
 };
 use crate::mocap::{resolve_standard, JointMap, Motion, Skeleton};
-use crate::store::{now_s, sha256_hex, MotionRecord, SkeletonRecord, StoredFeatures};
+use crate::store::{now_s, sha256_hex, MotionRecord, Sidecar, SkeletonRecord, StoredFeatures};
 
 /// An uploaded file.
 #[derive(Debug, Clone)]
@@ -42,17 +58,23 @@ pub struct Upload {
     pub unit: Option<f64>,
 }
 
-struct Prepared {
-    skeleton: Option<(SkeletonRecord, Vec<u8>)>,
-    items: Vec<Item>,
-}
-
+/// A motion file parsed and checked, ready to store.
 struct Item {
     rec: MotionRecord,
     motion: Motion,
-    bytes: Vec<u8>,
     key: String,
     joint_map: Option<JointMap>,
+}
+
+/// The options every file of an upload shares, parsed once.
+struct Shared<'a> {
+    skeleton: Option<(Arc<Skeleton>, SkeletonRecord)>,
+    joint_map: Option<JointMap>,
+    joint_map_text: Option<&'a str>,
+    name: Option<&'a str>,
+    label: Option<&'a str>,
+    fps: Option<f64>,
+    unit: Option<f64>,
 }
 
 fn content_key(
@@ -77,124 +99,123 @@ fn id_of(prefix: char, key: &str) -> String {
     format!("{prefix}{}", &sha256_hex(key.as_bytes())[..16])
 }
 
-/// The content key a stored motion was filed under.
-pub(super) fn content_key_of(engine: &Engine, rec: &MotionRecord) -> Result<String, Error> {
-    let skel_blob = match &rec.skeleton_id {
-        Some(sid) => Some(
-            engine
-                .store
-                .skeleton(sid)?
-                .ok_or_else(|| Error::NotFound {
-                    what: "skeleton",
-                    id: sid.clone(),
-                })?
-                .blob,
-        ),
-        None => None,
-    };
-    Ok(content_key(
-        &rec.motion_blob,
-        skel_blob.as_deref(),
-        rec.joint_map.as_deref(),
-        rec.fps_override,
-        rec.unit,
-    ))
-}
-
 fn base_name(name: &str) -> String {
     name.rsplit(['/', '\\']).next().unwrap_or(name).to_string()
 }
 
-fn prepare(engine: &Engine, up: Upload) -> Result<Prepared, Error> {
-    let bad = |code, message: String| Error::BadRequest { code, message };
-    if up.motions.is_empty() {
-        return Err(bad(
-            "missing_motion",
-            "the upload has no `motion` file".into(),
-        ));
-    }
-    if up.motions.len() > engine.config.ingest.max_files_per_request {
-        return Err(bad(
-            "too_many_files",
-            format!(
-                "{} motion files, at most {} per request",
-                up.motions.len(),
-                engine.config.ingest.max_files_per_request
-            ),
-        ));
-    }
-    if up.name.is_some() && up.motions.len() > 1 {
-        return Err(bad(
-            "invalid_field",
-            "`name` applies to an upload of a single motion".into(),
-        ));
-    }
-    if let Some(f) = up.fps {
-        if !(f.is_finite() && f > 0.0 && f <= 100_000.0) {
-            return Err(bad("invalid_field", format!("fps {f} is not a frame rate")));
+fn bad(code: &'static str, message: String) -> Error {
+    Error::BadRequest { code, message }
+}
+
+impl Engine {
+    fn load_options(
+        &self,
+        fps: Option<f64>,
+        unit: Option<f64>,
+        joint_map: Option<JointMap>,
+    ) -> LoadOptions {
+        LoadOptions {
+            fps,
+            metres_per_unit: unit,
+            joint_map,
+            limits: (&self.config.limits).into(),
         }
     }
-    if let Some(u) = up.unit {
-        if !(u.is_finite() && u > 0.0) {
-            return Err(bad(
-                "invalid_field",
-                format!("unit {u} is not a positive number of metres"),
-            ));
+
+    /// Checks the fields every file of an upload shares and parses the
+    /// skeleton: uploaded (`skeleton` = its name and bytes) or stored.
+    fn shared<'a>(
+        &self,
+        skeleton: Option<(&str, &[u8])>,
+        skeleton_id: Option<&str>,
+        spec: SharedFields<'a>,
+    ) -> Result<Shared<'a>, Error> {
+        let limits = &self.config.limits;
+        if let Some(f) = spec.fps {
+            if !(f.is_finite() && f >= limits.min_fps && f <= limits.max_fps) {
+                return Err(Error::LimitExceeded {
+                    limit: if f.is_finite() && f > limits.max_fps {
+                        "limits.max_fps"
+                    } else {
+                        "limits.min_fps"
+                    },
+                    message: format!(
+                        "fps {f} is outside {}..={} Hz",
+                        limits.min_fps, limits.max_fps
+                    ),
+                });
+            }
         }
-    }
-    let joint_map = match &up.joint_map {
-        Some(t) => Some(JointMap::parse(t, "joint_map")?),
-        None => None,
-    };
-    // The skeleton: uploaded, or stored.
-    let skeleton: Option<(Arc<Skeleton>, SkeletonRecord, Option<Vec<u8>>)> =
-        match (&up.skeleton, &up.skeleton_id) {
+        if let Some(u) = spec.unit {
+            if !(u.is_finite() && u > 0.0) {
+                return Err(bad(
+                    "invalid_field",
+                    format!("unit {u} is not a positive number of metres"),
+                ));
+            }
+        }
+        let joint_map = match spec.joint_map {
+            Some(t) => Some(JointMap::parse(t, "joint_map")?),
+            None => None,
+        };
+        let skeleton = match (skeleton, skeleton_id) {
             (Some(_), Some(_)) => {
                 return Err(bad(
                     "invalid_field",
                     "give either a `skeleton` file or a `skeleton_id`, not both".into(),
                 ))
             }
-            (Some(f), None) => {
-                let parsed = load_skeleton(Source {
-                    name: &f.name,
-                    bytes: &f.bytes,
-                })
-                .map_err(|e| Error::Uploads(vec![FileError::from_mocap(&f.name, &e)]))?;
-                let blob = sha256_hex(&f.bytes);
+            (Some((name, bytes)), None) => {
+                let parsed = load_skeleton(Source { name, bytes }, &(&self.config.limits).into())
+                    .map_err(|e| Error::Uploads(vec![FileError::from_mocap(name, &e)]))?;
+                let blob = sha256_hex(bytes);
                 let rec = SkeletonRecord {
                     id: id_of('s', &blob),
                     name: parsed.value.name.clone(),
-                    file_name: base_name(&f.name),
+                    file_name: base_name(name),
                     blob,
                     n_joints: parsed.value.n_joints(),
                     created_at: now_s(),
                 };
-                Some((parsed.value, rec, Some(f.bytes.clone())))
+                Some((parsed.value, rec))
             }
             (None, Some(id)) => {
-                let (rec, skel) = engine.stored_skeleton(id)?;
-                Some((skel, rec, None))
+                let (rec, skel) = self.stored_skeleton(id)?;
+                Some((skel, rec))
             }
             (None, None) => None,
         };
-    let mut errors = Vec::new();
-    let mut items = Vec::new();
-    for f in up.motions {
-        let fname = base_name(&f.name);
-        let opts = LoadOptions {
-            fps: up.fps,
-            metres_per_unit: up.unit,
-            joint_map: joint_map.clone(),
-        };
+        Ok(Shared {
+            skeleton,
+            joint_map,
+            joint_map_text: spec.joint_map,
+            name: spec.name,
+            label: spec.label,
+            fps: spec.fps,
+            unit: spec.unit,
+        })
+    }
+
+    /// Parses one motion file of an upload and checks that the features can
+    /// be computed from it (its skeleton has the standard joints).
+    fn parse_item(
+        &self,
+        sh: &Shared<'_>,
+        file_name: &str,
+        bytes: &[u8],
+        blob: &str,
+    ) -> Result<Item, FileError> {
+        let fname = base_name(file_name);
         let src = Source {
             name: &fname,
-            bytes: &f.bytes,
+            bytes,
         };
-        let parsed = match (Format::detect(&fname, &f.bytes), &skeleton) {
-            (Some(Format::Amc), Some((skel, _, _))) => {
-                load_amc(src, skel.clone(), Vec::new()).map(|mut p| {
-                    if let Some(fps) = up.fps {
+        let err = |e: &crate::mocap::Error| FileError::from_mocap(&fname, e);
+        let opts = self.load_options(sh.fps, sh.unit, sh.joint_map.clone());
+        let parsed = match (Format::detect(&fname, bytes), &sh.skeleton) {
+            (Some(Format::Amc), Some((skel, _))) => {
+                load_amc(src, skel.clone(), Vec::new(), &opts.limits).map(|mut p| {
+                    if let Some(fps) = sh.fps {
                         p.value.set_fps(fps);
                     }
                     p
@@ -204,215 +225,516 @@ fn prepare(engine: &Engine, up: Upload) -> Result<Prepared, Error> {
                 file: fname.clone(),
             }),
             _ => load_motion(src, None, &opts),
-        };
-        let parsed = match parsed {
-            Ok(p) => p,
-            Err(e) => {
-                errors.push(FileError::from_mocap(&fname, &e));
-                continue;
-            }
-        };
+        }
+        .map_err(|e| err(&e))?;
         let is_amc = parsed.value.skeleton().format == crate::mocap::SkeletonFormat::Asf;
         // A joint map names BVH joints; ASF skeletons use the built-in bone map.
-        let item_map = if is_amc { None } else { joint_map.clone() };
-        if let Err(e) = resolve_standard(parsed.value.skeleton(), item_map.as_ref()) {
-            errors.push(FileError::from_mocap(&fname, &e));
-            continue;
-        }
+        let item_map = if is_amc { None } else { sh.joint_map.clone() };
+        resolve_standard(parsed.value.skeleton(), item_map.as_ref()).map_err(|e| err(&e))?;
         let m = parsed.value;
-        let motion_blob = sha256_hex(&f.bytes);
         let skel_rec = if is_amc {
-            skeleton.as_ref().map(|s| &s.1)
+            sh.skeleton.as_ref().map(|s| &s.1)
         } else {
             None
         };
-        let jm_text = if is_amc {
-            None
-        } else {
-            up.joint_map.as_deref()
-        };
-        let unit = if is_amc { None } else { up.unit };
+        let jm_text = if is_amc { None } else { sh.joint_map_text };
+        let unit = if is_amc { None } else { sh.unit };
         let key = content_key(
-            &motion_blob,
+            blob,
             skel_rec.map(|s| s.blob.as_str()),
             jm_text,
-            up.fps,
+            sh.fps,
             unit,
         );
         let rec = MotionRecord {
             id: id_of('m', &key),
-            name: up.name.clone().unwrap_or_else(|| fname.clone()),
-            label: up.label.clone(),
+            name: sh.name.map(str::to_string).unwrap_or_else(|| fname.clone()),
+            label: sh.label.map(str::to_string),
             format: if is_amc { "amc".into() } else { "bvh".into() },
             fps: m.fps(),
             n_frames: m.n_frames(),
             duration_s: m.duration_s(),
             skeleton_id: skel_rec.map(|s| s.id.clone()),
             skeleton_name: m.skeleton().name.clone(),
-            motion_blob,
+            motion_blob: blob.to_string(),
             joint_map: jm_text.map(str::to_string),
             unit,
-            fps_override: up.fps,
+            fps_override: sh.fps,
             warnings: parsed.warnings.iter().map(|w| w.to_string()).collect(),
             created_at: now_s(),
         };
-        items.push(Item {
+        Ok(Item {
             rec,
             motion: m,
-            bytes: f.bytes,
             key,
             joint_map: item_map,
-        });
+        })
     }
-    if !errors.is_empty() {
-        return Err(Error::Uploads(errors));
-    }
-    let skeleton = match skeleton {
-        Some((_, rec, Some(bytes))) => Some((rec, bytes)),
-        _ => None,
-    };
-    Ok(Prepared { skeleton, items })
-}
 
-impl Engine {
-    /// Validates and parses an upload (on the CPU pool), then starts a task
-    /// that computes and stores its motions. Bad files fail the request and
-    /// store nothing.
+    /// Checks an upload: the request's fields, then every file, parsed
+    /// one after the other (a parsed motion is dropped before the next one).
+    fn check_upload(&self, up: &Upload) -> Result<Option<SkeletonRecord>, Error> {
+        if up.motions.is_empty() {
+            return Err(bad(
+                "missing_motion",
+                "the upload has no `motion` file".into(),
+            ));
+        }
+        let max = self.config.ingest.max_files_per_request;
+        if up.motions.len() > max {
+            return Err(bad(
+                "too_many_files",
+                format!(
+                    "{} motion files, at most {max} per request",
+                    up.motions.len()
+                ),
+            ));
+        }
+        if up.name.is_some() && up.motions.len() > 1 {
+            return Err(bad(
+                "invalid_field",
+                "`name` applies to an upload of a single motion".into(),
+            ));
+        }
+        let sh = self.shared(
+            up.skeleton
+                .as_ref()
+                .map(|f| (f.name.as_str(), f.bytes.as_slice())),
+            up.skeleton_id.as_deref(),
+            SharedFields::of(up),
+        )?;
+        let errors: Vec<FileError> = up
+            .motions
+            .iter()
+            .filter_map(|f| {
+                self.parse_item(&sh, &f.name, &f.bytes, &sha256_hex(&f.bytes))
+                    .err()
+            })
+            .collect();
+        if !errors.is_empty() {
+            return Err(Error::Uploads(errors));
+        }
+        Ok(sh.skeleton.map(|(_, rec)| rec))
+    }
+
+    /// Accepts an upload: checks it, makes its bytes and its task durable,
+    /// and queues the task. The answer (202) means nothing of it can be lost.
     pub async fn ingest(self: &Arc<Self>, up: Upload) -> Result<TaskView, Error> {
+        if self.is_stopping() {
+            return Err(Error::Unavailable {
+                message: "the server is shutting down".into(),
+                retry_after_s: self.config.ingest.retry_after_s,
+            });
+        }
+        if !self.tasks.try_reserve(self.config.ingest.queue_capacity) {
+            self.metrics.rejected();
+            return Err(Error::Unavailable {
+                message: format!(
+                    "the upload queue is full ({} tasks, ingest.queue_capacity); retry later",
+                    self.config.ingest.queue_capacity
+                ),
+                retry_after_s: self.config.ingest.retry_after_s,
+            });
+        }
         let engine = self.clone();
-        let prepared = self.cpu(move || prepare(&engine, up)).await??;
-        let task = self.tasks.create("ingest", prepared.items.len())?;
-        let engine = self.clone();
-        let id = task.id.clone();
-        tokio::spawn(async move {
-            if let Err(e) = engine.run_ingest(&id, prepared).await {
-                tracing::error!(task = %id, error = %e, "ingest task failed");
-                let _ = engine.tasks.update(&id, |t| {
-                    t.state = TaskState::Failed;
-                    t.finished_at = Some(now_s());
-                    t.errors.push(
-                        FileError {
-                            file: String::new(),
-                            line: None,
-                            code: "internal".into(),
-                            message: e.to_string(),
-                        }
-                        .into(),
-                    );
+        let accepted = self.cpu(move || engine.accept(up)).await.and_then(|r| r);
+        match accepted {
+            Ok(task) => {
+                self.spawn_task(task.id.clone());
+                Ok(task)
+            }
+            Err(e) => {
+                self.tasks.release();
+                Err(e)
+            }
+        }
+    }
+
+    /// Steps 2 and 3 of an upload (module docs), on the CPU pool.
+    fn accept(&self, up: Upload) -> Result<TaskView, Error> {
+        super::faults::hit("ingest.accept");
+        let skeleton = self.check_upload(&up)?;
+        let total: u64 = up.motions.iter().map(|f| f.bytes.len() as u64).sum::<u64>()
+            + up.skeleton.as_ref().map_or(0, |f| f.bytes.len() as u64);
+        // Blob + sidecar + task file + the database's share, roughly.
+        self.store
+            .ensure_space(total.saturating_mul(2) + (1 << 20))?;
+        let mut pinned: Vec<String> = Vec::new();
+        let stored = (|| -> Result<IngestSpec, Error> {
+            let skeleton = match (skeleton, &up.skeleton) {
+                (Some(rec), Some(f)) => {
+                    self.store.put_blob(&f.bytes)?;
+                    self.store.insert_skeleton(&rec)?;
+                    Some((rec.blob, rec.file_name))
+                }
+                _ => None,
+            };
+            let mut items = Vec::with_capacity(up.motions.len());
+            for f in &up.motions {
+                let blob = self.store.put_blob_pinned(&f.bytes, |h| {
+                    self.tasks.pin(h);
+                    pinned.push(h.to_string());
+                })?;
+                items.push(ItemSpec {
+                    file_name: base_name(&f.name),
+                    blob,
                 });
             }
-        });
-        Ok(task)
+            Ok(IngestSpec {
+                items,
+                skeleton,
+                skeleton_id: up.skeleton_id.clone(),
+                name: up.name.clone(),
+                label: up.label.clone(),
+                fps: up.fps,
+                joint_map: up.joint_map.clone(),
+                unit: up.unit,
+            })
+        })()
+        .and_then(|spec| self.tasks.create("ingest", spec));
+        if stored.is_err() {
+            // Nothing was acknowledged: the blobs may go again (a concurrent
+            // upload of the same bytes holds its own pin).
+            for h in &pinned {
+                self.tasks.unpin(h);
+                let _ = self
+                    .store
+                    .remove_blob_if_unused(h, |h| self.tasks.is_pinned(h));
+            }
+        }
+        stored
     }
 
-    async fn run_ingest(self: &Arc<Self>, task_id: &str, p: Prepared) -> Result<(), Error> {
-        self.tasks
-            .update(task_id, |t| t.state = TaskState::Processing)?;
-        if let Some((rec, bytes)) = p.skeleton {
-            let engine = self.clone();
-            self.blocking(move || -> Result<(), Error> {
-                engine.store.put_blob(&bytes)?;
-                engine.store.insert_skeleton(&rec)?;
-                engine.store.flush()?;
-                Ok(())
-            })
-            .await??;
-        }
-        let mut failed = false;
-        for item in p.items {
-            let n = item.rec.n_frames;
-            let engine = self.clone();
-            let result = async {
-                if let Some(existing) = engine.store.lookup_hash(&item.key)? {
-                    return Ok::<_, Error>((existing, true));
-                }
-                let Item {
-                    rec,
-                    motion,
-                    bytes,
-                    key,
-                    joint_map,
-                } = item;
-                let features = engine
-                    .cpu(move || -> Result<StoredFeatures, Error> {
-                        let st = standard_trajectories(&motion, joint_map.as_ref())?;
-                        let set = FeatureSet::standard();
-                        let f = set.compute(&st);
-                        Ok(StoredFeatures {
-                            fps: f.fps(),
-                            mask: f.feature_mask(),
-                            rows: f.rows().to_vec(),
-                        })
-                    })
-                    .await??;
-                let engine2 = engine.clone();
-                engine
-                    .blocking(move || -> Result<(String, bool), Error> {
-                        engine2.store.put_blob(&bytes)?;
-                        let stored = engine2.store.insert_motion(&rec, &key, &features)?;
-                        if stored {
-                            let fm = FeatureMatrix::from_rows(
-                                features.fps,
-                                features.rows.clone(),
-                                features.mask,
-                                FeatureSet::standard().mirror_permutation(),
-                            );
-                            engine2.index_add(&rec.id, &rec.name, &fm)?;
-                        }
-                        // Durable before the task acknowledges it (sled alone syncs every 500 ms).
-                        engine2.store.flush()?;
-                        if stored {
-                            Ok((rec.id, false))
-                        } else {
-                            Ok((engine2.store.lookup_hash(&key)?.unwrap_or(rec.id), true))
-                        }
-                    })
-                    .await?
-            }
-            .await;
-            match result {
-                Ok((id, dup)) => {
-                    if !dup {
-                        self.metrics.ingested(n);
-                    }
-                    self.tasks.update(task_id, |t| {
-                        t.progress.done += 1;
-                        t.progress.frames += n;
-                        if dup {
-                            t.duplicates.push(id);
-                        } else {
-                            t.motion_ids.push(id);
-                        }
-                    })?;
-                }
-                Err(e) => {
-                    failed = true;
-                    self.metrics.ingest_failed();
-                    self.tasks.update(task_id, |t| {
-                        t.progress.done += 1;
-                        t.errors.push(
-                            FileError {
-                                file: String::new(),
-                                line: None,
-                                code: "store_failed".into(),
-                                message: e.to_string(),
-                            }
-                            .into(),
-                        );
-                    })?;
-                }
-            }
-        }
+    /// Runs a task on one of the `ingest.workers` workers, in queue order.
+    /// A task stopped by a full disk waits and tries again (its bytes are
+    /// kept); any other engine failure fails it with the reason.
+    pub(super) fn spawn_task(self: &Arc<Self>, id: String) {
         let engine = self.clone();
-        self.blocking(move || engine.store.flush()).await??;
-        self.tasks.update(task_id, |t| {
-            t.state = if failed {
-                TaskState::Failed
-            } else {
+        tokio::spawn(async move {
+            let Ok(_permit) = engine.workers.clone().acquire_owned().await else {
+                return;
+            };
+            let mut wait = std::time::Duration::from_secs(1);
+            loop {
+                if engine.is_stopping() {
+                    // Left enqueued: it runs at the next start.
+                    return;
+                }
+                let running = engine.running.enter();
+                let result = engine.run_task(&id).await;
+                drop(running);
+                match result {
+                    Ok(true) => break,
+                    Ok(false) => return, // stopped at shutdown: resumes at the next start
+                    Err(e) if is_no_space(&e) => {
+                        tracing::warn!(task = %id, "disk full: the task waits for space");
+                        let _ = engine
+                            .tasks
+                            .update(&id, false, |t| t.state = TaskState::Enqueued);
+                        tokio::time::sleep(wait).await;
+                        wait = (wait * 2).min(std::time::Duration::from_secs(30));
+                    }
+                    Err(e) => {
+                        tracing::error!(task = %id, error = %e, "ingest task failed");
+                        let _ = engine.tasks.update(&id, true, |t| {
+                            t.state = TaskState::Failed;
+                            t.finished_at = Some(now_s());
+                            t.errors.push(
+                                FileError {
+                                    file: String::new(),
+                                    line: None,
+                                    code: "internal".into(),
+                                    message: public_message(&e),
+                                }
+                                .into(),
+                            );
+                        });
+                        engine.unpin_rest(&id);
+                        break;
+                    }
+                }
+            }
+            engine.tasks.release();
+        });
+    }
+
+    fn unpin_rest(&self, id: &str) {
+        if let (Ok(spec), Ok(view)) = (self.tasks.spec(id), self.tasks.get(id)) {
+            for it in spec.items.iter().skip(view.progress.done) {
+                self.tasks.unpin(&it.blob);
+            }
+        }
+    }
+
+    /// Stores the items of a task not stored yet. Returns false when it
+    /// stopped early because the server is shutting down.
+    async fn run_task(self: &Arc<Self>, id: &str) -> Result<bool, Error> {
+        let spec = self.tasks.spec(id)?;
+        let view = self
+            .tasks
+            .update(id, false, |t| t.state = TaskState::Processing)?;
+        for i in view.progress.done..spec.items.len() {
+            if self.is_stopping() {
+                return Ok(false);
+            }
+            let engine = self.clone();
+            let (spec2, id2) = (spec.clone(), id.to_string());
+            let outcome = self
+                .cpu(move || engine.store_item(&id2, &spec2, i))
+                .await
+                .map_err(ItemError::Engine)
+                .and_then(|r| r);
+            let blob = &spec.items[i].blob;
+            match outcome {
+                Ok(stored) => {
+                    if stored.fresh {
+                        self.metrics.ingested(stored.frames);
+                    }
+                    self.tasks.update(id, false, |t| {
+                        t.progress.done = i + 1;
+                        t.progress.frames += stored.frames;
+                        if stored.fresh {
+                            t.motion_ids.push(stored.id);
+                        } else {
+                            t.duplicates.push(stored.id);
+                        }
+                    })?;
+                }
+                Err(ItemError::File(fe)) => {
+                    self.metrics.ingest_failed();
+                    self.tasks.update(id, false, |t| {
+                        t.progress.done = i + 1;
+                        t.errors.push(fe.into());
+                    })?;
+                }
+                // The item stays pinned: the task runs it again (or fails and
+                // unpins the rest, `spawn_task`).
+                Err(ItemError::Engine(e)) => return Err(e),
+            }
+            self.tasks.unpin(blob);
+        }
+        self.tasks.update(id, true, |t| {
+            t.state = if t.errors.is_empty() {
                 TaskState::Succeeded
+            } else {
+                TaskState::Failed
             };
             t.finished_at = Some(now_s());
         })?;
-        Ok(())
+        Ok(true)
+    }
+
+    /// Reads item `i` of a task back from its blob, computes its features
+    /// and stores it (CPU pool). An item a crash already stored for this
+    /// task is recognised by its sidecar's task id.
+    fn store_item(&self, task: &str, spec: &IngestSpec, i: usize) -> Result<StoredItem, ItemError> {
+        super::faults::hit("ingest.item");
+        let it = &spec.items[i];
+        let file_err = |code: &str, message: String| {
+            ItemError::File(FileError {
+                file: it.file_name.clone(),
+                line: None,
+                code: code.to_string(),
+                message,
+            })
+        };
+        let bytes = match self.store.get_blob(&it.blob) {
+            Ok(b) => b,
+            Err(
+                e @ (crate::store::StoreError::MissingBlob(_)
+                | crate::store::StoreError::DamagedBlob(_)),
+            ) => return Err(file_err("damaged_blob", public_message(&e.into()))),
+            Err(e) => return Err(ItemError::Engine(e.into())),
+        };
+        let skel_bytes = match &spec.skeleton {
+            Some((blob, _)) => Some(
+                self.store
+                    .get_blob(blob)
+                    .map_err(|e| ItemError::Engine(e.into()))?,
+            ),
+            None => None,
+        };
+        let sh = self
+            .shared(
+                spec.skeleton
+                    .as_ref()
+                    .zip(skel_bytes.as_deref())
+                    .map(|((_, name), b)| (name.as_str(), b)),
+                spec.skeleton_id.as_deref(),
+                SharedFields::of_spec(spec),
+            )
+            .map_err(|e| file_err("invalid_upload", public_message(&e)))?;
+        let item = self
+            .parse_item(&sh, &it.file_name, &bytes, &it.blob)
+            .map_err(ItemError::File)?;
+        drop(bytes);
+        let n = item.rec.n_frames;
+        if let Some(existing) = self.store.lookup_hash(&item.key)? {
+            let ours = matches!(
+                self.store.files().record(&existing)?,
+                Some(Sidecar::Motion { task: Some(t), .. }) if t == task
+            );
+            if ours {
+                let _g = self.catalog.lock();
+                self.index_add_stored(&existing)?;
+            }
+            return Ok(StoredItem {
+                id: existing,
+                fresh: ours,
+                frames: n,
+            });
+        }
+        let Item {
+            rec,
+            motion,
+            key,
+            joint_map,
+        } = item;
+        let st = standard_trajectories(&motion, joint_map.as_ref())
+            .map_err(|e| ItemError::File(FileError::from_mocap(&it.file_name, &e)))?;
+        drop(motion);
+        let f = FeatureSet::standard().compute(&st);
+        drop(st);
+        let features = StoredFeatures {
+            fps: f.fps(),
+            mask: f.feature_mask(),
+            rows: f.rows().to_vec(),
+        };
+        let skeleton_blob = sh.skeleton.as_ref().map(|s| s.1.blob.as_str());
+        let skeleton_blob = if rec.skeleton_id.is_some() {
+            skeleton_blob
+        } else {
+            None
+        };
+        let fresh = {
+            let _g = self.catalog.lock();
+            let fresh =
+                self.store
+                    .insert_motion(&rec, &key, skeleton_blob, Some(task), &features)?;
+            if fresh {
+                self.index_add(&rec.id, &rec.name, &f)?;
+            }
+            fresh
+        };
+        // Durable before the task reports it (sled alone syncs every 500 ms).
+        self.store.flush()?;
+        let id = if fresh {
+            rec.id
+        } else {
+            self.store.lookup_hash(&key)?.unwrap_or(rec.id)
+        };
+        Ok(StoredItem {
+            id,
+            fresh,
+            frames: n,
+        })
+    }
+
+    /// Adds a motion already in the catalogue to the index (a task resumed
+    /// after a crash between storing a motion and indexing it).
+    fn index_add_stored(&self, id: &str) -> Result<(), Error> {
+        let rec = self.motion(id)?;
+        let fm = self.features(id, None)?;
+        self.index_add(id, &rec.name, &fm)
+    }
+
+    /// Queues the tasks a stop interrupted (called once at start-up).
+    pub(super) fn resume_tasks(self: &Arc<Self>, ids: Vec<String>) {
+        if !ids.is_empty() {
+            tracing::info!(
+                tasks = ids.len(),
+                "resuming the upload tasks a stop interrupted"
+            );
+        }
+        if tokio::runtime::Handle::try_current().is_err() {
+            // Opened outside a runtime (a command line tool): the tasks stay
+            // queued in the store for the next server start.
+            return;
+        }
+        for id in ids {
+            self.spawn_task(id);
+        }
+    }
+}
+
+/// The fields of an upload every file shares.
+struct SharedFields<'a> {
+    name: Option<&'a str>,
+    label: Option<&'a str>,
+    fps: Option<f64>,
+    joint_map: Option<&'a str>,
+    unit: Option<f64>,
+}
+
+impl<'a> SharedFields<'a> {
+    fn of(up: &'a Upload) -> Self {
+        SharedFields {
+            name: up.name.as_deref(),
+            label: up.label.as_deref(),
+            fps: up.fps,
+            joint_map: up.joint_map.as_deref(),
+            unit: up.unit,
+        }
+    }
+
+    fn of_spec(spec: &'a IngestSpec) -> Self {
+        SharedFields {
+            name: spec.name.as_deref(),
+            label: spec.label.as_deref(),
+            fps: spec.fps,
+            joint_map: spec.joint_map.as_deref(),
+            unit: spec.unit,
+        }
+    }
+}
+
+struct StoredItem {
+    id: String,
+    fresh: bool,
+    frames: usize,
+}
+
+/// Why an item was not stored: its own fault (the task goes on), or the
+/// engine's (the task stops, and runs again at the next start).
+enum ItemError {
+    File(FileError),
+    Engine(Error),
+}
+
+impl From<crate::store::StoreError> for ItemError {
+    fn from(e: crate::store::StoreError) -> Self {
+        ItemError::Engine(e.into())
+    }
+}
+
+impl From<Error> for ItemError {
+    fn from(e: Error) -> Self {
+        ItemError::Engine(e)
+    }
+}
+
+fn is_no_space(e: &Error) -> bool {
+    match e {
+        Error::Store(s) => s.is_no_space(),
+        Error::InsufficientStorage(_) => true,
+        _ => false,
+    }
+}
+
+/// An error's message as a client may read it: no server paths.
+pub(super) fn public_message(e: &Error) -> String {
+    use crate::store::StoreError as S;
+    match e {
+        Error::Store(S::Io { .. } | S::Sled(_)) | Error::Internal(_) => {
+            "internal storage error; see the server log".into()
+        }
+        Error::Store(S::NoSpace(_)) | Error::InsufficientStorage(_) => {
+            "the disk is full; nothing more could be stored".into()
+        }
+        Error::Store(S::MissingBlob(h)) => format!("the stored file {h} is missing"),
+        Error::Store(S::DamagedBlob(h)) => {
+            format!("the stored file {h} is damaged (its bytes do not match its hash)")
+        }
+        e => e.to_string(),
     }
 }

@@ -11,6 +11,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use crate::engine::Error;
+use crate::store::StoreError;
 
 /// The JSON body of every error response.
 #[derive(Debug, Clone, Serialize, ToSchema)]
@@ -113,13 +114,36 @@ impl From<Error> for ApiError {
                 .with_retry_after(retry_after_s),
             Error::InsufficientStorage(m) => {
                 tracing::error!(error = %m, "disk full");
-                ApiError::new(StatusCode::INSUFFICIENT_STORAGE, "insufficient_storage", m)
+                ApiError::new(
+                    StatusCode::INSUFFICIENT_STORAGE,
+                    "insufficient_storage",
+                    "the disk of the store is full; nothing of this request was kept",
+                )
             }
             Error::Cancelled(m) => ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
                 "cancelled",
                 format!("the request was cancelled: {m}"),
             ),
+            Error::Store(ref se) if se.is_no_space() => {
+                tracing::error!(error = %e, "disk full");
+                ApiError::new(
+                    StatusCode::INSUFFICIENT_STORAGE,
+                    "insufficient_storage",
+                    "the disk of the store is full; nothing of this request was kept",
+                )
+            }
+            Error::Store(StoreError::MissingBlob(ref h) | StoreError::DamagedBlob(ref h)) => {
+                tracing::error!(error = %e, "damaged store");
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "damaged_store",
+                    format!(
+                        "a stored file ({h}) is missing or damaged; restore it from a backup \
+                         (relmo restore) or delete the motion"
+                    ),
+                )
+            }
             Error::Store(_) | Error::Internal(_) => {
                 tracing::error!(error = %e, "internal error");
                 ApiError::new(
@@ -174,4 +198,7 @@ pub enum CommonErrors {
     /// cancelled: retry after the `Retry-After` header's seconds.
     #[response(status = 503, headers(("Retry-After" = u64, description = "Seconds to wait before retrying")))]
     Unavailable(ErrorBody),
+    /// The disk of the store is full: nothing of the request was kept.
+    #[response(status = 507)]
+    InsufficientStorage(ErrorBody),
 }

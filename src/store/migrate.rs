@@ -4,8 +4,12 @@
 //! | version | note |
 //! |---|---|
 //! | 0 → 1 | `migrations/0001-initial.md`: a store without a version key is an empty store of this build (no earlier format was released) |
+//! | 1 → 2 | `migrations/0002-sidecars.md`: sidecar records, blob reference counts, content keys by id, task files |
+//!
+//! A migration only adds: it never removes or rewrites what the older
+//! format stored, so a failed migration leaves a store the older relmo opens.
 
-use super::{Store, StoreError, FORMAT_VERSION};
+use super::{count, Sidecar, Store, StoreError, FORMAT_VERSION};
 
 /// Brings the store to [`FORMAT_VERSION`], or refuses a newer one.
 pub fn run(store: &Store) -> Result<(), StoreError> {
@@ -27,12 +31,80 @@ pub fn run(store: &Store) -> Result<(), StoreError> {
                     ));
                 }
             }
+            1 => sidecars_and_refs(store)?,
             other => unreachable!("no migration from version {other}"),
         }
         v += 1;
         store.set_format_version(v)?;
     }
     Ok(())
+}
+
+/// 0002: writes a sidecar record for every motion, skeleton and template,
+/// the `keys` (motion id → content key) and `refs` (blob → motions) trees,
+/// and one task file per stored task.
+fn sidecars_and_refs(store: &Store) -> Result<(), StoreError> {
+    let t = store.trees();
+    let mut key_of = std::collections::HashMap::new();
+    for kv in t.hashes.iter() {
+        let (k, v) = kv?;
+        if k.starts_with(b"motion:") {
+            key_of.insert(v.to_vec(), String::from_utf8_lossy(&k).into_owned());
+        }
+    }
+    t.refs.clear()?;
+    for rec in store.motions()? {
+        let Some(key) = key_of.get(rec.id.as_bytes()) else {
+            return Err(StoreError::Corrupt(format!(
+                "motion {} has no content key",
+                rec.id
+            )));
+        };
+        let skeleton_blob = match &rec.skeleton_id {
+            Some(sid) => store.skeleton(sid)?.map(|s| s.blob),
+            None => None,
+        };
+        t.keys.insert(rec.id.as_bytes(), key.as_bytes())?;
+        let n = count(t.refs.get(&rec.motion_blob)?) + 1;
+        t.refs
+            .insert(rec.motion_blob.as_bytes(), &n.to_be_bytes())?;
+        store.files().put_record(
+            &rec.id,
+            &Sidecar::Motion {
+                record: rec.clone(),
+                content_key: key.clone(),
+                skeleton_blob,
+                task: None,
+            },
+        )?;
+    }
+    for rec in store.skeletons()? {
+        store.files().put_record(
+            &rec.id,
+            &Sidecar::Skeleton {
+                record: rec.clone(),
+            },
+        )?;
+    }
+    for kv in t.templates.iter() {
+        let (k, v) = kv?;
+        let id = String::from_utf8_lossy(&k).into_owned();
+        let record: serde_json::Value = serde_json::from_slice(&v)
+            .map_err(|e| StoreError::Corrupt(format!("template {id}: {e}")))?;
+        store.files().put_record(
+            &id,
+            &Sidecar::Template {
+                id: id.clone(),
+                record,
+            },
+        )?;
+    }
+    for kv in t.tasks.iter() {
+        let (k, v) = kv?;
+        let id = String::from_utf8_lossy(&k).into_owned();
+        store.files().put_task(&id, &v, true)?;
+    }
+    store.flush()
 }
 
 #[cfg(test)]

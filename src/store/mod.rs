@@ -1,21 +1,34 @@
-//! Persistent storage: a sled database plus content-addressed raw uploads.
+//! Persistent storage: content-addressed files (the source of truth) and a
+//! sled database (the catalogue and everything derived, rebuildable).
 //!
 //! Layout under the data directory:
+//! - `blobs/` ([`files`]): every uploaded file named by its SHA-256, one
+//!   sidecar record per motion, skeleton and template, and one file per
+//!   upload task. Everything acknowledged is here, synced, before the
+//!   answer says so.
 //! - `db/`: sled, with one tree per kind of record ([`Trees`]): the motion and
-//!   skeleton catalogue, feature matrices, content hashes (deduplication),
-//!   tasks and the schema version;
-//! - `blobs/ab/abcdef…`: every uploaded file, named by its SHA-256, written
-//!   to a temporary file and renamed into place, so a blob is either whole
-//!   or absent.
+//!   skeleton catalogue, feature matrices, content keys (deduplication), blob
+//!   reference counts, templates and the schema version. `relmo reindex`
+//!   rebuilds all of it from `blobs/` alone.
 //!
-//! **Architecture invariant**: everything in sled except the catalogue and
-//! the tasks is derived from the blobs and can be rebuilt (`relmo reindex`).
-//! The writes for one motion go through one sled transaction over all the
-//! trees they touch: a crash mid-ingest leaves no half motion visible.
+//! **Architecture invariants**:
+//! - nothing but this module touches sled;
+//! - the writes for one motion (record, features, content key, blob
+//!   reference count) are one sled transaction: a crash never leaves half a
+//!   motion visible, and a blob's count changes with the catalogue;
+//! - a motion's blob and sidecar are on disk before its sled transaction,
+//!   and its sidecar is gone only after its removal committed;
+//! - opening a store never rewrites it destructively: sled is not opened
+//!   when the disk is below `store.min_free_mb` (sled 0.34's recovery
+//!   writes to the files it recovers, and a failed recovery on a full disk
+//!   corrupts them), and a database that does not open is moved aside,
+//!   never deleted.
+//!
 //! [`FORMAT_VERSION`] is checked at open; older stores are migrated
 //! ([`migrate`], notes in `migrations/`).
 
 mod codec;
+pub mod files;
 pub mod migrate;
 
 use std::path::{Path, PathBuf};
@@ -26,11 +39,13 @@ use sled::transaction::{ConflictableTransactionError, TransactionError};
 use sled::Transactional;
 
 pub use codec::{decode_features, encode_features, StoredFeatures};
+pub use files::{Files, Sidecar};
 
 /// The store format this build writes. Older formats are migrated at open.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
-/// Errors of the storage layer.
+/// Errors of the storage layer. Their messages may name server paths: the
+/// HTTP layer logs them and answers without them.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum StoreError {
@@ -45,9 +60,21 @@ pub enum StoreError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The disk is full, or below `store.min_free_mb`.
+    #[error("store: no space left: {0}")]
+    NoSpace(String),
+    /// A blob the catalogue refers to is missing.
+    #[error("store: the stored file {0} is missing")]
+    MissingBlob(String),
+    /// A blob's bytes do not match its hash.
+    #[error("store: the stored file {0} is damaged (its bytes do not match its hash)")]
+    DamagedBlob(String),
     /// Stored bytes do not decode.
     #[error("store: corrupt record: {0}")]
     Corrupt(String),
+    /// The database does not open; it was left as it was.
+    #[error("store: the database does not open: {0}")]
+    DamagedDb(String),
     /// The store was written by a newer relmo.
     #[error("store: format version {found} is newer than this relmo supports ({supported}); upgrade relmo")]
     IncompatibleFormat {
@@ -56,6 +83,41 @@ pub enum StoreError {
         /// [`FORMAT_VERSION`].
         supported: u32,
     },
+}
+
+impl StoreError {
+    /// An IO error on `path`; "no space left" becomes [`StoreError::NoSpace`].
+    pub fn from_io(path: &Path, source: std::io::Error) -> StoreError {
+        if is_no_space(&source) {
+            return StoreError::NoSpace(format!("writing {}", path.display()));
+        }
+        StoreError::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+
+    /// True when the cause is a full disk (or a quota).
+    pub fn is_no_space(&self) -> bool {
+        match self {
+            StoreError::NoSpace(_) => true,
+            StoreError::Io { source, .. } => is_no_space(source),
+            StoreError::Sled(sled::Error::Io(e)) => is_no_space(e),
+            _ => false,
+        }
+    }
+}
+
+fn is_no_space(e: &std::io::Error) -> bool {
+    // ENOSPC (28) and EDQUOT (122) on Linux.
+    matches!(e.raw_os_error(), Some(28) | Some(122))
+        || e.kind() == std::io::ErrorKind::StorageFull
+        || e.to_string().contains("No space left")
+}
+
+/// Free bytes on the file system holding `dir`.
+pub fn free_bytes(dir: &Path) -> Result<u64, StoreError> {
+    fs2::available_space(dir).map_err(|e| StoreError::from_io(dir, e))
 }
 
 /// A stored motion: what the catalogue knows about it.
@@ -110,9 +172,9 @@ pub struct SkeletonRecord {
     pub created_at: u64,
 }
 
-/// The sled trees.
+/// The sled trees (private to the store; migrations use them).
 #[derive(Debug, Clone)]
-pub struct Trees {
+pub(crate) struct Trees {
     /// `format_version` and other store-wide values.
     pub meta: sled::Tree,
     /// id → [`MotionRecord`] (JSON).
@@ -123,10 +185,14 @@ pub struct Trees {
     pub features: sled::Tree,
     /// content key → id (deduplication of identical uploads).
     pub hashes: sled::Tree,
-    /// task id → task record (JSON), owned by the engine.
-    pub tasks: sled::Tree,
+    /// motion id → its content key.
+    pub keys: sled::Tree,
+    /// blob hash → number of motions whose file it is (u64 BE).
+    pub refs: sled::Tree,
     /// template id → template (JSON), owned by the engine.
     pub templates: sled::Tree,
+    /// Tasks of format 1 (read by the 1 → 2 migration only).
+    pub tasks: sled::Tree,
 }
 
 /// The store.
@@ -134,15 +200,18 @@ pub struct Trees {
 pub struct Store {
     db: sled::Db,
     trees: Trees,
-    blobs: PathBuf,
+    files: std::sync::Arc<Files>,
+    dir: PathBuf,
+    min_free: u64,
 }
 
 /// SHA-256 of `bytes` as lower-case hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
+    use std::fmt::Write;
     let d = Sha256::digest(bytes);
     let mut s = String::with_capacity(64);
     for b in d {
-        s.push_str(&format!("{b:02x}"));
+        let _ = write!(s, "{b:02x}");
     }
     s
 }
@@ -163,37 +232,121 @@ fn from_json<T: for<'a> Deserialize<'a>>(what: &str, b: &[u8]) -> Result<T, Stor
     serde_json::from_slice(b).map_err(|e| StoreError::Corrupt(format!("{what}: {e}")))
 }
 
+fn storage<E>(e: TransactionError<E>) -> StoreError {
+    match e {
+        TransactionError::Storage(e) => StoreError::Sled(e),
+        TransactionError::Abort(_) => StoreError::Corrupt("aborted transaction".into()),
+    }
+}
+
+fn count(v: Option<sled::IVec>) -> u64 {
+    v.and_then(|v| <[u8; 8]>::try_from(v.as_ref()).ok())
+        .map(u64::from_be_bytes)
+        .unwrap_or(0)
+}
+
+/// How to open a store.
+#[derive(Debug, Clone, Copy)]
+pub struct OpenOptions {
+    /// Free MiB the data directory must keep (`store.min_free_mb`).
+    pub min_free_mb: u64,
+}
+
+impl Default for OpenOptions {
+    fn default() -> Self {
+        OpenOptions { min_free_mb: 64 }
+    }
+}
+
 impl Store {
-    /// Opens (or creates) the store under `dir`, checking and migrating its format.
+    /// Opens (or creates) the store under `dir` with default options.
     pub fn open(dir: &Path) -> Result<Store, StoreError> {
-        let io = |path: &Path| {
-            let path = path.display().to_string();
-            move |source| StoreError::Io { path, source }
-        };
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
-        let blobs = dir.join("blobs");
-        std::fs::create_dir_all(&blobs).map_err(io(&blobs))?;
+        Store::open_with(dir, OpenOptions::default())
+    }
+
+    /// Opens (or creates) the store under `dir`, checking and migrating its
+    /// format. Refuses, changing nothing, when the disk has less than
+    /// `min_free_mb` free; a database that does not open is reported as
+    /// [`StoreError::DamagedDb`] and left as it is.
+    pub fn open_with(dir: &Path, opts: OpenOptions) -> Result<Store, StoreError> {
+        Store::open_db(dir, &dir.join("db"), opts, true)
+    }
+
+    /// Opens the files of `dir` with the database at `db_path` (a rebuild
+    /// writes a new database beside the old one).
+    fn open_db(
+        dir: &Path,
+        db_path: &Path,
+        opts: OpenOptions,
+        live: bool,
+    ) -> Result<Store, StoreError> {
+        std::fs::create_dir_all(dir).map_err(|e| StoreError::from_io(dir, e))?;
+        let min_free = opts.min_free_mb.saturating_mul(1 << 20);
+        let free = free_bytes(dir)?;
+        if free < min_free {
+            return Err(StoreError::NoSpace(format!(
+                "{} MiB free under the data directory, below store.min_free_mb = {}; \
+                 the store was not opened (sled's recovery rewrites its files and can \
+                 corrupt them on a full disk); free some space and start again",
+                free >> 20,
+                opts.min_free_mb
+            )));
+        }
+        let files = Files::open(&dir.join("blobs"))?;
         let db = sled::Config::new()
-            .path(dir.join("db"))
+            .path(db_path)
             .mode(sled::Mode::HighThroughput)
-            .open()?;
+            .open()
+            .map_err(|e| match e {
+                sled::Error::Corruption { .. } | sled::Error::Unsupported(_) => {
+                    StoreError::DamagedDb(e.to_string())
+                }
+                sled::Error::Io(ref io) if is_no_space(io) => {
+                    StoreError::NoSpace(format!("opening the database: {e}"))
+                }
+                sled::Error::Io(ref io) if io.kind() == std::io::ErrorKind::InvalidData => {
+                    StoreError::DamagedDb(e.to_string())
+                }
+                e => StoreError::Sled(e),
+            })?;
         let trees = Trees {
             meta: db.open_tree("meta")?,
             motions: db.open_tree("motions")?,
             skeletons: db.open_tree("skeletons")?,
             features: db.open_tree("features")?,
             hashes: db.open_tree("hashes")?,
-            tasks: db.open_tree("tasks")?,
+            keys: db.open_tree("keys")?,
+            refs: db.open_tree("refs")?,
             templates: db.open_tree("templates")?,
+            tasks: db.open_tree("tasks")?,
         };
-        let store = Store { db, trees, blobs };
+        let store = Store {
+            db,
+            trees,
+            files: std::sync::Arc::new(files),
+            dir: dir.to_path_buf(),
+            min_free,
+        };
         migrate::run(&store)?;
+        if live {
+            store.finish_interrupted_deletes()?;
+        }
         Ok(store)
     }
 
-    /// The trees (for the engine's own records and for migrations).
-    pub fn trees(&self) -> &Trees {
+    /// The trees (for migrations).
+    pub(crate) fn trees(&self) -> &Trees {
         &self.trees
+    }
+
+    /// The stored files.
+    pub fn files(&self) -> &Files {
+        &self.files
+    }
+
+    /// The data directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
     }
 
     /// The stored format version (0 for a store written before versions existed).
@@ -216,68 +369,73 @@ impl Store {
         Ok(())
     }
 
-    fn blob_path(&self, hash: &str) -> PathBuf {
-        self.blobs.join(&hash[..2]).join(hash)
+    /// Fails with [`StoreError::NoSpace`] unless `extra` bytes can be written
+    /// while keeping `store.min_free_mb` free.
+    pub fn ensure_space(&self, extra: u64) -> Result<(), StoreError> {
+        let free = free_bytes(&self.dir)?;
+        if free < self.min_free.saturating_add(extra) {
+            return Err(StoreError::NoSpace(format!(
+                "{} MiB free, and {} MiB must stay free (store.min_free_mb)",
+                free >> 20,
+                self.min_free >> 20
+            )));
+        }
+        Ok(())
     }
 
-    /// Stores a raw file under its SHA-256 and returns the hash. Idempotent;
-    /// the file is written to a temporary name, synced, then renamed.
-    pub fn put_blob(&self, bytes: &[u8]) -> Result<String, StoreError> {
+    /// A store-wide value (e.g. the serialised index).
+    pub fn meta(&self, key: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        Ok(self.trees.meta.get(key)?.map(|v| v.to_vec()))
+    }
+
+    /// Sets a store-wide value.
+    pub fn put_meta(&self, key: &str, value: &[u8]) -> Result<(), StoreError> {
+        self.trees.meta.insert(key, value)?;
+        Ok(())
+    }
+
+    /// Removes a store-wide value.
+    pub fn remove_meta(&self, key: &str) -> Result<(), StoreError> {
+        self.trees.meta.remove(key)?;
+        Ok(())
+    }
+
+    /// Stores a raw file durably and returns its SHA-256; `pin` runs while
+    /// no removal of the same blob can (see [`Files::put_blob_pinned`]).
+    pub fn put_blob_pinned(
+        &self,
+        bytes: &[u8],
+        pin: impl FnOnce(&str),
+    ) -> Result<String, StoreError> {
         let hash = sha256_hex(bytes);
-        let path = self.blob_path(&hash);
-        if path.is_file() {
-            return Ok(hash);
-        }
-        let dir = path.parent().expect("blob paths have a parent");
-        let io = |p: &Path| {
-            let path = p.display().to_string();
-            move |source| StoreError::Io { path, source }
-        };
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
-        // Unique per call: two requests storing the same bytes at once (e.g. the
-        // same skeleton in two uploads) must not share a temporary file.
-        static NEXT_TMP: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-        let n = NEXT_TMP.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let tmp = dir.join(format!(".{hash}.{}.{n}.tmp", std::process::id()));
-        {
-            use std::io::Write;
-            let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-            f.write_all(bytes).map_err(io(&tmp))?;
-            f.sync_all().map_err(io(&tmp))?;
-        }
-        std::fs::rename(&tmp, &path).map_err(io(&path))?;
+        self.files.put_blob_pinned(&hash, bytes, || pin(&hash))?;
         Ok(hash)
     }
 
-    /// Reads a blob.
-    pub fn get_blob(&self, hash: &str) -> Result<Vec<u8>, StoreError> {
-        if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
-            return Err(StoreError::Corrupt(format!("blob name \"{hash}\"")));
-        }
-        let path = self.blob_path(hash);
-        std::fs::read(&path).map_err(|source| StoreError::Io {
-            path: path.display().to_string(),
-            source,
-        })
+    /// Stores a raw file durably and returns its SHA-256.
+    pub fn put_blob(&self, bytes: &[u8]) -> Result<String, StoreError> {
+        self.put_blob_pinned(bytes, |_| {})
     }
 
-    fn remove_blob_if_unused(&self, hash: &str) -> Result<(), StoreError> {
-        let used = self.motions()?.iter().any(|m| m.motion_blob == hash)
-            || self.skeletons()?.iter().any(|s| s.blob == hash);
-        if !used {
-            let path = self.blob_path(hash);
-            match std::fs::remove_file(&path) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(source) => {
-                    return Err(StoreError::Io {
-                        path: path.display().to_string(),
-                        source,
-                    })
-                }
-            }
-        }
-        Ok(())
+    /// Reads a blob, checked against its hash.
+    pub fn get_blob(&self, hash: &str) -> Result<Vec<u8>, StoreError> {
+        self.files.get_blob(hash)
+    }
+
+    /// How many stored motions use blob `hash`.
+    pub fn blob_refs(&self, hash: &str) -> Result<u64, StoreError> {
+        Ok(count(self.trees.refs.get(hash)?))
+    }
+
+    /// Removes blob `hash` if no motion uses it and `pinned` (uploads
+    /// accepted but not yet stored) does not claim it.
+    pub fn remove_blob_if_unused(
+        &self,
+        hash: &str,
+        pinned: impl FnOnce(&str) -> bool,
+    ) -> Result<bool, StoreError> {
+        self.files
+            .remove_blob_if(hash, || Ok(self.blob_refs(hash)? == 0 && !pinned(hash)))
     }
 
     /// The id stored under a content key, if any.
@@ -289,10 +447,37 @@ impl Store {
             .map(|v| String::from_utf8_lossy(&v).into_owned()))
     }
 
-    /// Stores a motion: its record, its feature matrix and its content key,
-    /// in one transaction. Returns false (and writes nothing) when the key
-    /// is already taken (a concurrent identical upload).
+    /// Stores a motion: first its sidecar record (synced), then its record,
+    /// feature matrix, content key and blob reference in one transaction.
+    /// Returns false (and changes no tree) when the key is already taken
+    /// (an identical upload).
     pub fn insert_motion(
+        &self,
+        rec: &MotionRecord,
+        content_key: &str,
+        skeleton_blob: Option<&str>,
+        task: Option<&str>,
+        features: &StoredFeatures,
+    ) -> Result<bool, StoreError> {
+        // Identical uploads (same content key, so the same id and sidecar)
+        // share the blob's lock: the sidecar always belongs to the winner.
+        let _g = self.files.lock(&rec.motion_blob);
+        if self.lookup_hash(content_key)?.is_some() {
+            return Ok(false);
+        }
+        self.files.put_record(
+            &rec.id,
+            &Sidecar::Motion {
+                record: rec.clone(),
+                content_key: content_key.to_string(),
+                skeleton_blob: skeleton_blob.map(str::to_string),
+                task: task.map(str::to_string),
+            },
+        )?;
+        self.commit_motion(rec, content_key, features)
+    }
+
+    fn commit_motion(
         &self,
         rec: &MotionRecord,
         content_key: &str,
@@ -301,15 +486,20 @@ impl Store {
         let t = &self.trees;
         let fbytes = encode_features(features);
         let rbytes = json(rec);
-        let res = (&t.motions, &t.features, &t.hashes).transaction(|(m, f, h)| {
-            if h.get(content_key)?.is_some() {
-                return Err(ConflictableTransactionError::Abort(()));
-            }
-            m.insert(rec.id.as_bytes(), rbytes.as_slice())?;
-            f.insert(rec.id.as_bytes(), fbytes.as_slice())?;
-            h.insert(content_key.as_bytes(), rec.id.as_bytes())?;
-            Ok(())
-        });
+        let res = (&t.motions, &t.features, &t.hashes, &t.keys, &t.refs).transaction(
+            |(m, f, h, k, r)| {
+                if h.get(content_key)?.is_some() {
+                    return Err(ConflictableTransactionError::Abort(()));
+                }
+                m.insert(rec.id.as_bytes(), rbytes.as_slice())?;
+                f.insert(rec.id.as_bytes(), fbytes.as_slice())?;
+                h.insert(content_key.as_bytes(), rec.id.as_bytes())?;
+                k.insert(rec.id.as_bytes(), content_key.as_bytes())?;
+                let n = count(r.get(&rec.motion_blob)?) + 1;
+                r.insert(rec.motion_blob.as_bytes(), &n.to_be_bytes())?;
+                Ok(())
+            },
+        );
         match res {
             Ok(()) => Ok(true),
             Err(TransactionError::Abort(())) => Ok(false),
@@ -345,30 +535,90 @@ impl Store {
             .transpose()
     }
 
-    /// Deletes a motion (record, features, content key) in one transaction,
-    /// then its blob unless another record uses it. Returns false when absent.
-    pub fn delete_motion(&self, id: &str, content_key: &str) -> Result<bool, StoreError> {
+    /// Deletes a motion: its sidecar is marked, then record, features,
+    /// content key and blob reference go in one transaction, then the
+    /// sidecar, then the blob unless a motion uses it or `pinned` claims it.
+    /// Returns false when absent.
+    pub fn delete_motion(
+        &self,
+        id: &str,
+        pinned: impl FnOnce(&str) -> bool,
+    ) -> Result<bool, StoreError> {
         let Some(rec) = self.motion(id)? else {
             return Ok(false);
         };
+        let records = self.files.root().join("records");
+        let sidecar = records.join(format!("{id}.json"));
+        let marked = records.join(format!("{id}.json.deleting"));
+        if sidecar.is_file() {
+            std::fs::rename(&sidecar, &marked).map_err(|e| StoreError::from_io(&sidecar, e))?;
+        }
         let t = &self.trees;
-        (&t.motions, &t.features, &t.hashes)
-            .transaction(|(m, f, h)| {
-                m.remove(id.as_bytes())?;
+        let removed = (&t.motions, &t.features, &t.hashes, &t.keys, &t.refs)
+            .transaction(|(m, f, h, k, r)| {
+                if m.remove(id.as_bytes())?.is_none() {
+                    return Ok(false);
+                }
                 f.remove(id.as_bytes())?;
-                h.remove(content_key.as_bytes())?;
-                Ok::<(), ConflictableTransactionError<()>>(())
+                if let Some(key) = k.remove(id.as_bytes())? {
+                    h.remove(key)?;
+                }
+                let n = count(r.get(&rec.motion_blob)?).saturating_sub(1);
+                if n == 0 {
+                    r.remove(rec.motion_blob.as_bytes())?;
+                } else {
+                    r.insert(rec.motion_blob.as_bytes(), &n.to_be_bytes())?;
+                }
+                Ok::<bool, ConflictableTransactionError<()>>(true)
             })
-            .map_err(|e| match e {
-                TransactionError::Storage(e) => StoreError::Sled(e),
-                TransactionError::Abort(()) => StoreError::Corrupt("aborted delete".into()),
-            })?;
-        self.remove_blob_if_unused(&rec.motion_blob)?;
-        Ok(true)
+            .map_err(storage)?;
+        self.flush()?;
+        match std::fs::remove_file(&marked) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(StoreError::from_io(&marked, e)),
+        }
+        self.remove_blob_if_unused(&rec.motion_blob, pinned)?;
+        Ok(removed)
     }
 
-    /// Stores a skeleton record (idempotent by id) and its content key.
+    /// Completes or undoes deletes a crash interrupted: a marked sidecar
+    /// whose motion is still catalogued is restored, any other is removed.
+    fn finish_interrupted_deletes(&self) -> Result<(), StoreError> {
+        let records = self.files.root().join("records");
+        let entries = std::fs::read_dir(&records).map_err(|e| StoreError::from_io(&records, e))?;
+        for e in entries {
+            let e = e.map_err(|e| StoreError::from_io(&records, e))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some(id) = name.strip_suffix(".json.deleting") else {
+                continue;
+            };
+            if self.trees.motions.contains_key(id)? {
+                let back = records.join(format!("{id}.json"));
+                std::fs::rename(e.path(), &back).map_err(|e| StoreError::from_io(&back, e))?;
+            } else {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        Ok(())
+    }
+
+    /// Stores a skeleton: its sidecar (synced), then its record and content
+    /// key (idempotent by id).
     pub fn insert_skeleton(&self, rec: &SkeletonRecord) -> Result<(), StoreError> {
+        if self.trees.skeletons.contains_key(&rec.id)? {
+            return Ok(());
+        }
+        self.files.put_record(
+            &rec.id,
+            &Sidecar::Skeleton {
+                record: rec.clone(),
+            },
+        )?;
+        self.commit_skeleton(rec)
+    }
+
+    fn commit_skeleton(&self, rec: &SkeletonRecord) -> Result<(), StoreError> {
         let t = &self.trees;
         let key = format!("skeleton:{}", rec.blob);
         let bytes = json(rec);
@@ -378,12 +628,7 @@ impl Store {
                 h.insert(key.as_bytes(), rec.id.as_bytes())?;
                 Ok::<(), ConflictableTransactionError<()>>(())
             })
-            .map_err(|e| match e {
-                TransactionError::Storage(e) => StoreError::Sled(e),
-                TransactionError::Abort(()) => {
-                    StoreError::Corrupt("aborted skeleton insert".into())
-                }
-            })?;
+            .map_err(storage)?;
         Ok(())
     }
 
@@ -416,26 +661,269 @@ impl Store {
     pub fn n_motions(&self) -> usize {
         self.trees.motions.len()
     }
+
+    /// Stores a template (the engine's JSON record): sidecar, then sled, synced.
+    pub fn put_template(&self, id: &str, record: &serde_json::Value) -> Result<(), StoreError> {
+        self.files.put_record(
+            id,
+            &Sidecar::Template {
+                id: id.to_string(),
+                record: record.clone(),
+            },
+        )?;
+        self.trees.templates.insert(id, json(record))?;
+        self.flush()
+    }
+
+    /// One template's JSON record.
+    pub fn template(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        Ok(self.trees.templates.get(id)?.map(|v| v.to_vec()))
+    }
+
+    /// Every template's JSON record, in id order.
+    pub fn templates(&self) -> Result<Vec<Vec<u8>>, StoreError> {
+        self.trees
+            .templates
+            .iter()
+            .values()
+            .map(|v| Ok(v?.to_vec()))
+            .collect()
+    }
+
+    /// Deletes a template (sled, then its sidecar). Returns false when absent.
+    pub fn delete_template(&self, id: &str) -> Result<bool, StoreError> {
+        let existed = self.trees.templates.remove(id)?.is_some();
+        self.flush()?;
+        self.files.remove_record(id)?;
+        Ok(existed)
+    }
+}
+
+/// What a rebuild from the stored files did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RebuildReport {
+    /// Motions restored.
+    pub motions: usize,
+    /// Skeletons restored.
+    pub skeletons: usize,
+    /// Templates restored.
+    pub templates: usize,
+    /// Frames whose features were recomputed.
+    pub frames: usize,
+    /// Items skipped: `(file, reason)`.
+    pub skipped: Vec<(String, String)>,
+}
+
+/// A new database being filled from the stored files ([`Store::rebuild`]).
+pub struct Rebuild {
+    store: Store,
+    dir: PathBuf,
+    db_path: PathBuf,
+}
+
+impl std::fmt::Debug for Rebuild {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Rebuild").field("dir", &self.dir).finish()
+    }
+}
+
+impl Store {
+    /// Starts rebuilding the database of the store under `dir` from its
+    /// files alone: a new database is written beside `db/` (which is not
+    /// opened or changed; it may be missing or damaged) and replaces it only
+    /// at [`Rebuild::commit`].
+    pub fn rebuild(dir: &Path, opts: OpenOptions) -> Result<Rebuild, StoreError> {
+        let db_path = dir.join("db.rebuild");
+        if db_path.exists() {
+            // A rebuild that did not finish: ours, never the live database.
+            std::fs::remove_dir_all(&db_path).map_err(|e| StoreError::from_io(&db_path, e))?;
+        }
+        let store = Store::open_db(dir, &db_path, opts, false)?;
+        Ok(Rebuild {
+            store,
+            dir: dir.to_path_buf(),
+            db_path,
+        })
+    }
+}
+
+impl Rebuild {
+    /// The new store (files shared with the old one, new database).
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// Every sidecar record of the files.
+    pub fn records(&self) -> Result<Vec<(String, Result<Sidecar, String>)>, StoreError> {
+        self.store.files.records()
+    }
+
+    /// Restores a skeleton's record (its blob is checked by the caller).
+    pub fn add_skeleton(&self, rec: &SkeletonRecord) -> Result<(), StoreError> {
+        self.store.commit_skeleton(rec)
+    }
+
+    /// Restores a motion's record with its recomputed features.
+    pub fn add_motion(
+        &self,
+        rec: &MotionRecord,
+        content_key: &str,
+        features: &StoredFeatures,
+    ) -> Result<bool, StoreError> {
+        self.store.commit_motion(rec, content_key, features)
+    }
+
+    /// Restores a template's record.
+    pub fn add_template(&self, id: &str, record: &serde_json::Value) -> Result<(), StoreError> {
+        self.store.trees.templates.insert(id, json(record))?;
+        Ok(())
+    }
+
+    /// Makes the new database the store's: it is flushed and closed, the old
+    /// `db/` (if any) is kept as `db.previous/` (replacing an older one), and
+    /// the new one is renamed to `db/`.
+    pub fn commit(self) -> Result<(), StoreError> {
+        self.store.flush()?;
+        let Rebuild {
+            store,
+            dir,
+            db_path,
+            ..
+        } = self;
+        drop(store);
+        let live = dir.join("db");
+        let previous = dir.join("db.previous");
+        if live.exists() {
+            if previous.exists() {
+                std::fs::remove_dir_all(&previous)
+                    .map_err(|e| StoreError::from_io(&previous, e))?;
+            }
+            std::fs::rename(&live, &previous).map_err(|e| StoreError::from_io(&live, e))?;
+        }
+        std::fs::rename(&db_path, &live).map_err(|e| StoreError::from_io(&db_path, e))?;
+        std::fs::File::open(&dir)
+            .and_then(|d| d.sync_all())
+            .map_err(|e| StoreError::from_io(&dir, e))?;
+        Ok(())
+    }
+}
+
+/// Helpers for tests of other crates (integration tests): not an API.
+#[doc(hidden)]
+pub mod testing {
+    use std::path::Path;
+
+    /// Turns a closed store of this format into what format 1 had: no
+    /// content keys by id, no blob reference counts, version 1 (the sidecar
+    /// records are the caller's to remove).
+    pub fn downgrade_to_format_1(dir: &Path) {
+        let db = sled::open(dir.join("db")).expect("the store opens");
+        for t in ["keys", "refs"] {
+            db.open_tree(t).expect("tree").clear().expect("clear");
+        }
+        db.open_tree("meta")
+            .expect("meta")
+            .insert("format_version", &1u32.to_be_bytes())
+            .expect("version");
+        db.flush().expect("flush");
+    }
 }
 
 #[cfg(test)]
-mod blob_tests {
+mod tests {
     use super::*;
 
+    fn rec(id: &str, blob: &str) -> MotionRecord {
+        MotionRecord {
+            id: id.into(),
+            name: format!("{id}.bvh"),
+            label: Some("walk".into()),
+            format: "bvh".into(),
+            fps: 120.0,
+            n_frames: 2,
+            duration_s: 2.0 / 120.0,
+            skeleton_id: None,
+            skeleton_name: "s".into(),
+            motion_blob: blob.into(),
+            joint_map: None,
+            unit: None,
+            fps_override: None,
+            warnings: vec![],
+            created_at: 1,
+        }
+    }
+
+    fn feats() -> StoredFeatures {
+        StoredFeatures {
+            fps: 120.0,
+            mask: 1,
+            rows: vec![0, 1],
+        }
+    }
+
     #[test]
-    fn the_same_blob_stored_at_once_from_many_threads() {
+    fn a_blob_used_by_two_motions_stays_until_the_last_is_deleted() {
         let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(dir.path()).unwrap();
-        let bytes = vec![7u8; 1 << 16];
-        std::thread::scope(|s| {
-            for _ in 0..8 {
-                s.spawn(|| {
-                    for _ in 0..20 {
-                        assert_eq!(store.put_blob(&bytes).unwrap(), sha256_hex(&bytes));
-                    }
-                });
-            }
-        });
-        assert_eq!(store.get_blob(&sha256_hex(&bytes)).unwrap(), bytes);
+        let s = Store::open(dir.path()).unwrap();
+        let blob = s.put_blob(b"bytes").unwrap();
+        assert!(s
+            .insert_motion(&rec("m1", &blob), "k1", None, None, &feats())
+            .unwrap());
+        assert!(s
+            .insert_motion(&rec("m2", &blob), "k2", None, None, &feats())
+            .unwrap());
+        assert!(!s
+            .insert_motion(&rec("m3", &blob), "k2", None, None, &feats())
+            .unwrap());
+        assert_eq!(s.blob_refs(&blob).unwrap(), 2);
+        assert!(s.delete_motion("m1", |_| false).unwrap());
+        assert!(s.files().has_blob(&blob));
+        assert!(s.delete_motion("m2", |_| false).unwrap());
+        assert!(!s.files().has_blob(&blob));
+        assert!(!s.delete_motion("m2", |_| false).unwrap());
+    }
+
+    #[test]
+    fn a_pinned_blob_survives_the_delete_of_its_last_motion() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(dir.path()).unwrap();
+        let blob = s.put_blob(b"bytes").unwrap();
+        assert!(s
+            .insert_motion(&rec("m1", &blob), "k1", None, None, &feats())
+            .unwrap());
+        assert!(s.delete_motion("m1", |h| h == blob).unwrap());
+        assert!(s.files().has_blob(&blob));
+    }
+
+    #[test]
+    fn an_interrupted_delete_is_undone_when_the_motion_is_still_catalogued() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(dir.path()).unwrap();
+            let blob = s.put_blob(b"bytes").unwrap();
+            s.insert_motion(&rec("m1", &blob), "k1", None, None, &feats())
+                .unwrap();
+            s.flush().unwrap();
+        }
+        let records = dir.path().join("blobs/records");
+        // A crash after the sidecar was marked, before the transaction.
+        std::fs::rename(records.join("m1.json"), records.join("m1.json.deleting")).unwrap();
+        let s = Store::open(dir.path()).unwrap();
+        assert!(records.join("m1.json").is_file());
+        assert!(s.motion("m1").unwrap().is_some());
+    }
+
+    #[test]
+    fn a_full_disk_refuses_to_open_and_changes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        // More free space than any disk has: the check must refuse.
+        let opts = OpenOptions {
+            min_free_mb: u64::MAX >> 21,
+        };
+        match Store::open_with(dir.path(), opts) {
+            Err(StoreError::NoSpace(m)) => assert!(m.contains("store.min_free_mb"), "{m}"),
+            other => panic!("expected NoSpace, got {other:?}"),
+        }
+        assert!(!dir.path().join("db").exists());
     }
 }

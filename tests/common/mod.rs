@@ -6,6 +6,8 @@
 //! except under `CI=true`, where a missing corpus is a failure.
 #![allow(dead_code)]
 
+pub mod app;
+
 use std::path::{Path, PathBuf};
 
 /// The shared corpus folder, or `None` (after a notice) when it is absent.
@@ -145,11 +147,17 @@ pub fn max_diff_by_name(a: &relmo::mocap::Trajectories, b: &relmo::mocap::Trajec
 /// `data_dir`, waits for the address it logs (`addr=…`) and returns the
 /// child and its base URL (`http://IP:PORT`).
 pub fn spawn_server(data_dir: &Path) -> (std::process::Child, String) {
+    spawn_server_with(data_dir, &[])
+}
+
+/// [`spawn_server`] with extra environment variables (e.g. config keys).
+pub fn spawn_server_with(data_dir: &Path, env: &[(&str, &str)]) -> (std::process::Child, String) {
     use std::io::{BufRead, BufReader};
     use std::process::{Command, Stdio};
     let mut child = Command::new(env!("CARGO_BIN_EXE_relmo"))
         .args(["serve", "--addr", "127.0.0.1:0", "--data-dir"])
         .arg(data_dir)
+        .envs(env.iter().copied())
         .env("RELMO__LOG__FILTER", "info")
         .env_remove("RUST_LOG")
         .stderr(Stdio::piped())
@@ -217,4 +225,33 @@ pub fn multipart(parts: &[(&str, Option<&str>, Vec<u8>)]) -> (String, Vec<u8>) {
     }
     body.extend_from_slice(format!("--{boundary}--\r\n").as_bytes());
     (format!("multipart/form-data; boundary={boundary}"), body)
+}
+
+/// The stick fixture's AMC made distinct and longer: a comment with `n`
+/// (so every variant has its own bytes, hence its own blob and id) and its
+/// frames repeated up to `frames` frames.
+pub fn stick_variant(n: usize, frames: usize) -> Vec<u8> {
+    let text = std::fs::read_to_string(fixture("stick.amc")).unwrap();
+    let mut header = String::new();
+    let mut blocks: Vec<Vec<&str>> = Vec::new();
+    for line in text.lines() {
+        let t = line.trim();
+        if !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit()) {
+            blocks.push(Vec::new());
+        } else if let Some(b) = blocks.last_mut() {
+            b.push(line);
+        } else {
+            header.push_str(line);
+            header.push('\n');
+        }
+    }
+    let mut out = format!("# variant {n}\n{header}");
+    for f in 0..frames.max(1) {
+        out.push_str(&format!("{}\n", f + 1));
+        for l in &blocks[f % blocks.len()] {
+            out.push_str(l);
+            out.push('\n');
+        }
+    }
+    out.into_bytes()
 }

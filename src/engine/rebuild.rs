@@ -1,0 +1,190 @@
+//! Rebuilding a store's database from its stored files alone
+//! (`relmo reindex`, and at start-up when the database does not open).
+//!
+//! The files (`blobs/`: the uploads, one sidecar record per motion,
+//! skeleton and template) are the source of truth; everything in sled is
+//! derived from them. A rebuild writes a new database beside the old one,
+//! recomputing every feature matrix from the blobs, and swaps it in only
+//! when it is complete. Bad items (a missing or damaged blob, a record
+//! that does not read, a file that no longer parses) are skipped and
+//! reported one by one; they never stop the rebuild.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use super::Error;
+use crate::config::Config;
+use crate::features::FeatureSet;
+use crate::mocap::load::{load_amc, load_motion, load_skeleton, LoadOptions, Source};
+use crate::mocap::{JointMap, Limits, Motion, Skeleton};
+use crate::store::{MotionRecord, OpenOptions, RebuildReport, Sidecar, Store, StoredFeatures};
+
+/// Parses a stored motion's file as it was uploaded: its skeleton (AMC),
+/// joint map, unit and frame-rate override from its record.
+pub(super) fn load_stored(
+    rec: &MotionRecord,
+    bytes: &[u8],
+    skeleton: Option<Arc<Skeleton>>,
+    limits: &Limits,
+) -> Result<Motion, crate::mocap::Error> {
+    let joint_map = rec
+        .joint_map
+        .as_deref()
+        .map(|t| JointMap::parse(t, "joint_map"))
+        .transpose()?;
+    let src = Source {
+        name: &rec.name,
+        bytes,
+    };
+    let parsed = match skeleton {
+        Some(skel) => {
+            let mut p = load_amc(src, skel, Vec::new(), limits)?;
+            if let Some(fps) = rec.fps_override {
+                p.value.set_fps(fps);
+            }
+            p
+        }
+        None => load_motion(
+            src,
+            None,
+            &LoadOptions {
+                fps: rec.fps_override,
+                metres_per_unit: rec.unit,
+                joint_map,
+                limits: limits.clone(),
+            },
+        )?,
+    };
+    Ok(parsed.value)
+}
+
+/// Recomputes a stored motion's record fields and features from its file.
+fn recompute(
+    rec: &MotionRecord,
+    bytes: &[u8],
+    skeleton: Option<Arc<Skeleton>>,
+    limits: &Limits,
+) -> Result<(MotionRecord, StoredFeatures), crate::mocap::Error> {
+    let m = load_stored(rec, bytes, skeleton, limits)?;
+    let jm = rec
+        .joint_map
+        .as_deref()
+        .map(|t| JointMap::parse(t, "joint_map"))
+        .transpose()?;
+    let st = crate::mocap::load::standard_trajectories(&m, jm.as_ref())?;
+    let f = FeatureSet::standard().compute(&st);
+    let mut rec = rec.clone();
+    rec.fps = m.fps();
+    rec.n_frames = m.n_frames();
+    rec.duration_s = m.duration_s();
+    Ok((
+        rec,
+        StoredFeatures {
+            fps: f.fps(),
+            mask: f.feature_mask(),
+            rows: f.rows().to_vec(),
+        },
+    ))
+}
+
+/// Rebuilds the database of the store under `config.store.data_dir` from
+/// `blobs/` alone (the server must be stopped). The old database, if any,
+/// is kept as `db.previous/`.
+pub fn rebuild(config: &Config) -> Result<RebuildReport, Error> {
+    let dir = &config.store.data_dir;
+    let limits: Limits = (&config.limits).into();
+    let rb = Store::rebuild(
+        dir,
+        OpenOptions {
+            min_free_mb: config.store.min_free_mb,
+        },
+    )?;
+    let mut report = RebuildReport::default();
+    let mut motions = Vec::new();
+    let mut templates = Vec::new();
+    let mut skeletons: HashMap<String, Arc<Skeleton>> = HashMap::new();
+    for (file, rec) in rb.records()? {
+        match rec {
+            Err(why) => report
+                .skipped
+                .push((file, format!("unreadable record: {why}"))),
+            Ok(Sidecar::Skeleton { record }) => {
+                let parsed = rb
+                    .store()
+                    .get_blob(&record.blob)
+                    .map_err(|e| e.to_string())
+                    .and_then(|b| {
+                        load_skeleton(
+                            Source {
+                                name: &record.file_name,
+                                bytes: &b,
+                            },
+                            &limits,
+                        )
+                        .map_err(|e| e.to_string())
+                    });
+                match parsed {
+                    Ok(p) => {
+                        rb.add_skeleton(&record)?;
+                        skeletons.insert(record.id.clone(), p.value);
+                        report.skeletons += 1;
+                    }
+                    Err(why) => report.skipped.push((file, why)),
+                }
+            }
+            Ok(Sidecar::Motion {
+                record,
+                content_key,
+                ..
+            }) => motions.push((file, record, content_key)),
+            Ok(Sidecar::Template { id, record }) => templates.push((id, record)),
+        }
+    }
+    let store = rb.store();
+    let computed: Vec<_> = motions
+        .par_iter()
+        .map(|(file, rec, key)| {
+            let skeleton = match &rec.skeleton_id {
+                Some(sid) => match skeletons.get(sid) {
+                    Some(s) => Some(s.clone()),
+                    None => {
+                        return (
+                            file,
+                            key,
+                            Err(format!("its skeleton {sid} was not restored")),
+                        )
+                    }
+                },
+                None => None,
+            };
+            let r = store
+                .get_blob(&rec.motion_blob)
+                .map_err(|e| e.to_string())
+                .and_then(|b| recompute(rec, &b, skeleton, &limits).map_err(|e| e.to_string()));
+            (file, key, r)
+        })
+        .collect();
+    for (file, key, r) in computed {
+        match r {
+            Ok((rec, f)) => {
+                if rb.add_motion(&rec, key, &f)? {
+                    report.motions += 1;
+                    report.frames += rec.n_frames;
+                } else {
+                    report
+                        .skipped
+                        .push((file.clone(), "a duplicate of another record".into()));
+                }
+            }
+            Err(why) => report.skipped.push((file.clone(), why)),
+        }
+    }
+    for (id, record) in templates {
+        rb.add_template(&id, &record)?;
+        report.templates += 1;
+    }
+    rb.commit()?;
+    Ok(report)
+}

@@ -1,0 +1,389 @@
+//! The stored files: the source of truth of a store.
+//!
+//! Under `DATA_DIR/blobs/`:
+//! - `ab/abcdef…`: every uploaded file, named by its SHA-256;
+//! - `records/<id>.json`: one sidecar record per motion, skeleton and
+//!   template ([`Sidecar`]), everything sled knows about it that is not
+//!   derived from the blobs (names, labels, skeleton pairing, fps overrides,
+//!   units, joint maps, creation times);
+//! - `tasks/<id>.json`: one file per upload task, written before the upload
+//!   is acknowledged, so an accepted upload survives any crash and resumes.
+//!
+//! Every file is written to a temporary name in its directory, synced,
+//! renamed into place, and the directory is synced: a file is either whole
+//! or absent, and a rename that returned is on disk. A write that fails
+//! (disk full) removes its temporary file; [`Files::open`] removes the
+//! temporary files a crash left. Blobs are checked against their name when
+//! read: a damaged blob is an error, never wrong data.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use serde::{Deserialize, Serialize};
+
+use super::{sha256_hex, MotionRecord, SkeletonRecord, StoreError};
+
+/// A sidecar record: the part of the catalogue that the blobs alone cannot
+/// give, so that `relmo reindex` can rebuild sled from `blobs/`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Sidecar {
+    /// A stored motion.
+    Motion {
+        /// Its catalogue record (the derived fields are recomputed at rebuild).
+        record: MotionRecord,
+        /// The deduplication key it was stored under.
+        content_key: String,
+        /// The blob of its ASF skeleton (AMC motions).
+        skeleton_blob: Option<String>,
+        /// The upload task that stored it.
+        #[serde(default)]
+        task: Option<String>,
+    },
+    /// A stored ASF skeleton.
+    Skeleton {
+        /// Its record.
+        record: SkeletonRecord,
+    },
+    /// A stored motion template (its JSON, as the engine writes it).
+    Template {
+        /// Template id.
+        id: String,
+        /// The engine's template record.
+        record: serde_json::Value,
+    },
+}
+
+/// Striped locks that make "store a blob" and "remove an unreferenced blob"
+/// atomic with respect to each other for the same hash.
+const STRIPES: usize = 64;
+
+/// The file side of a store.
+#[derive(Debug)]
+pub struct Files {
+    root: PathBuf,
+    stripes: Vec<parking_lot::Mutex<()>>,
+}
+
+static NEXT_TMP: AtomicU64 = AtomicU64::new(0);
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
+    move |source| StoreError::from_io(path, source)
+}
+
+/// Syncs a directory so that a rename or removal in it is durable.
+fn sync_dir(dir: &Path) -> Result<(), StoreError> {
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(io(dir))
+}
+
+/// Writes `bytes` to `path` atomically and durably (temporary file, sync,
+/// rename, directory sync). On failure the temporary file is removed.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8], durable: bool) -> Result<(), StoreError> {
+    let dir = path.parent().expect("store paths have a parent");
+    let n = NEXT_TMP.fetch_add(1, Ordering::Relaxed);
+    let file = path
+        .file_name()
+        .map(|f| f.to_string_lossy())
+        .unwrap_or_default();
+    // Unique per call: two requests storing the same bytes at once must not
+    // share a temporary file.
+    let tmp = dir.join(format!(".{file}.{}.{n}.tmp", std::process::id()));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        if durable {
+            f.sync_all()?;
+        }
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(StoreError::from_io(path, e));
+    }
+    if durable {
+        sync_dir(dir)?;
+    }
+    Ok(())
+}
+
+fn is_hash(s: &str) -> bool {
+    s.len() == 64 && s.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'))
+}
+
+fn is_id(s: &str) -> bool {
+    !s.is_empty() && s.len() <= 64 && s.bytes().all(|b| b.is_ascii_alphanumeric())
+}
+
+impl Files {
+    /// Opens the file side under `root` (`DATA_DIR/blobs`), creating its
+    /// directories, and removes the temporary files an interrupted write left.
+    pub fn open(root: &Path) -> Result<Files, StoreError> {
+        for d in [root.to_path_buf(), root.join("records"), root.join("tasks")] {
+            std::fs::create_dir_all(&d).map_err(io(&d))?;
+        }
+        let files = Files {
+            root: root.to_path_buf(),
+            stripes: (0..STRIPES).map(|_| parking_lot::Mutex::new(())).collect(),
+        };
+        files.remove_temporaries()?;
+        Ok(files)
+    }
+
+    fn remove_temporaries(&self) -> Result<(), StoreError> {
+        let mut dirs = vec![self.root.join("records"), self.root.join("tasks")];
+        for e in std::fs::read_dir(&self.root).map_err(io(&self.root))? {
+            let e = e.map_err(io(&self.root))?;
+            if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                dirs.push(e.path());
+            }
+        }
+        dirs.sort();
+        dirs.dedup();
+        for d in dirs {
+            for e in std::fs::read_dir(&d).map_err(io(&d))? {
+                let e = e.map_err(io(&d))?;
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name.starts_with('.') && name.ends_with(".tmp") {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn stripe(&self, hash: &str) -> parking_lot::MutexGuard<'_, ()> {
+        let i = hash
+            .get(..2)
+            .and_then(|h| usize::from_str_radix(h, 16).ok())
+            .unwrap_or(0)
+            % STRIPES;
+        self.stripes[i].lock()
+    }
+
+    /// Holds the lock of `hash`'s stripe: no blob of it is stored or
+    /// removed meanwhile.
+    pub fn lock(&self, hash: &str) -> parking_lot::MutexGuard<'_, ()> {
+        self.stripe(hash)
+    }
+
+    fn blob_path(&self, hash: &str) -> PathBuf {
+        self.root.join(&hash[..2]).join(hash)
+    }
+
+    /// Stores a raw file under its SHA-256 (given) durably, then runs `pin`
+    /// while no removal of the same hash can run, so that a concurrent
+    /// delete never removes a blob that `pin` has just claimed.
+    pub fn put_blob_pinned(
+        &self,
+        hash: &str,
+        bytes: &[u8],
+        pin: impl FnOnce(),
+    ) -> Result<(), StoreError> {
+        if !is_hash(hash) {
+            return Err(StoreError::Corrupt(format!("blob name \"{hash}\"")));
+        }
+        let _g = self.stripe(hash);
+        let path = self.blob_path(hash);
+        if !path.is_file() {
+            let dir = path.parent().expect("blob paths have a parent");
+            std::fs::create_dir_all(dir).map_err(io(dir))?;
+            write_atomic(&path, bytes, true)?;
+        }
+        pin();
+        Ok(())
+    }
+
+    /// Reads a blob and checks it against its hash.
+    pub fn get_blob(&self, hash: &str) -> Result<Vec<u8>, StoreError> {
+        if !is_hash(hash) {
+            return Err(StoreError::Corrupt(format!("blob name \"{hash}\"")));
+        }
+        let path = self.blob_path(hash);
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(StoreError::MissingBlob(hash.to_string()))
+            }
+            Err(e) => return Err(StoreError::from_io(&path, e)),
+        };
+        if sha256_hex(&bytes) != hash {
+            return Err(StoreError::DamagedBlob(hash.to_string()));
+        }
+        Ok(bytes)
+    }
+
+    /// Whether a blob file exists (not checked).
+    pub fn has_blob(&self, hash: &str) -> bool {
+        is_hash(hash) && self.blob_path(hash).is_file()
+    }
+
+    /// Removes a blob if `unused()` says so, atomically with respect to
+    /// [`Files::put_blob_pinned`] of the same hash.
+    pub fn remove_blob_if(
+        &self,
+        hash: &str,
+        unused: impl FnOnce() -> Result<bool, StoreError>,
+    ) -> Result<bool, StoreError> {
+        if !is_hash(hash) {
+            return Ok(false);
+        }
+        let _g = self.stripe(hash);
+        if !unused()? {
+            return Ok(false);
+        }
+        let path = self.blob_path(hash);
+        match std::fs::remove_file(&path) {
+            Ok(()) => Ok(true),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+            Err(e) => Err(StoreError::from_io(&path, e)),
+        }
+    }
+
+    fn record_path(&self, id: &str) -> Result<PathBuf, StoreError> {
+        if !is_id(id) {
+            return Err(StoreError::Corrupt(format!("record id \"{id}\"")));
+        }
+        Ok(self.root.join("records").join(format!("{id}.json")))
+    }
+
+    /// Writes a sidecar record durably.
+    pub fn put_record(&self, id: &str, rec: &Sidecar) -> Result<(), StoreError> {
+        let bytes = serde_json::to_vec_pretty(rec).expect("sidecars serialise");
+        write_atomic(&self.record_path(id)?, &bytes, true)
+    }
+
+    /// One sidecar record, if present and readable.
+    pub fn record(&self, id: &str) -> Result<Option<Sidecar>, StoreError> {
+        let path = self.record_path(id)?;
+        match std::fs::read(&path) {
+            Ok(b) => serde_json::from_slice(&b)
+                .map(Some)
+                .map_err(|e| StoreError::Corrupt(format!("record {id}: {e}"))),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(StoreError::from_io(&path, e)),
+        }
+    }
+
+    /// Removes a sidecar record (durably).
+    pub fn remove_record(&self, id: &str) -> Result<(), StoreError> {
+        let path = self.record_path(id)?;
+        match std::fs::remove_file(&path) {
+            Ok(()) => sync_dir(path.parent().expect("records dir")),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            Err(e) => Err(StoreError::from_io(&path, e)),
+        }
+    }
+
+    /// Every sidecar record, in file-name order: `(file name, record or why
+    /// it could not be read)`.
+    pub fn records(&self) -> Result<Vec<(String, Result<Sidecar, String>)>, StoreError> {
+        let dir = self.root.join("records");
+        let mut out = Vec::new();
+        for e in std::fs::read_dir(&dir).map_err(io(&dir))? {
+            let e = e.map_err(io(&dir))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') || !name.ends_with(".json") {
+                continue;
+            }
+            let rec = std::fs::read(e.path())
+                .map_err(|e| e.to_string())
+                .and_then(|b| serde_json::from_slice::<Sidecar>(&b).map_err(|e| e.to_string()));
+            out.push((format!("records/{name}"), rec));
+        }
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(out)
+    }
+
+    fn task_path(&self, id: &str) -> Result<PathBuf, StoreError> {
+        if !is_id(id) {
+            return Err(StoreError::Corrupt(format!("task id \"{id}\"")));
+        }
+        Ok(self.root.join("tasks").join(format!("{id}.json")))
+    }
+
+    /// Writes a task file; `durable` syncs it (creation and completion).
+    pub fn put_task(&self, id: &str, bytes: &[u8], durable: bool) -> Result<(), StoreError> {
+        write_atomic(&self.task_path(id)?, bytes, durable)
+    }
+
+    /// Every task file: `(file name, bytes)`, in name order.
+    pub fn tasks(&self) -> Result<Vec<(String, Vec<u8>)>, StoreError> {
+        let dir = self.root.join("tasks");
+        let mut out = Vec::new();
+        for e in std::fs::read_dir(&dir).map_err(io(&dir))? {
+            let e = e.map_err(io(&dir))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') || !name.ends_with(".json") {
+                continue;
+            }
+            let bytes = std::fs::read(e.path()).map_err(io(&e.path()))?;
+            out.push((name, bytes));
+        }
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(out)
+    }
+
+    /// The directory (for free-space checks and copies).
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_same_blob_stored_at_once_from_many_threads() {
+        let dir = tempfile::tempdir().unwrap();
+        let files = Files::open(dir.path()).unwrap();
+        let bytes = vec![7u8; 1 << 16];
+        let hash = sha256_hex(&bytes);
+        std::thread::scope(|s| {
+            for _ in 0..8 {
+                s.spawn(|| {
+                    for _ in 0..20 {
+                        files.put_blob_pinned(&hash, &bytes, || {}).unwrap();
+                    }
+                });
+            }
+        });
+        assert_eq!(files.get_blob(&hash).unwrap(), bytes);
+    }
+
+    #[test]
+    fn a_damaged_blob_is_an_error_not_data() {
+        let dir = tempfile::tempdir().unwrap();
+        let files = Files::open(dir.path()).unwrap();
+        let bytes = b"HIERARCHY\n".to_vec();
+        let hash = sha256_hex(&bytes);
+        files.put_blob_pinned(&hash, &bytes, || {}).unwrap();
+        let path = dir.path().join(&hash[..2]).join(&hash);
+        std::fs::write(&path, b"HIERARCHX\n").unwrap();
+        assert!(matches!(
+            files.get_blob(&hash),
+            Err(StoreError::DamagedBlob(_))
+        ));
+        std::fs::remove_file(&path).unwrap();
+        assert!(matches!(
+            files.get_blob(&hash),
+            Err(StoreError::MissingBlob(_))
+        ));
+    }
+
+    #[test]
+    fn temporaries_of_interrupted_writes_are_removed_at_open() {
+        let dir = tempfile::tempdir().unwrap();
+        drop(Files::open(dir.path()).unwrap());
+        std::fs::create_dir_all(dir.path().join("ab")).unwrap();
+        let stale = dir.path().join("ab").join(".abc.1.2.tmp");
+        std::fs::write(&stale, b"half").unwrap();
+        let stale_task = dir.path().join("tasks").join(".t1.json.1.2.tmp");
+        std::fs::write(&stale_task, b"half").unwrap();
+        drop(Files::open(dir.path()).unwrap());
+        assert!(!stale.exists() && !stale_task.exists());
+    }
+}
