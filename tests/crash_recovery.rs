@@ -150,6 +150,9 @@ fn catalogue(c: &reqwest::blocking::Client, base: &str) -> BTreeSet<String> {
 /// After the last restart: every acknowledged task finished and stored
 /// exactly its files; the catalogue holds all of them, each whole.
 fn check_nothing_lost(c: &reqwest::blocking::Client, base: &str, acked: &[(String, usize, usize)]) {
+    for (task, _, _) in acked {
+        wait_task(c, base, task);
+    }
     let names = catalogue(c, base);
     for (task, first, n) in acked {
         let t = wait_task(c, base, task);

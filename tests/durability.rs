@@ -348,3 +348,105 @@ fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
     }
     out
 }
+
+fn relmo(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_relmo"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[tokio::test]
+async fn backup_and_restore_give_back_the_same_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = App::config(dir.path(), |_| {});
+    let app = App::open(cfg.clone());
+    for n in 0..3 {
+        assert_eq!(app.ingest(&stick(n, 20, "b")).await["state"], "succeeded");
+    }
+    let m0 = app.motions().await[0].clone();
+    let (s, _) = app
+        .post_json(
+            "/v1/templates",
+            serde_json::json!({"name": "b", "examples": [{"motion_id": m0["id"]}]}),
+        )
+        .await;
+    assert_eq!(s, StatusCode::CREATED);
+    let before = catalogue(&app.motions().await);
+    let before_features = features_of(&app, &before).await;
+    // Taken while the engine is open, as a running server's would be.
+    let out = tempfile::tempdir().unwrap();
+    let backup = out.path().join("b");
+    let o = relmo(&[
+        "backup".as_ref(),
+        "--data-dir".as_ref(),
+        dir.path().as_os_str(),
+        backup.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    app.close().await;
+
+    let new = out.path().join("restored");
+    let o = relmo(&[
+        "restore".as_ref(),
+        backup.as_os_str(),
+        "--data-dir".as_ref(),
+        new.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("3 motions") && text.contains("1 templates"),
+        "{text}"
+    );
+    // Restoring over a store is refused.
+    let o = relmo(&[
+        "restore".as_ref(),
+        backup.as_os_str(),
+        "--data-dir".as_ref(),
+        new.as_os_str(),
+    ]);
+    assert!(!o.status.success());
+
+    let app = App::open(App::config(&new, |_| {}));
+    assert_eq!(catalogue(&app.motions().await), before);
+    assert_eq!(features_of(&app, &before).await, before_features);
+    assert_eq!(
+        app.get("/v1/templates").await.1.as_array().map(|a| a.len()),
+        Some(1)
+    );
+    app.close().await;
+}
+
+#[tokio::test]
+async fn relmo_reindex_rebuilds_a_deleted_database_and_lists_what_it_skipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = App::config(dir.path(), |_| {});
+    let app = App::open(cfg.clone());
+    for n in 0..3 {
+        assert_eq!(app.ingest(&stick(n, 20, "r")).await["state"], "succeeded");
+    }
+    let motions = catalogue(&app.motions().await);
+    app.close().await;
+    let b = motions[1]["motion_blob"].as_str().unwrap();
+    std::fs::remove_file(blob_path(dir.path(), b)).unwrap();
+    std::fs::remove_dir_all(dir.path().join("db")).unwrap();
+    let o = relmo(&[
+        "reindex".as_ref(),
+        "--data-dir".as_ref(),
+        dir.path().as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("2 motions") && text.contains("1 item(s) skipped"),
+        "{text}"
+    );
+    assert!(
+        text.contains(&format!(
+            "records/{}.json",
+            motions[1]["id"].as_str().unwrap()
+        )),
+        "{text}"
+    );
+}
