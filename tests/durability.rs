@@ -450,3 +450,32 @@ async fn relmo_reindex_rebuilds_a_deleted_database_and_lists_what_it_skipped() {
         "{text}"
     );
 }
+
+#[tokio::test]
+async fn a_database_that_does_not_open_is_kept_aside_and_rebuilt_from_the_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = App::config(dir.path(), |_| {});
+    let app = App::open(cfg.clone());
+    for n in 0..3 {
+        assert_eq!(app.ingest(&stick(n, 20, "d")).await["state"], "succeeded");
+    }
+    let before = catalogue(&app.motions().await);
+    app.close().await;
+    // Garbage over every file of the database.
+    let mut damaged = Vec::new();
+    for p in walk(&dir.path().join("db")) {
+        let len = std::fs::metadata(&p).unwrap().len() as usize;
+        std::fs::write(&p, vec![0xa5u8; len.max(64)]).unwrap();
+        damaged.push(p);
+    }
+    assert!(!damaged.is_empty());
+    let app = App::open(cfg);
+    assert_eq!(catalogue(&app.motions().await), before);
+    app.close().await;
+    let aside: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with("db.damaged-"))
+        .collect();
+    assert_eq!(aside.len(), 1, "the damaged database is kept");
+}

@@ -293,22 +293,29 @@ impl Store {
             )));
         }
         let files = Files::open(&dir.join("blobs"))?;
-        let db = sled::Config::new()
-            .path(db_path)
-            .mode(sled::Mode::HighThroughput)
-            .open()
-            .map_err(|e| match e {
-                sled::Error::Corruption { .. } | sled::Error::Unsupported(_) => {
-                    StoreError::DamagedDb(e.to_string())
-                }
-                sled::Error::Io(ref io) if is_no_space(io) => {
-                    StoreError::NoSpace(format!("opening the database: {e}"))
-                }
-                sled::Error::Io(ref io) if io.kind() == std::io::ErrorKind::InvalidData => {
-                    StoreError::DamagedDb(e.to_string())
-                }
-                e => StoreError::Sled(e),
-            })?;
+        // sled 0.34 panics on some damaged files (spacejam/sled#1533): that
+        // is a damaged database too, not a reason to abort.
+        let opened = std::panic::catch_unwind(|| {
+            sled::Config::new()
+                .path(db_path)
+                .mode(sled::Mode::HighThroughput)
+                .open()
+        })
+        .map_err(|_| {
+            StoreError::DamagedDb("the database engine panicked while opening it".into())
+        })?;
+        let db = opened.map_err(|e| match e {
+            sled::Error::Corruption { .. } | sled::Error::Unsupported(_) => {
+                StoreError::DamagedDb(e.to_string())
+            }
+            sled::Error::Io(ref io) if is_no_space(io) => {
+                StoreError::NoSpace(format!("opening the database: {e}"))
+            }
+            sled::Error::Io(ref io) if io.kind() == std::io::ErrorKind::InvalidData => {
+                StoreError::DamagedDb(e.to_string())
+            }
+            e => StoreError::Sled(e),
+        })?;
         let trees = Trees {
             meta: db.open_tree("meta")?,
             motions: db.open_tree("motions")?,
