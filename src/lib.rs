@@ -11,5 +11,6 @@ pub mod index;
 pub mod mocap;
 pub mod render;
 pub mod segment;
+pub mod simd;
 pub mod store;
 pub mod templates;

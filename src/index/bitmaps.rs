@@ -19,42 +19,16 @@
 //!
 //! Each loop is a plain pass over words with no data-dependent branch, so
 //! the compiler vectorises it (compiled for AVX-512 and AVX2 too, chosen at
-//! run time: `dispatch!`); the results are exact (no approximation: the
+//! run time by [`crate::simd`]); the results are exact (no approximation: the
 //! same hit sets as the list algorithms and the scans, which the tests
 //! check).
 
-/// Defines `fn $name(args) -> R` running `$kernel(args)` compiled for
-/// AVX-512 or AVX2 when the CPU has them (detected at run time, like the
-/// DTW kernel of [`crate::templates`]), else for the baseline target. The
-/// kernels are `#[inline(always)]` loops that the compiler vectorises for
-/// each; integer bit operations only, so every build gives the same bits.
-macro_rules! dispatch {
-    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty = $kernel:path) => {
-        $(#[$meta])*
-        $vis fn $name($($arg: $ty),*) -> $ret {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f")]
-                unsafe fn avx512($($arg: $ty),*) -> $ret {
-                    $kernel($($arg),*)
-                }
-                #[target_feature(enable = "avx2")]
-                unsafe fn avx2($($arg: $ty),*) -> $ret {
-                    $kernel($($arg),*)
-                }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the feature was detected at run time.
-                    return unsafe { avx512($($arg),*) };
-                }
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the feature was detected at run time.
-                    return unsafe { avx2($($arg),*) };
-                }
-            }
-            $kernel($($arg),*)
-        }
-    };
-}
+// `dispatch!` defines `fn $name(args) -> R` running `$kernel(args)` built
+// for the crate-wide SIMD level (`crate::simd`: AVX-512 or AVX2 when every
+// feature of the level was detected, else the baseline target). The kernels
+// are `#[inline(always)]` loops that the compiler vectorises for each;
+// integer bit operations only, so every build gives the same bits.
+use crate::simd::dispatch;
 
 dispatch! {
     /// [`BitColumns::pattern_into`] for the CPU.
@@ -852,6 +826,177 @@ mod tests {
             let mut got = vec![0u64; n];
             shifted_words(&m, shift, n, |w, x| got[w] = x);
             assert_eq!(got, acc, "shift {shift}");
+        }
+    }
+}
+
+/// Every kernel built by `dispatch!`, at every SIMD level this CPU has,
+/// against its portable build on random inputs: lengths that are not
+/// multiples of 64 ids, of the vector widths or of [`BLOCK`], shifts inside,
+/// across and past the words, dense and sparse words.
+#[cfg(test)]
+mod dispatch_tests {
+    use super::*;
+    use crate::simd::compare_levels;
+    use proptest::prelude::*;
+
+    const GAP: u32 = u32::MAX;
+
+    /// splitmix64: the words of the random inputs from one seed.
+    fn words(seed: u64) -> impl FnMut() -> u64 {
+        let mut x = seed;
+        move || {
+            x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = x;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        }
+    }
+
+    /// `n` words of density `kind`: all ones, dense, sparse, very sparse.
+    fn bitmap(seed: u64, n: usize, kind: u8) -> Vec<u64> {
+        let mut r = words(seed);
+        (0..n)
+            .map(|_| match kind % 4 {
+                0 => !0,
+                1 => r(),
+                2 => r() & r(),
+                _ => r() & r() & r() & r() & r(),
+            })
+            .collect()
+    }
+
+    /// `n` codes of `bits` bits, about one in `gap_every` a gap.
+    fn codes(seed: u64, n: usize, bits: u32, gap_every: u64) -> Vec<u32> {
+        let mut r = words(seed);
+        (0..n)
+            .map(|_| {
+                let x = r();
+                if x % gap_every == 0 {
+                    GAP
+                } else {
+                    (x >> 32) as u32 & super::super::query::low_bits(bits)
+                }
+            })
+            .collect()
+    }
+
+    fn check(r: Result<Vec<crate::simd::Level>, String>) -> Result<(), TestCaseError> {
+        r.map(|_| ()).map_err(TestCaseError::fail)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        #[test]
+        fn pattern_into_at_every_level_equals_the_portable_build(
+            seed in any::<u64>(),
+            n in 0usize..5000,
+            bits in 1u32..=12,
+            gap_every in 2u64..20,
+            care in any::<u32>(),
+            value in any::<u32>(),
+            narrow in any::<bool>(),
+            pad in 0usize..3,
+        ) {
+            let codes = codes(seed, n, bits, gap_every);
+            let cols = BitColumns::new(&codes, bits, GAP);
+            // mostly patterns inside the code width, sometimes a fixed bit above it
+            let mask = if narrow { super::super::query::low_bits(bits) } else { !0 };
+            let (care, value) = (care & mask, value & mask);
+            let len = cols.n_words() + pad;
+            let mut want = vec![!0u64; len];
+            cols.pattern_into_kernel(bits, care, value, &mut want);
+            check(compare_levels(&want, || {
+                let mut out = vec![!0u64; len];
+                pattern_into(&cols, bits, care, value, &mut out);
+                out
+            }))?;
+        }
+
+        #[test]
+        fn and_terms_at_every_level_equals_the_portable_build(
+            seed in any::<u64>(),
+            n in 0usize..(3 * BLOCK * 64 + 1000),
+            bits in 1u32..=8,
+            terms in prop::collection::vec(
+                (any::<bool>(), any::<u32>(), any::<u32>(), 0usize..1 << 16, 0u8..4, 0usize..4),
+                0..6,
+            ),
+            assign in any::<bool>(),
+            kind in 0u8..4,
+        ) {
+            let codes = codes(seed, n, bits, 7);
+            let cols = BitColumns::new(&codes, bits, GAP);
+            let nw = cols.n_words();
+            let full = super::super::query::low_bits(bits);
+            // shifts inside and across words, up to past the end
+            let shifts: Vec<usize> = terms.iter().map(|t| t.3 % (64 * nw + 130)).collect();
+            let mats: Vec<Vec<u64>> = terms
+                .iter()
+                .enumerate()
+                .map(|(i, t)| bitmap(seed ^ i as u64, nw + t.5, t.4))
+                .collect();
+            let terms: Vec<Term> = terms
+                .iter()
+                .zip(&shifts)
+                .zip(&mats)
+                .filter_map(|((t, &shift), m)| {
+                    if t.0 {
+                        cols.pattern_term(bits, t.1 & full, t.2, shift)
+                    } else {
+                        Some(Term::bitmap(m, shift))
+                    }
+                })
+                .collect();
+            let start = bitmap(!seed, nw, kind);
+            let run = |f: fn(&[Term], &mut [u64], &mut [u64], bool) -> bool| {
+                let mut acc = start.clone();
+                // a dirty scratch buffer: no result may depend on it
+                let mut scratch = bitmap(seed, scratch_words(nw) + 1, 1);
+                let any = f(&terms, &mut acc, &mut scratch, assign);
+                (any, acc)
+            };
+            let want = run(and_terms_kernel);
+            check(compare_levels(&want, || run(and_terms)))?;
+        }
+
+        #[test]
+        fn and_shifted_at_every_level_equals_the_portable_build(
+            seed in any::<u64>(),
+            n in 0usize..1500,
+            shift in 0usize..(64 * 9),
+            extra in 0usize..3,
+            kinds in (0u8..4, 0u8..4),
+        ) {
+            let acc = bitmap(seed, n, kinds.0);
+            let m = bitmap(!seed, n + shift / 64 + 1 + extra, kinds.1);
+            let mut a = acc.clone();
+            let want = (and_shifted_kernel(&mut a, &m, shift), a);
+            check(compare_levels(&want, || {
+                let mut a = acc.clone();
+                (and_shifted(&mut a, &m, shift), a)
+            }))?;
+        }
+
+        #[test]
+        fn pattern_count_at_every_level_equals_the_portable_build(
+            seed in any::<u64>(),
+            // past the 2^16 codes summed per chunk now and then
+            n in prop_oneof![0usize..3000, 60_000usize..140_000],
+            bits in 1u32..=16,
+            care in any::<u32>(),
+            value in any::<u32>(),
+            len_bits in 1u32..=32,
+        ) {
+            let codes = codes(seed, n, bits, u64::MAX);
+            let mut r = words(!seed);
+            let lens: Vec<u32> = (0..n).map(|_| (r() as u32) >> (32 - len_bits)).collect();
+            let care = care & super::super::query::low_bits(bits + 1);
+            let value = if seed % 3 == 0 { value } else { value & care };
+            let want = pattern_count_kernel(&codes, &lens, care, value);
+            check(compare_levels(&want, || pattern_count(&codes, &lens, care, value)))?;
         }
     }
 }

@@ -111,13 +111,14 @@ fn pair_key(a: u32, b: u32) -> u64 {
 /// tested by lookup): ≈ 0.4 ns against ≈ 6 ns, from `relmo bench index
 /// --plans` on a 2-core machine with AVX-512; twice that without AVX2 (the
 /// kernels' SSE2 build). It only chooses between plans that give identical
-/// hits.
+/// hits. The kernels' build is the crate-wide [`crate::simd::level`], so a
+/// level forced or capped there is the one costed here.
 fn word_cost() -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        return 0.07;
+    if crate::simd::level() >= crate::simd::Level::Avx2 {
+        0.07
+    } else {
+        0.14
     }
-    0.14
 }
 
 impl SubIndexSearcher {
