@@ -138,7 +138,7 @@ pub fn rebuild(config: &Config) -> Result<RebuildReport, Error> {
                 record,
                 content_key,
                 ..
-            }) => motions.push((file, record, content_key)),
+            }) => motions.push((file, *record, content_key)),
             Ok(Sidecar::Template { id, record }) => templates.push((id, record)),
         }
     }

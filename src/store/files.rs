@@ -32,7 +32,7 @@ pub enum Sidecar {
     /// A stored motion.
     Motion {
         /// Its catalogue record (the derived fields are recomputed at rebuild).
-        record: MotionRecord,
+        record: Box<MotionRecord>,
         /// The deduplication key it was stored under.
         content_key: String,
         /// The blob of its ASF skeleton (AMC motions).
@@ -44,7 +44,7 @@ pub enum Sidecar {
     /// A stored ASF skeleton.
     Skeleton {
         /// Its record.
-        record: SkeletonRecord,
+        record: Box<SkeletonRecord>,
     },
     /// A stored motion template (its JSON, as the engine writes it).
     Template {
@@ -54,6 +54,10 @@ pub enum Sidecar {
         record: serde_json::Value,
     },
 }
+
+/// One sidecar record as listed: its file (`records/<id>.json`) and the
+/// record, or why it could not be read.
+pub type RecordEntry = (String, Result<Sidecar, String>);
 
 /// Striped locks that make "store a blob" and "remove an unreferenced blob"
 /// atomic with respect to each other for the same hash.
@@ -279,7 +283,7 @@ impl Files {
 
     /// Every sidecar record, in file-name order: `(file name, record or why
     /// it could not be read)`.
-    pub fn records(&self) -> Result<Vec<(String, Result<Sidecar, String>)>, StoreError> {
+    pub fn records(&self) -> Result<Vec<RecordEntry>, StoreError> {
         let dir = self.root.join("records");
         let mut out = Vec::new();
         for e in std::fs::read_dir(&dir).map_err(io(&dir))? {

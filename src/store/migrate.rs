@@ -71,7 +71,7 @@ fn sidecars_and_refs(store: &Store) -> Result<(), StoreError> {
         store.files().put_record(
             &rec.id,
             &Sidecar::Motion {
-                record: rec.clone(),
+                record: Box::new(rec.clone()),
                 content_key: key.clone(),
                 skeleton_blob,
                 task: None,
@@ -82,7 +82,7 @@ fn sidecars_and_refs(store: &Store) -> Result<(), StoreError> {
         store.files().put_record(
             &rec.id,
             &Sidecar::Skeleton {
-                record: rec.clone(),
+                record: Box::new(rec.clone()),
             },
         )?;
     }

@@ -39,7 +39,7 @@ use sled::transaction::{ConflictableTransactionError, TransactionError};
 use sled::Transactional;
 
 pub use codec::{decode_features, encode_features, StoredFeatures};
-pub use files::{Files, Sidecar};
+pub use files::{Files, RecordEntry, Sidecar};
 
 /// The store format this build writes. Older formats are migrated at open.
 pub const FORMAT_VERSION: u32 = 2;
@@ -475,7 +475,7 @@ impl Store {
         self.files.put_record(
             &rec.id,
             &Sidecar::Motion {
-                record: rec.clone(),
+                record: Box::new(rec.clone()),
                 content_key: content_key.to_string(),
                 skeleton_blob: skeleton_blob.map(str::to_string),
                 task: task.map(str::to_string),
@@ -619,7 +619,7 @@ impl Store {
         self.files.put_record(
             &rec.id,
             &Sidecar::Skeleton {
-                record: rec.clone(),
+                record: Box::new(rec.clone()),
             },
         )?;
         self.commit_skeleton(rec)
@@ -761,7 +761,7 @@ impl Rebuild {
     }
 
     /// Every sidecar record of the files.
-    pub fn records(&self) -> Result<Vec<(String, Result<Sidecar, String>)>, StoreError> {
+    pub fn records(&self) -> Result<Vec<files::RecordEntry>, StoreError> {
         self.store.files.records()
     }
 
