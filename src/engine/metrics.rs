@@ -2,6 +2,7 @@
 
 use std::fmt::Write;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// Process-wide counters.
 #[derive(Debug, Default)]
@@ -12,6 +13,45 @@ pub struct Metrics {
     ingest_failures: AtomicU64,
     queries: AtomicU64,
     query_micros: AtomicU64,
+    cpu: Arc<CpuCounters>,
+}
+
+/// Counters of the CPU pool's tasks, shared with the closures themselves
+/// (they may outlive the request that started them).
+#[derive(Debug, Default)]
+pub struct CpuCounters {
+    running: AtomicU64,
+    panics: AtomicU64,
+    cancelled: AtomicU64,
+}
+
+impl CpuCounters {
+    /// Counts a task as running until the guard is dropped (also when the
+    /// task panics).
+    pub fn enter(self: &Arc<Self>) -> RunningTask {
+        self.running.fetch_add(1, Ordering::SeqCst);
+        RunningTask(self.clone())
+    }
+
+    /// Counts a task that panicked.
+    pub fn panicked(&self) {
+        self.panics.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Counts a task stopped by cancellation (client gone, deadline).
+    pub fn cancelled(&self) {
+        self.cancelled.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// A running CPU task ([`CpuCounters::enter`]).
+#[derive(Debug)]
+pub struct RunningTask(Arc<CpuCounters>);
+
+impl Drop for RunningTask {
+    fn drop(&mut self) {
+        self.0.running.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 impl Metrics {
@@ -31,6 +71,26 @@ impl Metrics {
     /// Counts an item that failed to be stored.
     pub fn ingest_failed(&self) {
         self.ingest_failures.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// The CPU task counters (for the closures run on the pool).
+    pub fn cpu(&self) -> &Arc<CpuCounters> {
+        &self.cpu
+    }
+
+    /// CPU tasks running on the pool now.
+    pub fn cpu_tasks_running(&self) -> u64 {
+        self.cpu.running.load(Ordering::SeqCst)
+    }
+
+    /// CPU tasks that panicked since start.
+    pub fn cpu_task_panics(&self) -> u64 {
+        self.cpu.panics.load(Ordering::Relaxed)
+    }
+
+    /// CPU tasks stopped by cancellation since start.
+    pub fn cpu_tasks_cancelled(&self) -> u64 {
+        self.cpu.cancelled.load(Ordering::Relaxed)
     }
 
     /// Counts a query that took `micros`.
@@ -86,6 +146,24 @@ impl Metrics {
                 "Queries answered.",
                 "counter",
                 g(&self.queries),
+            ),
+            (
+                "relmo_cpu_tasks_running",
+                "Tasks running on the CPU pool.",
+                "gauge",
+                self.cpu_tasks_running(),
+            ),
+            (
+                "relmo_cpu_task_panics_total",
+                "CPU tasks that panicked (answered 500; the server went on).",
+                "counter",
+                self.cpu_task_panics(),
+            ),
+            (
+                "relmo_cpu_tasks_cancelled_total",
+                "CPU tasks stopped because their client went away or their deadline passed.",
+                "counter",
+                self.cpu_tasks_cancelled(),
             ),
             (
                 "relmo_query_seconds_total",

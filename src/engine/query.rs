@@ -5,14 +5,29 @@
 //!
 //! Index documents are named by motion id, so the mapping between the two
 //! lives in the index itself.
+//!
+//! The index lock is taken poison-tolerantly: a panic while it is held
+//! (caught on the CPU pool, answered 500) leaves the state as it was and
+//! later queries go on.
 
 use std::collections::HashMap;
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard};
 
-use super::{Engine, Error};
+use super::{faults, Engine, Error};
+use crate::cancel::{Cancel, Cancelled};
 use crate::features::{decimated_span, FeatureMatrix, FeatureSet};
-use crate::index::{DocId, FeatureMask, Mode, MotionIndex, PartialVector, Query, Searcher};
+use crate::index::rank::dtw_score_with_cancel;
+use crate::index::{
+    DocId, DtwRerank, FeatureMask, Hit, Mode, MotionIndex, PartialVector, Plan, Query, Searcher,
+};
 use crate::store::StoreError;
+use crate::templates::matching::CELLS_PER_CHECK;
+
+impl From<Cancelled> for Error {
+    fn from(c: Cancelled) -> Error {
+        Error::Cancelled(c.to_string())
+    }
+}
 
 const INDEX_KEY: &str = "index";
 
@@ -221,6 +236,20 @@ impl Engine {
         &self.index
     }
 
+    /// The index, read-locked; a poisoned lock is taken over (module docs).
+    pub(super) fn read_index(&self) -> RwLockReadGuard<'_, IndexState> {
+        self.index_lock()
+            .read()
+            .unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// The index, write-locked; a poisoned lock is taken over (module docs).
+    pub(super) fn write_index(&self) -> RwLockWriteGuard<'_, IndexState> {
+        self.index_lock()
+            .write()
+            .unwrap_or_else(PoisonError::into_inner)
+    }
+
     /// Adds a stored motion to the index (and persists the index).
     pub(super) fn index_add(
         &self,
@@ -228,7 +257,7 @@ impl Engine {
         name: &str,
         features: &FeatureMatrix,
     ) -> Result<(), Error> {
-        let mut st = self.index_lock().write().expect("index lock");
+        let mut st = self.write_index();
         if st.doc_of.contains_key(motion_id) {
             return Ok(());
         }
@@ -249,7 +278,7 @@ impl Engine {
 
     /// Drops a motion from the index (and persists the index).
     pub(super) fn index_remove(&self, motion_id: &str) -> Result<(), Error> {
-        let mut st = self.index_lock().write().expect("index lock");
+        let mut st = self.write_index();
         if let Some(doc) = Arc::make_mut(&mut st.doc_of).remove(motion_id) {
             st.index.remove(doc);
             Arc::make_mut(&mut st.names).remove(motion_id);
@@ -267,20 +296,22 @@ impl Engine {
     /// motion names it refers to and the index document of each motion.
     fn snapshot(&self) -> Snapshot {
         {
-            let st = self.index_lock().read().expect("index lock");
+            let st = self.read_index();
             if let Some(s) = &st.searcher {
                 return (s.clone(), st.names.clone(), st.doc_of.clone());
             }
         }
-        let mut st = self.index_lock().write().expect("index lock");
-        if st.searcher.is_none() {
-            st.searcher = Some(Arc::new(st.index.searcher()));
-        }
-        (
-            st.searcher.clone().expect("just built"),
-            st.names.clone(),
-            st.doc_of.clone(),
-        )
+        let mut st = self.write_index();
+        let searcher = match &st.searcher {
+            Some(s) => s.clone(),
+            None => {
+                faults::hit("index.write_locked");
+                let s = Arc::new(st.index.searcher());
+                st.searcher = Some(s.clone());
+                s
+            }
+        };
+        (searcher, st.names.clone(), st.doc_of.clone())
     }
 
     /// The current query snapshot (built on first use after a change).
@@ -292,7 +323,7 @@ impl Engine {
     /// [`Engine::prepare_query`]).
     pub fn query(&self, q: &QueryRequest) -> Result<QueryResult, Error> {
         let p = self.prepare_query(q)?;
-        self.run_query(p)
+        self.run_query(p, &Cancel::never())
     }
 
     /// The first, cheap half of [`Engine::query`]: the example's 30 Hz rows
@@ -352,8 +383,10 @@ impl Engine {
         })
     }
 
-    /// The second half of [`Engine::query`]: the search and the hits.
-    pub fn run_query(&self, p: PreparedQuery) -> Result<QueryResult, Error> {
+    /// The second half of [`Engine::query`]: the search and the hits. DTW
+    /// re-ranking checks `cancel` between hits and blocks of cells, and is
+    /// refused beyond `limits.max_dp_cells` before it starts.
+    pub fn run_query(&self, p: PreparedQuery, cancel: &Cancel) -> Result<QueryResult, Error> {
         let PreparedQuery {
             searcher,
             names,
@@ -365,7 +398,14 @@ impl Engine {
             code: "invalid_query",
             message: e.to_string(),
         };
-        let (hits, n_hits) = searcher.search_top(&query, limit).map_err(bad)?;
+        cancel.check()?;
+        let (hits, n_hits) = match &query.rerank {
+            None => searcher.search_top(&query, limit).map_err(bad)?,
+            Some(r) => {
+                let hits = searcher.matches(&query, Plan::Auto).map_err(bad)?;
+                self.rerank_top(&searcher, hits, r, limit, cancel)?
+            }
+        };
         let docs = searcher.documents();
         let hits = hits
             .iter()
@@ -391,6 +431,106 @@ impl Engine {
             took_us,
         })
     }
+}
+
+impl Engine {
+    /// DTW re-ranking of `hits` ([`rerank`]), refused beyond
+    /// `limits.max_dp_cells` (example frames × hit frames, summed) before
+    /// any DTW runs.
+    fn rerank_top(
+        &self,
+        searcher: &Searcher,
+        hits: Vec<Hit>,
+        r: &DtwRerank,
+        limit: usize,
+        cancel: &Cancel,
+    ) -> Result<(Vec<Hit>, usize), Error> {
+        let frames: u64 = hits
+            .iter()
+            .map(|h| u64::from(h.end_frame.saturating_sub(h.start_frame)) + 1)
+            .sum();
+        let cells = frames.saturating_mul(r.rows.len() as u64);
+        self.check_dp_cells(
+            cells,
+            &format!(
+                "DTW re-ranking of {} hits ({frames} frames) against a {}-frame example",
+                hits.len(),
+                r.rows.len()
+            ),
+        )?;
+        Ok(rerank(searcher, hits, r, limit, cancel)?)
+    }
+
+    /// `Err(LimitExceeded)` naming `limits.max_dp_cells` when `cells` DP
+    /// cells are more than one request may compute.
+    pub(super) fn check_dp_cells(&self, cells: u64, what: &str) -> Result<(), Error> {
+        let max = self.config.limits.max_dp_cells;
+        if cells > max {
+            return Err(Error::LimitExceeded {
+                limit: "limits.max_dp_cells",
+                message: format!(
+                    "{what} needs {cells} DTW cells, more than the {max} one request may compute"
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// DTW re-ranking of `hits` (the unranked [`Searcher::matches`] of a query
+/// with `r`) and the `limit` best, with native frame ranges: the same hits
+/// in the same order as [`Searcher::search_top`], checking `cancel` between
+/// blocks of cells. Also returns the number of hits before the limit.
+fn rerank(
+    searcher: &Searcher,
+    mut hits: Vec<Hit>,
+    r: &DtwRerank,
+    limit: usize,
+    cancel: &Cancel,
+) -> Result<(Vec<Hit>, usize), Cancelled> {
+    use rayon::prelude::*;
+    let score = |h: &mut Hit, every: &mut crate::cancel::Every<'_>| {
+        let rows = searcher.frame_rows(h.doc, h.start_frame, h.end_frame);
+        h.score = dtw_score_with_cancel(&r.rows, &rows, r.mask, every)?;
+        Ok::<(), Cancelled>(())
+    };
+    let budget = CELLS_PER_CHECK as u64;
+    cancel.check()?;
+    if hits.len() > 32 {
+        hits.par_iter_mut()
+            .try_for_each_init(|| cancel.every(budget), |e, h| score(h, e))?;
+    } else {
+        let mut e = cancel.every(budget);
+        for h in &mut hits {
+            score(h, &mut e)?;
+        }
+    }
+    let total = hits.len();
+    keep_best(&mut hits, limit, |h| {
+        rank_key(h.score, h.doc, h.start_frame, h.end_frame)
+    });
+    let docs = searcher.documents();
+    for h in &mut hits {
+        if let Some(d) = docs.get(&h.doc) {
+            (h.native_start_frame, h.native_end_frame) = d.native_range(h.start_frame, h.end_frame);
+        }
+    }
+    Ok((hits, total))
+}
+
+/// The rank order of hits (as the index's `search_top`): score descending,
+/// then document, start and end frame.
+fn rank_key(score: f64, doc: DocId, start: u32, end: u32) -> (u64, DocId, u32, u32) {
+    (u64::MAX - score.max(0.0).to_bits(), doc, start, end)
+}
+
+/// Keeps the `limit` smallest of `v` by `key`, sorted.
+fn keep_best<T, K: Ord>(v: &mut Vec<T>, limit: usize, key: impl Fn(&T) -> K + Copy) {
+    if limit < v.len() {
+        v.select_nth_unstable_by_key(limit, key);
+        v.truncate(limit);
+    }
+    v.sort_unstable_by_key(key);
 }
 
 fn range_error(from: usize, to: usize, n: usize) -> Error {
@@ -514,6 +654,40 @@ mod tests {
             }
             assert_eq!(p.candidates(), want, "{mode:?}");
             assert_eq!(p.is_small(), want <= SMALL_QUERY_CANDIDATES);
+        }
+    }
+
+    #[test]
+    fn cancellable_reranking_equals_the_index_reranking() {
+        let set = FeatureSet::standard();
+        let rows = runs_of_random_rows(2000, 4, 0x1234_5678_9abc_def1, set.mask() & 0xff_c000);
+        let fm = FeatureMatrix::from_rows(30.0, rows.clone(), set.mask(), set.mirror_permutation());
+        let mut index = MotionIndex::standard();
+        index.add_motion("a", &fm).unwrap();
+        index.add_motion("b", &fm.frames(500, 1999)).unwrap();
+        let searcher = index.searcher();
+        let legs = FeatureMask::parse("lower").unwrap();
+        for (from, len) in [(100, 12), (640, 30), (1500, 5)] {
+            let q = Query::from_example(
+                searcher.layout(),
+                &rows[from..from + len],
+                legs,
+                Mode::Fuzzy,
+            )
+            .unwrap()
+            .with_dtw_rerank(rows[from..from + len].to_vec(), legs);
+            let r = q.rerank.clone().unwrap();
+            let live = Cancel::new();
+            for limit in [1, 5, 1000] {
+                let want = searcher.search_top(&q, limit).unwrap();
+                let hits = searcher.matches(&q, Plan::Auto).unwrap();
+                assert!(want.1 > 0);
+                let got = rerank(&searcher, hits, &r, limit, &live).unwrap();
+                assert_eq!(got, want, "example {from}+{len}, limit {limit}");
+            }
+            live.cancel();
+            let hits = searcher.matches(&q, Plan::Auto).unwrap();
+            assert!(rerank(&searcher, hits, &r, 5, &live).is_err());
         }
     }
 

@@ -299,39 +299,43 @@ pub async fn annotation_picture(
     let rec = engine.motion(&motion_id)?;
     let e = engine.clone();
     let bytes = engine
-        .cpu(move || -> Result<Vec<u8>, Error> {
-            let r = e.annotate(&motion_id, template_ids.as_deref(), tau, 1)?;
-            let chart = CurveChart {
-                fps: r.fps,
-                series: r
-                    .curves
-                    .iter()
-                    .map(|(label, v)| CurveSeries {
-                        label: label.clone(),
-                        values: v.iter().map(|x| x.unwrap_or(f64::INFINITY)).collect(),
-                    })
-                    .collect(),
-                tau,
-                hits: r
-                    .hits
-                    .iter()
-                    .map(|h| CurveHit {
-                        label: h.label.clone(),
-                        start_frame: h.start_frame,
-                        end_frame: h.end_frame,
-                        cost: h.cost,
-                    })
-                    .collect(),
-            };
-            let title = format!(
-                "{}: Δ curves of {}, {} at τ = {tau}",
-                rec.name,
-                render::count_noun(chart.series.len(), "template"),
-                render::count_noun(chart.hits.len(), "hit")
-            );
-            let pic = render::curves(&chart, &options(width, Some(title))).map_err(render_err)?;
-            pic.encode(format).map_err(render_err)
-        })
+        .cpu_cancellable(
+            super::queries::request_deadline(&engine),
+            move |c| -> Result<Vec<u8>, Error> {
+                let r = e.annotate(&motion_id, template_ids.as_deref(), tau, 1, c)?;
+                let chart = CurveChart {
+                    fps: r.fps,
+                    series: r
+                        .curves
+                        .iter()
+                        .map(|(label, v)| CurveSeries {
+                            label: label.clone(),
+                            values: v.iter().map(|x| x.unwrap_or(f64::INFINITY)).collect(),
+                        })
+                        .collect(),
+                    tau,
+                    hits: r
+                        .hits
+                        .iter()
+                        .map(|h| CurveHit {
+                            label: h.label.clone(),
+                            start_frame: h.start_frame,
+                            end_frame: h.end_frame,
+                            cost: h.cost,
+                        })
+                        .collect(),
+                };
+                let title = format!(
+                    "{}: Δ curves of {}, {} at τ = {tau}",
+                    rec.name,
+                    render::count_noun(chart.series.len(), "template"),
+                    render::count_noun(chart.hits.len(), "hit")
+                );
+                let pic =
+                    render::curves(&chart, &options(width, Some(title))).map_err(render_err)?;
+                pic.encode(format).map_err(render_err)
+            },
+        )
         .await??;
     Ok(picture_response(format, bytes))
 }

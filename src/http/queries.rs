@@ -9,8 +9,9 @@ use utoipa::ToSchema;
 use super::error::{ApiError, ApiResult, CommonErrors};
 use super::extract::{Json, Query};
 use super::AppState;
-use crate::engine::query::{Example, QueryRequest, QueryResult};
-use crate::engine::Error;
+use crate::cancel::Cancel;
+use crate::engine::query::{Example, PreparedQuery, QueryRequest, QueryResult};
+use crate::engine::{faults, Engine, Error};
 use crate::index::{FeatureMask, Mode, PartialVector};
 
 /// A clip sent with the query instead of a stored motion.
@@ -69,6 +70,23 @@ pub struct QueryBody {
     pub rank: Option<String>,
     /// Most hits returned (default 50, at most 10000).
     pub limit: Option<usize>,
+}
+
+/// The deadline of CPU work started by a request: `server.request_timeout_s`
+/// (the request's own timeout drops it then too; this stops work that
+/// nobody awaits any more even if it was handed on).
+pub(crate) fn request_deadline(engine: &Engine) -> Option<std::time::Duration> {
+    Some(std::time::Duration::from_secs(
+        engine.config().server.request_timeout_s,
+    ))
+}
+
+/// Where a query is answered.
+enum Stage {
+    /// Here, already (small).
+    Done(QueryResult),
+    /// On the CPU pool.
+    Pool(PreparedQuery),
 }
 
 fn invalid(msg: impl Into<String>) -> ApiError {
@@ -149,13 +167,27 @@ pub async fn run_query(
         limit,
     };
     // A small query runs right here (well under 0.1 ms); a large one, or one
-    // with DTW re-ranking, on the CPU pool so it never holds up this worker.
-    let prepared = engine.prepare_query(&req)?;
-    let result = if prepared.is_small() {
-        engine.run_query(prepared)?
-    } else {
-        let e = engine.clone();
-        engine.cpu(move || e.run_query(prepared)).await??
+    // with DTW re-ranking, on the CPU pool so it never holds up this worker,
+    // stopped when the client goes away or the deadline passes. A panic here
+    // is caught as on the pool: 500, and the server goes on.
+    let stage =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<Stage, Error> {
+            let prepared = engine.prepare_query(&req)?;
+            Ok(if prepared.is_small() {
+                Stage::Done(engine.run_query(prepared, &Cancel::never())?)
+            } else {
+                Stage::Pool(prepared)
+            })
+        }))
+        .map_err(|p| faults::contained("query", engine.metrics().cpu(), p))??;
+    let result = match stage {
+        Stage::Done(r) => r,
+        Stage::Pool(prepared) => {
+            let e = engine.clone();
+            engine
+                .cpu_cancellable(request_deadline(&engine), move |c| e.run_query(prepared, c))
+                .await??
+        }
     };
     match picture {
         Some(format) => super::pictures::query_picture(engine, result, format, pq.width).await,

@@ -8,6 +8,7 @@ use utoipa::ToSchema;
 
 use super::error::{ApiResult, CommonErrors};
 use super::extract::{Json, Path, Query};
+use super::queries::request_deadline;
 use super::AppState;
 use crate::engine::templates::{
     AnnotationResult, ClassRank, ExampleRef, TemplateHit, TemplateRecord,
@@ -38,7 +39,9 @@ pub async fn learn(
 ) -> ApiResult<(StatusCode, Json<TemplateRecord>)> {
     let e = engine.clone();
     let rec = engine
-        .cpu(move || e.learn_template(&b.name, b.examples, b.delta, b.mirrored))
+        .cpu_cancellable(request_deadline(&engine), move |c| {
+            e.learn_template(&b.name, b.examples, b.delta, b.mirrored, c)
+        })
         .await??;
     Ok((StatusCode::CREATED, Json(rec)))
 }
@@ -149,11 +152,11 @@ pub async fn retrieve(
     };
     let e = engine.clone();
     let (hits, cells_computed, cells_total) = engine
-        .cpu(move || {
+        .cpu_cancellable(request_deadline(&engine), move |c| {
             if keyframes {
-                e.retrieve_keyframes(&id, tau, limit)
+                e.retrieve_keyframes(&id, tau, limit, c)
             } else {
-                e.retrieve(&id, tau, limit)
+                e.retrieve(&id, tau, limit, c)
             }
         })
         .await??;
@@ -209,12 +212,13 @@ pub async fn annotate(
     }
     let e = engine.clone();
     let r = engine
-        .cpu(move || {
+        .cpu_cancellable(request_deadline(&engine), move |c| {
             e.annotate(
                 &b.motion_id,
                 b.template_ids.as_deref(),
                 b.tau.unwrap_or(0.1),
                 b.curve_step.unwrap_or(1),
+                c,
             )
         })
         .await??;
@@ -248,7 +252,9 @@ pub async fn classify(
 ) -> ApiResult<Json<ClassifyResult>> {
     let e = engine.clone();
     let ranking = engine
-        .cpu(move || e.classify(&b.example, b.template_ids.as_deref()))
+        .cpu_cancellable(request_deadline(&engine), move |c| {
+            e.classify(&b.example, b.template_ids.as_deref(), c)
+        })
         .await??;
     Ok(Json(ClassifyResult { ranking }))
 }

@@ -13,6 +13,10 @@
 //!   the query's 30 Hz frames and the hit's frames on the selected features,
 //!   local cost = Hamming distance / number of selected features, steps
 //!   (1,0), (0,1), (1,1), total cost divided by n + m; score = 1 − cost.
+//!   [`dtw_score_with_cancel`] is the same score checking a cancellation
+//!   token between rows.
+
+use crate::cancel::{Cancelled, Every};
 
 /// Segment-length agreement exp(−mean |ln(ℓ′ₙ/ℓₙ)|) (module docs); 1 when
 /// `query` is empty. `hit` yields ℓ′_0 … ℓ′_N (extra or missing items are
@@ -94,15 +98,51 @@ fn ln_table() -> &'static [f64] {
 /// (module docs), in [0, 1]; 1 when either is empty or the mask is empty.
 /// O(n·m) time, O(m) memory.
 pub fn dtw_cost(a: &[u64], b: &[u64], mask: u64) -> f64 {
+    match dtw_cost_ticking(a, b, mask, |_| Ok(())) {
+        Ok(c) => c,
+        Err(_) => unreachable!("never cancelled"),
+    }
+}
+
+/// [`dtw_cost`] counting its cells in `every` (one tick per row of the
+/// table), which checks a cancellation token once per budget; the same
+/// cost to the bit.
+pub fn dtw_cost_with_cancel(
+    a: &[u64],
+    b: &[u64],
+    mask: u64,
+    every: &mut Every<'_>,
+) -> Result<f64, Cancelled> {
+    dtw_cost_ticking(a, b, mask, |cells| every.tick(cells))
+}
+
+/// 1 − [`dtw_cost_with_cancel`].
+pub fn dtw_score_with_cancel(
+    query: &[u64],
+    hit: &[u64],
+    mask: u64,
+    every: &mut Every<'_>,
+) -> Result<f64, Cancelled> {
+    Ok(1.0 - dtw_cost_with_cancel(query, hit, mask, every)?)
+}
+
+#[inline(always)]
+fn dtw_cost_ticking(
+    a: &[u64],
+    b: &[u64],
+    mask: u64,
+    mut tick: impl FnMut(u64) -> Result<(), Cancelled>,
+) -> Result<f64, Cancelled> {
     let bits = mask.count_ones();
     if a.is_empty() || b.is_empty() || bits == 0 {
-        return 1.0;
+        return Ok(1.0);
     }
     let cost = |x: u64, y: u64| ((x ^ y) & mask).count_ones();
     let m = b.len();
     let mut prev = vec![u32::MAX; m];
     let mut cur = vec![0u32; m];
     for (i, &x) in a.iter().enumerate() {
+        tick(m as u64)?;
         for j in 0..m {
             let c = cost(x, b[j]);
             let best = if i == 0 && j == 0 {
@@ -117,7 +157,7 @@ pub fn dtw_cost(a: &[u64], b: &[u64], mask: u64) -> f64 {
         }
         std::mem::swap(&mut prev, &mut cur);
     }
-    prev[m - 1] as f64 / (bits as f64 * (a.len() + m) as f64)
+    Ok(prev[m - 1] as f64 / (bits as f64 * (a.len() + m) as f64))
 }
 
 /// 1 − [`dtw_cost`]: 1 for identical sequences.
@@ -150,5 +190,16 @@ mod tests {
         // bits outside the mask are ignored
         assert_eq!(dtw_cost(&[0b10], &[0b00], 0b01), 0.0);
         assert_eq!(dtw_cost(&[], &[1], 1), 1.0);
+    }
+
+    #[test]
+    fn cancellable_dtw_is_the_same_and_stops() {
+        let q = [0b00, 0b01, 0b11, 0b10];
+        let h = [0b00, 0b11, 0b01, 0b01, 0b11];
+        let live = crate::cancel::Cancel::new();
+        let got = dtw_score_with_cancel(&q, &h, 0b11, &mut live.every(3)).unwrap();
+        assert_eq!(got.to_bits(), dtw_score(&q, &h, 0b11).to_bits());
+        live.cancel();
+        assert!(dtw_score_with_cancel(&q, &h, 0b11, &mut live.every(3)).is_err());
     }
 }

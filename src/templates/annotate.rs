@@ -18,6 +18,7 @@ use rayon::prelude::*;
 
 use super::matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher, Scratch};
 use super::prefilter::{candidate_windows, PrefilterParams, PrefilterStats};
+use crate::cancel::{Cancel, Cancelled};
 
 /// One labelled interval of an [`Annotation`].
 #[derive(Debug, Clone, PartialEq)]
@@ -66,14 +67,28 @@ pub struct RetrievalHit {
 
 /// Annotates one motion (its 30 Hz feature rows) with many class MTs.
 pub fn annotate(matchers: &[Matcher], rows: &[u64], fps: f64, params: &HitParams) -> Annotation {
+    match annotate_with_cancel(matchers, rows, fps, params, &Cancel::never()) {
+        Ok(a) => a,
+        Err(_) => unreachable!("never cancelled"),
+    }
+}
+
+/// [`annotate`] checking `cancel` between blocks of DP cells.
+pub fn annotate_with_cancel(
+    matchers: &[Matcher],
+    rows: &[u64],
+    fps: f64,
+    params: &HitParams,
+    cancel: &Cancel,
+) -> Result<Annotation, Cancelled> {
     let per_class: Vec<(DistanceCurve, Vec<Hit>)> = matchers
         .par_iter()
         .map(|m| {
-            let c = m.curve(rows);
+            let c = m.curve_cancellable(rows, cancel)?;
             let h = extract_hits(&c, params);
-            (c, h)
+            Ok((c, h))
         })
-        .collect();
+        .collect::<Result<_, Cancelled>>()?;
     let mut hits = Vec::new();
     let mut curves = Vec::with_capacity(matchers.len());
     for (m, (c, h)) in matchers.iter().zip(per_class) {
@@ -91,12 +106,12 @@ pub fn annotate(matchers: &[Matcher], rows: &[u64], fps: f64, params: &HitParams
             .then(a.cost.total_cmp(&b.cost))
     });
     let segments = resolve_overlaps(&hits);
-    Annotation {
+    Ok(Annotation {
         fps,
         curves,
         hits,
         segments,
-    }
+    })
 }
 
 /// Competing classes resolved by lowest cost (algorithms.md §7.7; the
@@ -130,15 +145,32 @@ pub fn resolve_overlaps(hits: &[LabelledHit]) -> Vec<LabelledHit> {
 /// Ranks all classes for one clip by min Δ_C over the clip, lowest first
 /// (ties keep the matchers' order).
 pub fn classify(matchers: &[Matcher], rows: &[u64]) -> Vec<ClassScore> {
+    match classify_with_cancel(matchers, rows, &Cancel::never()) {
+        Ok(s) => s,
+        Err(_) => unreachable!("never cancelled"),
+    }
+}
+
+/// [`classify`] checking `cancel` between blocks of DP cells.
+pub fn classify_with_cancel(
+    matchers: &[Matcher],
+    rows: &[u64],
+    cancel: &Cancel,
+) -> Result<Vec<ClassScore>, Cancelled> {
     let mut scores: Vec<ClassScore> = matchers
         .par_iter()
-        .map(|m| ClassScore {
-            label: m.name().to_string(),
-            cost: m.curve(rows).min().map_or(f64::INFINITY, |(_, v)| v),
+        .map(|m| {
+            Ok(ClassScore {
+                label: m.name().to_string(),
+                cost: m
+                    .curve_cancellable(rows, cancel)?
+                    .min()
+                    .map_or(f64::INFINITY, |(_, v)| v),
+            })
         })
-        .collect();
+        .collect::<Result<_, Cancelled>>()?;
     scores.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-    scores
+    Ok(scores)
 }
 
 fn sort_hits(hits: &mut [RetrievalHit]) {
@@ -154,24 +186,39 @@ fn sort_hits(hits: &mut [RetrievalHit]) {
 /// All hits of one MT in many documents (30 Hz rows each), sorted by cost,
 /// at most `params.max_hits` in all (the toolbox's global cap).
 pub fn retrieve(matcher: &Matcher, docs: &[&[u64]], params: &HitParams) -> Vec<RetrievalHit> {
-    let mut hits: Vec<RetrievalHit> = docs
+    match retrieve_with_cancel(matcher, docs, params, &Cancel::never()) {
+        Ok(h) => h,
+        Err(_) => unreachable!("never cancelled"),
+    }
+}
+
+/// [`retrieve`] checking `cancel` before every document and between blocks
+/// of DP cells.
+pub fn retrieve_with_cancel(
+    matcher: &Matcher,
+    docs: &[&[u64]],
+    params: &HitParams,
+    cancel: &Cancel,
+) -> Result<Vec<RetrievalHit>, Cancelled> {
+    let per_doc: Vec<Vec<RetrievalHit>> = docs
         .par_iter()
         .enumerate()
         .map_init(
             || (Scratch::default(), DistanceCurve::default()),
             |(scratch, curve), (doc, rows)| {
-                matcher.curve_with(rows, scratch, curve);
-                extract_hits(curve, params)
+                cancel.check()?;
+                matcher.curve_with_cancel(rows, scratch, curve, cancel)?;
+                Ok(extract_hits(curve, params)
                     .into_iter()
                     .map(|hit| RetrievalHit { doc, hit })
-                    .collect::<Vec<_>>()
+                    .collect::<Vec<_>>())
             },
         )
-        .flatten()
-        .collect();
+        .collect::<Result<_, Cancelled>>()?;
+    let mut hits: Vec<RetrievalHit> = per_doc.into_iter().flatten().collect();
     sort_hits(&mut hits);
     hits.truncate(params.max_hits);
-    hits
+    Ok(hits)
 }
 
 /// [`retrieve`] with lower-bound preselection: per document, the DP runs only

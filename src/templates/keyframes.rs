@@ -49,6 +49,7 @@ use rayon::prelude::*;
 use super::matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher, Scratch};
 use super::prefilter::PrefilterStats;
 use super::template::{MotionTemplate, QuantizedTemplate};
+use crate::cancel::{Cancel, Cancelled};
 use crate::index::{DocId, Searcher};
 use crate::segment::BitProjection;
 
@@ -392,8 +393,43 @@ pub fn retrieve_keyframes(
     params: &HitParams,
     kp: &KeyframeParams,
 ) -> (Vec<IndexedHit>, PrefilterStats) {
+    let windows = keyframe_windows(template, searcher, kp);
+    match retrieve_in_windows(matcher, searcher, &windows, params, &Cancel::never()) {
+        Ok(r) => r,
+        Err(_) => unreachable!("never cancelled"),
+    }
+}
+
+/// Steps 1–4 of [`retrieve_keyframes`]: the keyframes of `template` and
+/// the candidate windows of their chains (index work only, no DP).
+pub fn keyframe_windows(
+    template: &MotionTemplate,
+    searcher: &Searcher,
+    kp: &KeyframeParams,
+) -> Vec<KeyframeWindow> {
     let kfs = choose_keyframes(template, searcher.layout(), kp);
-    let windows = candidate_windows(searcher, &kfs, kp);
+    candidate_windows(searcher, &kfs, kp)
+}
+
+/// The DP cells step 5 computes on `windows` for a template of `n`
+/// (expanded) columns: known before the DP runs, for size limits.
+pub fn window_cells(windows: &[KeyframeWindow], n: usize) -> u64 {
+    windows
+        .iter()
+        .map(|w| u64::from(w.end - w.start))
+        .sum::<u64>()
+        .saturating_mul(n as u64)
+}
+
+/// Step 5 of [`retrieve_keyframes`] on the windows of [`keyframe_windows`],
+/// checking `cancel` before every document and between blocks of DP cells.
+pub fn retrieve_in_windows(
+    matcher: &Matcher,
+    searcher: &Searcher,
+    windows: &[KeyframeWindow],
+    params: &HitParams,
+    cancel: &Cancel,
+) -> Result<(Vec<IndexedHit>, PrefilterStats), Cancelled> {
     let n = matcher.len();
     // windows grouped by document, in document order
     let mut groups: Vec<&[KeyframeWindow]> = Vec::new();
@@ -408,6 +444,7 @@ pub fn retrieve_keyframes(
         .map_init(
             || (Scratch::default(), DistanceCurve::default()),
             |(scratch, part), ws| {
+                cancel.check()?;
                 let doc = ws[0].doc;
                 let m = searcher.documents()[&doc].n_frames_30 as usize;
                 let mut curve = DistanceCurve {
@@ -417,7 +454,7 @@ pub fn retrieve_keyframes(
                 let mut cells = 0u64;
                 for w in ws.iter() {
                     let rows = searcher.frame_rows(doc, w.start, w.end - 1);
-                    matcher.curve_with(&rows, scratch, part);
+                    matcher.curve_with_cancel(&rows, scratch, part, cancel)?;
                     cells += (rows.len() * n) as u64;
                     for (k, (&v, &s)) in part.values.iter().zip(&part.starts).enumerate() {
                         curve.values[w.start as usize + k] = v;
@@ -428,10 +465,10 @@ pub fn retrieve_keyframes(
                     .into_iter()
                     .map(|hit| IndexedHit { doc, hit })
                     .collect();
-                (hits, cells)
+                Ok((hits, cells))
             },
         )
-        .collect();
+        .collect::<Result<_, Cancelled>>()?;
     let mut stats = PrefilterStats {
         cells_total: searcher
             .documents()
@@ -455,7 +492,7 @@ pub fn retrieve_keyframes(
             .then(a.hit.end_frame.cmp(&b.hit.end_frame))
     });
     hits.truncate(params.max_hits);
-    (hits, stats)
+    Ok((hits, stats))
 }
 
 #[cfg(test)]

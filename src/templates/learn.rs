@@ -11,8 +11,10 @@
 //! and reproduces the toolbox's templates bit for bit (see
 //! `tests/templates_golden.rs`).
 
+use super::matching::CELLS_PER_CHECK;
 use super::template::{bool_columns, round_half_away, MotionTemplate};
 use super::TemplateError;
+use crate::cancel::{Cancel, Cancelled, Every};
 use crate::features::FeatureMatrix;
 
 /// Parameters of [`learn_template`] (defaults: the toolbox's, algorithms.md §7.2).
@@ -72,6 +74,18 @@ pub fn learn_template(
     clips: &[FeatureMatrix],
     opts: &LearnOptions,
 ) -> Result<(MotionTemplate, LearnReport), TemplateError> {
+    learn_template_with_cancel(name, clips, opts, &Cancel::never())
+}
+
+/// [`learn_template`] checking `cancel` between blocks of DTW cells: a
+/// cancelled token gives [`TemplateError::Cancelled`]. The result is the
+/// same to the bit.
+pub fn learn_template_with_cancel(
+    name: &str,
+    clips: &[FeatureMatrix],
+    opts: &LearnOptions,
+    cancel: &Cancel,
+) -> Result<(MotionTemplate, LearnReport), TemplateError> {
     let first = clips
         .first()
         .ok_or_else(|| TemplateError::Invalid("no training clips".into()))?;
@@ -120,7 +134,7 @@ pub fn learn_template(
             ));
         }
     }
-    learn_from_templates(name, &inputs, opts)
+    learn_from_templates_with_cancel(name, &inputs, opts, cancel)
 }
 
 /// The core of [`learn_template`] on real-valued weighted inputs (for
@@ -130,6 +144,16 @@ pub fn learn_from_templates(
     name: &str,
     inputs: &[MotionTemplate],
     opts: &LearnOptions,
+) -> Result<(MotionTemplate, LearnReport), TemplateError> {
+    learn_from_templates_with_cancel(name, inputs, opts, &Cancel::never())
+}
+
+/// [`learn_from_templates`] checking `cancel` ([`learn_template_with_cancel`]).
+pub fn learn_from_templates_with_cancel(
+    name: &str,
+    inputs: &[MotionTemplate],
+    opts: &LearnOptions,
+    cancel: &Cancel,
 ) -> Result<(MotionTemplate, LearnReport), TemplateError> {
     let first = inputs
         .first()
@@ -159,6 +183,8 @@ pub fn learn_from_templates(
     let mut err_max = opts.error_threshold + 1.0;
     let mut err_prev = 0.0;
     let mut dtw = DtwScratch::default();
+    let mut every = cancel.every(CELLS_PER_CHECK as u64);
+    cancel.check()?;
     while report.iterations < opts.max_iterations
         && err_max > opts.error_threshold
         && err_prev != err_max
@@ -171,7 +197,7 @@ pub fn learn_from_templates(
             let order: Vec<usize> = std::iter::once(r)
                 .chain((0..n_seq).filter(|&s| s != r))
                 .collect();
-            let (t, cost) = reference_template(&seqs, &order, f, &mut dtw);
+            let (t, cost) = reference_template(&seqs, &order, f, &mut dtw, &mut every)?;
             let t = balance(&t, f);
             let total: f64 = t.weights.iter().fold(0.0, |a, &w| a + w);
             for (slot, &s) in order.iter().enumerate() {
@@ -206,14 +232,15 @@ fn reference_template(
     order: &[usize],
     f: usize,
     dtw: &mut DtwScratch,
-) -> (Seq, Vec<f64>) {
+    every: &mut Every<'_>,
+) -> Result<(Seq, Vec<f64>), Cancelled> {
     let v = &seqs[order[0]];
     let n = v.len();
     let mut warped: Vec<Seq> = Vec::with_capacity(order.len());
     let mut costs = vec![0.0; order.len()];
     warped.push(v.clone());
     for (slot, &s) in order.iter().enumerate().skip(1) {
-        let (w, cost) = warp_onto(v, &seqs[s], f, dtw);
+        let (w, cost) = warp_onto(v, &seqs[s], f, dtw, every)?;
         costs[slot] = cost;
         warped.push(w);
     }
@@ -237,29 +264,42 @@ fn reference_template(
     }
     let k = order.len() as f64;
     let weights = wsum.iter().map(|&w| w / k).collect();
-    (
+    Ok((
         Seq {
             values: acc,
             weights,
         },
         costs,
-    )
+    ))
 }
 
+/// Buffers of [`warp_onto`]: two rows of D (the previous and the current),
+/// the n × m step table E (one byte per cell) and the path.
 #[derive(Default)]
 struct DtwScratch {
-    d: Vec<f64>,
+    prev: Vec<f64>,
+    cur: Vec<f64>,
     e: Vec<u8>,
     path: Vec<(usize, usize)>,
 }
 
 /// Classic DTW of `w` against the reference `v` (algorithms.md §7.2.1) and
 /// the warp of `w` onto `v`'s time axis (§7.2.2). Returns the warped sequence
-/// (length of `v`) and D(n, m).
-fn warp_onto(v: &Seq, w: &Seq, f: usize, s: &mut DtwScratch) -> (Seq, f64) {
+/// (length of `v`) and D(n, m). D is kept two rows at a time (the same
+/// arithmetic in the same order as the full table); `every` counts the
+/// cells and checks for cancellation.
+fn warp_onto(
+    v: &Seq,
+    w: &Seq,
+    f: usize,
+    s: &mut DtwScratch,
+    every: &mut Every<'_>,
+) -> Result<(Seq, f64), Cancelled> {
     let (n, m) = (v.len(), w.len());
-    s.d.clear();
-    s.d.resize(n * m, 0.0);
+    s.prev.clear();
+    s.prev.resize(m, 0.0);
+    s.cur.clear();
+    s.cur.resize(m, 0.0);
     s.e.clear();
     s.e.resize(n * m, 0);
     let inv_f = f as f64;
@@ -273,23 +313,24 @@ fn warp_onto(v: &Seq, w: &Seq, f: usize, s: &mut DtwScratch) -> (Seq, f64) {
         }
         c * ((v.weights[i] + w.weights[j]) / 2.0)
     };
-    let d = &mut s.d;
+    let (mut prev, mut cur) = (&mut s.prev, &mut s.cur);
     let e = &mut s.e;
-    // Row-major n × m, index i * m + j.
-    d[0] = cost(0, 0);
-    for i in 1..n {
-        d[i * m] = d[(i - 1) * m] + cost(i, 0);
-        e[i * m] = 3;
-    }
+    // D(i, j) is row i of the table, index j; E is row-major n × m, index
+    // i * m + j. Row 0 and column 0 as in the full table.
+    every.tick(m as u64)?;
+    prev[0] = cost(0, 0);
     for j in 1..m {
-        d[j] = d[j - 1] + cost(0, j);
+        prev[j] = prev[j - 1] + cost(0, j);
         e[j] = 2;
     }
     for i in 1..n {
+        every.tick(m as u64)?;
+        cur[0] = prev[0] + cost(i, 0);
+        e[i * m] = 3;
         for j in 1..m {
-            let diag = d[(i - 1) * m + j - 1];
-            let horz = d[i * m + j - 1];
-            let vert = d[(i - 1) * m + j];
+            let diag = prev[j - 1];
+            let horz = cur[j - 1];
+            let vert = prev[j];
             let (mut best, mut choice) = (diag, 1u8);
             if horz < best {
                 best = horz;
@@ -299,11 +340,12 @@ fn warp_onto(v: &Seq, w: &Seq, f: usize, s: &mut DtwScratch) -> (Seq, f64) {
                 best = vert;
                 choice = 3;
             }
-            d[i * m + j] = best + cost(i, j);
+            cur[j] = best + cost(i, j);
             e[i * m + j] = choice;
         }
+        std::mem::swap(&mut prev, &mut cur);
     }
-    let total = d[n * m - 1];
+    let total = prev[m - 1];
     // Backtrack from (n, m): follow E while both indices are > 1, then walk
     // straight to (1, 1).
     let path = &mut s.path;
@@ -375,7 +417,7 @@ fn warp_onto(v: &Seq, w: &Seq, f: usize, s: &mut DtwScratch) -> (Seq, f64) {
         }
         p = q;
     }
-    (Seq { values, weights }, total)
+    Ok((Seq { values, weights }, total))
 }
 
 /// Balancing of the time axis (§7.2.4): expand, contract, expand.

@@ -21,6 +21,7 @@
 //! straightforward float version with a full table, for tests.
 
 use super::template::QuantizedTemplate;
+use crate::cancel::{Cancel, Cancelled};
 
 /// Δ_C of one template over one document (§7.4): `values[j]` = D(n − 1, j),
 /// the cost of the best match ending at frame j (`f64::INFINITY` where no
@@ -187,13 +188,19 @@ pub struct Matcher {
 }
 
 /// Reusable buffers of [`Matcher::curve_with`] (three DP columns of costs
-/// and starts, padded by one cell).
+/// and starts, padded by one cell, and the document frame the next block of
+/// frames starts at).
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
     d: [Vec<f64>; 3],
     s: [Vec<u64>; 3],
     cost: Vec<f64>,
+    j0: u64,
 }
+
+/// DP cells (template columns × frames) between two cancellation checks of
+/// [`Matcher::curve_with_cancel`]: a few milliseconds of work.
+pub const CELLS_PER_CHECK: usize = 1 << 22;
 
 impl Matcher {
     /// Prepares `template` (expanded by its weights first, §7.4).
@@ -265,12 +272,55 @@ impl Matcher {
 
     /// [`Matcher::curve`] into reused buffers (no allocation once they are large enough).
     pub fn curve_with(&self, rows: &[u64], scratch: &mut Scratch, out: &mut DistanceCurve) {
+        // Never cancelled: the DP runs in one block, as it always did.
+        let done = self.curve_with_cancel(rows, scratch, out, &Cancel::never());
+        debug_assert!(done.is_ok());
+    }
+
+    /// [`Matcher::curve`] checking `cancel`.
+    pub fn curve_cancellable(
+        &self,
+        rows: &[u64],
+        cancel: &Cancel,
+    ) -> Result<DistanceCurve, Cancelled> {
+        let mut out = DistanceCurve::default();
+        self.curve_with_cancel(rows, &mut Scratch::default(), &mut out, cancel)?;
+        Ok(out)
+    }
+
+    /// [`Matcher::curve_with`] checking `cancel` before every block of
+    /// about [`CELLS_PER_CHECK`] cells (at least one frame): the DP resumes
+    /// from its two last columns, so the curve is bit-identical to one
+    /// computed in one go. On cancellation `out` holds a partial curve.
+    pub fn curve_with_cancel(
+        &self,
+        rows: &[u64],
+        scratch: &mut Scratch,
+        out: &mut DistanceCurve,
+        cancel: &Cancel,
+    ) -> Result<(), Cancelled> {
+        let block = match (cancel.is_never(), self.len()) {
+            (true, _) | (_, 0) => rows.len().max(1),
+            (false, n) => (CELLS_PER_CHECK / n).max(1),
+        };
+        self.curve_in_blocks(rows, scratch, out, cancel, block)
+    }
+
+    /// The DP in blocks of `block` frames, `cancel` checked before each.
+    fn curve_in_blocks(
+        &self,
+        rows: &[u64],
+        scratch: &mut Scratch,
+        out: &mut DistanceCurve,
+        cancel: &Cancel,
+        block: usize,
+    ) -> Result<(), Cancelled> {
         out.values.clear();
         out.values.resize(rows.len(), f64::INFINITY);
         out.starts.clear();
         out.starts.resize(rows.len(), 0);
         if self.is_empty() || rows.is_empty() {
-            return;
+            return Ok(());
         }
         let n = self.len();
         for k in 0..3 {
@@ -279,7 +329,17 @@ impl Matcher {
             scratch.s[k].clear();
             scratch.s[k].resize(n + 1, 0);
         }
-        dp_dispatch(self, rows, scratch, &mut out.values, &mut out.starts);
+        scratch.j0 = 0;
+        let (vals, starts) = (&mut out.values[..], &mut out.starts[..]);
+        for ((r, v), s) in rows
+            .chunks(block)
+            .zip(vals.chunks_mut(block))
+            .zip(starts.chunks_mut(block))
+        {
+            cancel.check()?;
+            dp_dispatch(self, r, scratch, v, s);
+        }
+        Ok(())
     }
 
     /// Hits of the template in one document (§7.5).
@@ -341,12 +401,11 @@ unsafe fn dp_avx2(
 #[inline(always)]
 fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
     let n = m.len();
+    let j0 = sc.j0;
     let [d0, d1, d2] = &mut sc.d;
     let [s0, s1, s2] = &mut sc.s;
     let (mut cur, mut p1, mut p2) = (d0, d1, d2);
     let (mut scur, mut sp1, mut sp2) = (s0, s1, s2);
-    p1.fill(f64::INFINITY);
-    p2.fill(f64::INFINITY);
     let cost = &mut sc.cost;
     cost.clear();
     cost.resize(n, 0.0);
@@ -360,7 +419,7 @@ fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], star
             &sp2[..n + 1],
             &mut cur[..n + 1],
             &mut scur[..n + 1],
-            j as u64,
+            j0 + j as u64,
         );
         vals[j] = cur[n];
         starts[j] = scur[n] as u32;
@@ -369,6 +428,13 @@ fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], star
         std::mem::swap(&mut sp2, &mut sp1);
         std::mem::swap(&mut sp1, &mut scur);
     }
+    // Leave the two last columns at d[1], d[2] (previous, the one before)
+    // so that the next block of frames resumes the DP: each frame rotated
+    // (cur, p1, p2) = (d0, d1, d2) to (d2, d0, d1).
+    let k = rows.len() % 3;
+    sc.d.rotate_right(k);
+    sc.s.rotate_right(k);
+    sc.j0 = j0 + rows.len() as u64;
 }
 
 /// c^Q(i, frame f) for every template column i.
@@ -533,6 +599,44 @@ mod tests {
     }
 
     #[test]
+    fn the_dp_in_blocks_equals_the_dp_in_one_go() {
+        use crate::templates::MotionTemplate;
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let ids: Vec<u8> = (1..=12).collect();
+        let cols: Vec<Vec<f64>> = (0..9)
+            .map(|_| ids.iter().map(|_| (next() % 5) as f64 / 4.0).collect())
+            .collect();
+        let weights = (0..9).map(|k| [0.4, 1.0, 2.6][k % 3]).collect();
+        let t = MotionTemplate::new("t", ids, 30.0, cols, weights).unwrap();
+        let m = Matcher::new(&t.quantize(0.1));
+        let rows: Vec<u64> = (0..257).map(|_| next() & 0xfff).collect();
+        let whole = m.curve(&rows);
+        assert!(whole.values.iter().any(|v| v.is_finite()));
+        let live = Cancel::new();
+        let mut scratch = Scratch::default();
+        for block in [1, 2, 3, 4, 5, 7, 64, 256, 257, 1000] {
+            let mut out = DistanceCurve::default();
+            m.curve_in_blocks(&rows, &mut scratch, &mut out, &live, block)
+                .unwrap();
+            assert_eq!(out.starts, whole.starts, "block {block}");
+            let bits = |c: &DistanceCurve| c.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&out), bits(&whole), "block {block}");
+        }
+        assert_eq!(m.curve_cancellable(&rows, &live).unwrap(), whole);
+        live.cancel();
+        assert!(m.curve_cancellable(&rows, &live).is_err());
+        assert!(m
+            .curve_in_blocks(&rows, &mut scratch, &mut DistanceCurve::default(), &live, 7)
+            .is_err());
+    }
+
+    #[test]
     fn a_claimed_start_records_no_second_hit() {
         // Frames 3 and 9 both start at 0; the second is not a new hit.
         let mut v = vec![1.0; 12];
@@ -542,5 +646,62 @@ mod tests {
         let h = extract_hits(&c, &HitParams::default());
         assert_eq!(h.len(), 1);
         assert_eq!((h[0].start_frame, h[0].end_frame), (0, 3));
+    }
+}
+
+/// [`dp_dispatch`] at every SIMD level this CPU has against the portable
+/// build, bit for bit, on random templates (lengths that are not multiples
+/// of the vector widths, weights that expand columns) and random rows.
+#[cfg(test)]
+mod dispatch_tests {
+    use super::*;
+    use crate::simd::{compare_levels, Level};
+    use proptest::prelude::*;
+
+    /// A random quantised template over random feature ids, `dense` or
+    /// sparse masks, and rows over the same ids.
+    fn case() -> impl Strategy<Value = (QuantizedTemplate, Vec<u64>)> {
+        (
+            prop::collection::btree_set(1u8..=64, 1..40),
+            prop::collection::vec((any::<u64>(), any::<u64>(), 0.2f64..3.4), 1..50),
+            prop::collection::vec(any::<u64>(), 1..300),
+            any::<bool>(),
+        )
+            .prop_map(|(ids, cols, rows, dense)| {
+                let fmask = ids.iter().fold(0u64, |a, &id| a | 1 << (id - 1));
+                let thin = |x: u64| if dense { x } else { x & x.rotate_left(17) };
+                let (mut ones, mut care, mut w) = (vec![], vec![], vec![]);
+                for (o, c, wt) in cols {
+                    let c = thin(c) & fmask;
+                    ones.push(o & c);
+                    care.push(c);
+                    w.push(wt);
+                }
+                let ids = ids.into_iter().collect();
+                let q = QuantizedTemplate::from_masks("r", ids, ones, care, w).unwrap();
+                let rows = rows.into_iter().map(|r| thin(r) & fmask).collect();
+                (q, rows)
+            })
+    }
+
+    /// Values as bits (so −0.0 ≠ 0.0 and NaNs compare) and starts.
+    fn bits(c: &DistanceCurve) -> (Vec<u64>, Vec<u32>) {
+        (
+            c.values.iter().map(|v| v.to_bits()).collect(),
+            c.starts.clone(),
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(192))]
+
+        #[test]
+        fn the_dp_at_every_level_equals_the_portable_build((q, rows) in case()) {
+            let m = Matcher::new(&q);
+            let want = crate::simd::with_level(Level::Portable, || bits(&m.curve(&rows)));
+            let run = || bits(&m.curve(&rows));
+            let levels = compare_levels(&want, run).map_err(TestCaseError::fail)?;
+            prop_assert_eq!(levels.first(), Some(&Level::Portable));
+        }
     }
 }

@@ -57,8 +57,14 @@ pub mod matching;
 pub mod prefilter;
 pub mod template;
 
-pub use annotate::{annotate, classify, retrieve, Annotation, ClassScore, RetrievalHit};
-pub use learn::{dtw_distance, learn_from_templates, learn_template, LearnOptions, LearnReport};
+pub use annotate::{
+    annotate, annotate_with_cancel, classify, classify_with_cancel, retrieve, retrieve_with_cancel,
+    Annotation, ClassScore, RetrievalHit,
+};
+pub use learn::{
+    dtw_distance, learn_from_templates, learn_from_templates_with_cancel, learn_template,
+    learn_template_with_cancel, LearnOptions, LearnReport,
+};
 pub use matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher};
 pub use template::{
     quantize_value, MotionTemplate, Quantized, QuantizedTemplate, TemplateJson, DEFAULT_DELTA,
@@ -76,4 +82,7 @@ pub enum TemplateError {
     /// The template or the inputs violate a rule (ids, sizes, ranges).
     #[error("template: {0}")]
     Invalid(String),
+    /// The work was stopped through its [`Cancel`](crate::cancel::Cancel) token.
+    #[error("template: {0}")]
+    Cancelled(#[from] crate::cancel::Cancelled),
 }

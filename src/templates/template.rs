@@ -205,6 +205,13 @@ impl MotionTemplate {
         self.weights.len()
     }
 
+    /// Length of the weight-expanded template that matching runs on
+    /// ([`QuantizedTemplate::expanded`]: Σ max(1, round(w_k))), computed
+    /// without expanding; saturates at `u64::MAX`. For size limits.
+    pub fn expanded_len(&self) -> u64 {
+        expanded_len(&self.weights)
+    }
+
     /// `true` when the template has no columns (never for a validated one).
     pub fn is_empty(&self) -> bool {
         self.weights.is_empty()
@@ -587,6 +594,11 @@ impl QuantizedTemplate {
         self.care.len()
     }
 
+    /// [`QuantizedTemplate::expanded`]'s length, without expanding.
+    pub fn expanded_len(&self) -> u64 {
+        expanded_len(&self.weights)
+    }
+
     /// `true` when there are no columns.
     pub fn is_empty(&self) -> bool {
         self.care.is_empty()
@@ -664,8 +676,39 @@ impl QuantizedTemplate {
     }
 }
 
+/// Σ max(1, round(w)) over `weights`, saturating.
+fn expanded_len(weights: &[f64]) -> u64 {
+    weights.iter().fold(0u64, |a, &w| {
+        // `as` saturates: a huge or infinite weight gives u64::MAX
+        a.saturating_add(round_half_away(w).max(1.0) as u64)
+    })
+}
+
 /// MATLAB's `round`: halves away from zero (Rust's `f64::round` does the same).
 #[inline]
 pub(crate) fn round_half_away(x: f64) -> f64 {
     x.round()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn expanded_len_is_the_length_of_the_expanded_template() {
+        let t = MotionTemplate::new(
+            "t",
+            vec![1, 2],
+            30.0,
+            vec![vec![0.0, 1.0]; 6],
+            vec![0.2, 0.5, 1.49, 1.5, 2.5, 7.0],
+        )
+        .unwrap();
+        let q = t.quantize(0.1);
+        assert_eq!(q.expanded().len() as u64, q.expanded_len());
+        assert_eq!(t.expanded_len(), 1 + 1 + 1 + 2 + 3 + 7);
+        let mut huge = t.clone();
+        huge.set_weight(0, 1e300).unwrap();
+        assert_eq!(huge.expanded_len(), u64::MAX);
+    }
 }
