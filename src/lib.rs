@@ -1,6 +1,7 @@
 //! relmo: relational motion retrieval for 3D motion capture.
 #![warn(missing_docs)]
 
+pub mod cancel;
 pub mod cli;
 pub mod client;
 pub mod config;

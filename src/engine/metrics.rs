@@ -13,6 +13,7 @@ pub struct Metrics {
     ingest_failures: AtomicU64,
     queries: AtomicU64,
     query_micros: AtomicU64,
+    rejected: AtomicU64,
     cpu: Arc<CpuCounters>,
 }
 
@@ -71,6 +72,11 @@ impl Metrics {
     /// Counts an item that failed to be stored.
     pub fn ingest_failed(&self) {
         self.ingest_failures.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Counts a request turned away with 503 (queue or in-flight budget full).
+    pub fn rejected(&self) {
+        self.rejected.fetch_add(1, Ordering::Relaxed);
     }
 
     /// The CPU task counters (for the closures run on the pool).
@@ -134,6 +140,12 @@ impl Metrics {
                 "Frames stored since start.",
                 "counter",
                 g(&self.frames_ingested),
+            ),
+            (
+                "relmo_rejected_total",
+                "Requests turned away with 503 because a queue or budget was full.",
+                "counter",
+                g(&self.rejected),
             ),
             (
                 "relmo_ingest_failures_total",

@@ -8,9 +8,11 @@
 //! 202 with the task's id (meilisearch style).
 
 mod error;
+pub mod faults;
 mod ingest;
 pub mod metrics;
 pub mod query;
+mod rebuild;
 pub mod tasks;
 pub mod templates;
 
@@ -19,13 +21,14 @@ use std::sync::{Arc, RwLock};
 
 pub use error::{Error, FileError};
 pub use ingest::{NamedFile, Upload};
+pub use rebuild::rebuild;
 pub use tasks::{TaskState, TaskView};
 
 use crate::config::Config;
 use crate::features::{FeatureMatrix, FeatureSet};
-use crate::mocap::load::{load_amc, load_motion, LoadOptions, Source};
+use crate::mocap::load::Source;
 use crate::mocap::{JointMap, Motion};
-use crate::store::{MotionRecord, Store, StoredFeatures};
+use crate::store::{MotionRecord, OpenOptions, Store, StoreError, StoredFeatures};
 
 /// Shared state of a running relmo.
 pub struct Engine {
@@ -36,7 +39,46 @@ pub struct Engine {
     metrics: metrics::Metrics,
     ready: AtomicBool,
     index: RwLock<query::IndexState>,
+    /// Permits of the `ingest.workers` task workers.
+    workers: Arc<tokio::sync::Semaphore>,
+    /// MiB of request bodies being read and parsed (`ingest.max_inflight_mb`).
+    inflight: Arc<tokio::sync::Semaphore>,
+    /// Tasks running now (SIGTERM waits for them).
+    running: Running,
+    /// Set by [`Engine::drain`]: no new uploads, no new task items.
+    stopping: AtomicBool,
+    /// Serialises catalogue + index changes (a delete racing a re-upload of
+    /// the same motion must leave both agreeing).
+    catalog: parking_lot::Mutex<()>,
 }
+
+/// A count of running tasks with a guard that decrements it.
+#[derive(Debug, Default)]
+struct Running(std::sync::atomic::AtomicUsize);
+
+struct RunningGuard<'a>(&'a Running);
+
+impl Running {
+    fn enter(&self) -> RunningGuard<'_> {
+        self.0.fetch_add(1, Ordering::SeqCst);
+        RunningGuard(self)
+    }
+
+    fn get(&self) -> usize {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+impl Drop for RunningGuard<'_> {
+    fn drop(&mut self) {
+        self.0 .0.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// A claim on the in-flight body budget (`ingest.max_inflight_mb`),
+/// released when dropped.
+#[derive(Debug)]
+pub struct Admission(#[allow(dead_code)] tokio::sync::OwnedSemaphorePermit);
 
 impl std::fmt::Debug for Engine {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -61,8 +103,31 @@ pub struct MotionPage {
 
 impl Engine {
     /// Opens the store under `config.store.data_dir` and starts the pool.
+    /// Tasks that a stop interrupted are queued again; a database that does
+    /// not open is moved aside (`db.damaged-<time>/`, never deleted) and
+    /// rebuilt from the stored files. Must be called inside a tokio runtime.
     pub fn open(config: Config) -> Result<Arc<Engine>, Error> {
-        let store = Store::open(&config.store.data_dir)?;
+        let opts = OpenOptions {
+            min_free_mb: config.store.min_free_mb,
+        };
+        let dir = config.store.data_dir.clone();
+        let store = match Store::open_with(&dir, opts) {
+            Err(StoreError::DamagedDb(why)) => {
+                let aside = dir.join(format!("db.damaged-{}", crate::store::now_s()));
+                tracing::error!(error = %why, moved_to = %aside.display(),
+                    "the database does not open; it is kept aside and rebuilt from the stored files");
+                std::fs::rename(dir.join("db"), &aside)
+                    .map_err(|e| StoreError::from_io(&aside, e))?;
+                let report = rebuild::rebuild(&config)?;
+                tracing::warn!(
+                    motions = report.motions,
+                    skipped = report.skipped.len(),
+                    "store rebuilt from its files"
+                );
+                Store::open_with(&dir, opts)?
+            }
+            other => other?,
+        };
         let threads = if config.ingest.threads == 0 {
             std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -70,13 +135,26 @@ impl Engine {
         } else {
             config.ingest.threads
         };
+        faults::arm_from_env();
+        // Closures run through `cpu` catch their own panics; this handler
+        // sees those of any other job spawned on the pool (without it rayon
+        // aborts the process).
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|i| format!("relmo-cpu-{i}"))
+            .panic_handler(|p| {
+                tracing::error!(panic = %faults::panic_message(p.as_ref()), "a job on the cpu pool panicked");
+            })
             .build()
             .map_err(|e| Error::Internal(format!("cpu pool: {e}")))?;
-        let tasks = tasks::Registry::open(store.trees().tasks.clone())?;
+        let (tasks, resume) = tasks::Registry::open(store.clone())?;
         let index = RwLock::new(query::open_index(&store)?);
+        let workers = Arc::new(tokio::sync::Semaphore::new(config.ingest.workers.max(1)));
+        let inflight = Arc::new(tokio::sync::Semaphore::new(
+            usize::try_from(config.ingest.max_inflight_mb)
+                .unwrap_or(usize::MAX)
+                .min(tokio::sync::Semaphore::MAX_PERMITS),
+        ));
         let engine = Arc::new(Engine {
             config,
             store,
@@ -85,9 +163,75 @@ impl Engine {
             metrics: metrics::Metrics::default(),
             ready: AtomicBool::new(false),
             index,
+            workers,
+            inflight,
+            running: Running::default(),
+            stopping: AtomicBool::new(false),
+            catalog: parking_lot::Mutex::new(()),
         });
+        engine.resume_tasks(resume);
         engine.ready.store(true, Ordering::SeqCst);
         Ok(engine)
+    }
+
+    /// Claims `bytes` of the in-flight body budget before a body is read,
+    /// or answers 503 (with Retry-After) when it is spent.
+    pub fn admit(&self, bytes: u64) -> Result<Admission, Error> {
+        let mib = u32::try_from(bytes.div_ceil(1 << 20).max(1)).unwrap_or(u32::MAX);
+        let full = || Error::Unavailable {
+            message: format!(
+                "too many request bodies are being read (ingest.max_inflight_mb = {}); retry later",
+                self.config.ingest.max_inflight_mb
+            ),
+            retry_after_s: self.config.ingest.retry_after_s,
+        };
+        if u64::from(mib) > self.config.ingest.max_inflight_mb {
+            // It could never be admitted: not a matter of waiting.
+            return Err(Error::LimitExceeded {
+                limit: "ingest.max_inflight_mb",
+                message: format!(
+                    "a body of {mib} MiB is larger than the whole in-flight budget of {} MiB",
+                    self.config.ingest.max_inflight_mb
+                ),
+            });
+        }
+        self.inflight
+            .clone()
+            .try_acquire_many_owned(mib)
+            .map(Admission)
+            .map_err(|_| {
+                self.metrics.rejected();
+                full()
+            })
+    }
+
+    /// True once a stop began.
+    pub fn is_stopping(&self) -> bool {
+        self.stopping.load(Ordering::SeqCst)
+    }
+
+    /// Upload tasks enqueued or processing.
+    pub fn active_tasks(&self) -> usize {
+        self.tasks.active()
+    }
+
+    /// Begins a stop: no new uploads, running tasks finish their current
+    /// item; waits up to `ingest.shutdown_grace_s` for them. Unfinished tasks
+    /// stay queued in the store and resume at the next start.
+    pub async fn drain(&self) {
+        self.stopping.store(true, Ordering::SeqCst);
+        self.ready.store(false, Ordering::SeqCst);
+        let deadline = std::time::Instant::now()
+            + std::time::Duration::from_secs(self.config.ingest.shutdown_grace_s);
+        while self.running.get() > 0 && std::time::Instant::now() < deadline {
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        }
+        if self.running.get() > 0 {
+            tracing::warn!(
+                running = self.running.get(),
+                "grace period over: unfinished upload tasks resume at the next start"
+            );
+        }
     }
 
     /// The configuration it runs with.
@@ -110,17 +254,71 @@ impl Engine {
         self.ready.load(Ordering::SeqCst)
     }
 
-    /// Runs `f` on the CPU pool and awaits its result without blocking a tokio worker.
+    /// Runs `f` on the CPU pool and awaits its result without blocking a
+    /// tokio worker. A panic in `f` is caught and answered as
+    /// [`Error::Internal`] (logged; the pool and the server go on). `f`
+    /// runs to its end even when the awaiting future is dropped: work that
+    /// should stop then uses [`Engine::cpu_cancellable`].
     pub async fn cpu<T: Send + 'static>(
         &self,
         f: impl FnOnce() -> T + Send + 'static,
     ) -> Result<T, Error> {
         let (tx, rx) = tokio::sync::oneshot::channel();
+        let counters = self.metrics.cpu().clone();
         self.pool.spawn(move || {
-            let _ = tx.send(f());
+            let running = counters.enter();
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                faults::hit("cpu.panic");
+                f()
+            }));
+            let r = r.map_err(|p| faults::contained("cpu", &counters, p));
+            drop(running);
+            let _ = tx.send(r);
         });
         rx.await
-            .map_err(|_| Error::Internal("a cpu task panicked".into()))
+            .map_err(|_| Error::Internal("a cpu task ended without an answer".into()))?
+    }
+
+    /// [`Engine::cpu`] for work that checks a [`Cancel`](crate::cancel::Cancel)
+    /// token: the token is cancelled when the returned future is dropped
+    /// (the client went away, or the request timed out and its handler was
+    /// dropped) and when `deadline` (from now) passes. `f` gets the token
+    /// and should return [`Error::Cancelled`] once a check fails (`From`
+    /// converts [`Cancelled`](crate::cancel::Cancelled)). Work still queued
+    /// when its token is cancelled does not start. Panics are caught as in
+    /// [`Engine::cpu`].
+    pub async fn cpu_cancellable<T: Send + 'static>(
+        &self,
+        deadline: Option<std::time::Duration>,
+        f: impl FnOnce(&crate::cancel::Cancel) -> T + Send + 'static,
+    ) -> Result<T, Error> {
+        let cancel = crate::cancel::Cancel::with_timeout(deadline);
+        let guard = cancel.on_drop();
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let counters = self.metrics.cpu().clone();
+        let token = cancel.clone();
+        self.pool.spawn(move || {
+            if let Err(c) = token.check() {
+                counters.cancelled();
+                let _ = tx.send(Err(Error::from(c)));
+                return;
+            }
+            let running = counters.enter();
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                faults::hit("cpu.panic");
+                f(&token)
+            }));
+            let r = r.map_err(|p| faults::contained("cpu", &counters, p));
+            if token.is_cancelled() {
+                counters.cancelled();
+            }
+            // counted as done before anyone hears of the result
+            drop(running);
+            let _ = tx.send(r);
+        });
+        let r = rx.await;
+        guard.disarm();
+        r.map_err(|_| Error::Internal("a cpu task ended without an answer".into()))?
     }
 
     /// Runs a blocking store operation off the tokio workers.
@@ -128,9 +326,18 @@ impl Engine {
         &self,
         f: impl FnOnce() -> T + Send + 'static,
     ) -> Result<T, Error> {
-        tokio::task::spawn_blocking(f)
-            .await
-            .map_err(|_| Error::Internal("a store task panicked".into()))
+        // A panic is caught by tokio (JoinError) and answered 500 like one
+        // on the CPU pool; the locks it may hold are poison-free.
+        let counters = self.metrics.cpu().clone();
+        tokio::task::spawn_blocking(move || {
+            faults::hit("blocking.panic");
+            f()
+        })
+        .await
+        .map_err(|e| match e.try_into_panic() {
+            Ok(p) => faults::contained("store", &counters, p),
+            Err(e) => Error::Internal(format!("a store task was cancelled: {e}")),
+        })
     }
 
     /// A page of motions, optionally only those with `label`.
@@ -182,18 +389,17 @@ impl Engine {
         })
     }
 
-    /// Deletes a motion.
+    /// Deletes a motion: catalogue, index, sidecar, then its blob unless
+    /// another motion or an accepted upload uses it.
     pub fn delete_motion(&self, id: &str) -> Result<(), Error> {
-        let rec = self.motion(id)?;
-        let key = ingest::content_key_of(self, &rec)?;
-        if !self.store.delete_motion(id, &key)? {
+        let _g = self.catalog.lock();
+        if !self.store.delete_motion(id, |h| self.tasks.is_pinned(h))? {
             return Err(Error::NotFound {
                 what: "motion",
                 id: id.to_string(),
             });
         }
         self.index_remove(id)?;
-        self.store.flush()?;
         Ok(())
     }
 
@@ -207,43 +413,42 @@ impl Engine {
             id: id.to_string(),
         })?;
         let bytes = self.store.get_blob(&rec.blob)?;
-        let skel = crate::mocap::load::load_skeleton(Source {
-            name: &rec.file_name,
-            bytes: &bytes,
-        })?
+        let skel = crate::mocap::load::load_skeleton(
+            Source {
+                name: &rec.file_name,
+                bytes: &bytes,
+            },
+            &(&self.config.limits).into(),
+        )?
         .value;
         Ok((rec, skel))
     }
 
-    /// Re-reads a stored motion from its blobs (for trajectories and reindexing).
+    /// Re-reads a stored motion from its blobs (for trajectories and
+    /// reindexing). A motion deleted meanwhile is [`Error::NotFound`].
     pub fn reload(&self, rec: &MotionRecord) -> Result<Motion, Error> {
-        let bytes = self.store.get_blob(&rec.motion_blob)?;
-        let joint_map = rec
-            .joint_map
-            .as_deref()
-            .map(|t| JointMap::parse(t, "joint_map"))
-            .transpose()?;
-        let opts = LoadOptions {
-            fps: rec.fps_override,
-            metres_per_unit: rec.unit,
-            joint_map,
-        };
-        let src = Source {
-            name: &rec.name,
-            bytes: &bytes,
-        };
-        let parsed = match &rec.skeleton_id {
-            Some(sid) => {
-                let (_, skel) = self.stored_skeleton(sid)?;
-                let mut p = load_amc(src, skel, Vec::new())?;
-                if let Some(fps) = rec.fps_override {
-                    p.value.set_fps(fps);
+        let gone = |e: StoreError| -> Error {
+            match e {
+                StoreError::MissingBlob(_) if matches!(self.store.motion(&rec.id), Ok(None)) => {
+                    Error::NotFound {
+                        what: "motion",
+                        id: rec.id.clone(),
+                    }
                 }
-                p
+                e => e.into(),
             }
-            None => load_motion(src, None, &opts)?,
         };
-        Ok(parsed.value)
+        let bytes = self.store.get_blob(&rec.motion_blob).map_err(gone)?;
+        let skeleton = match &rec.skeleton_id {
+            Some(sid) => Some(self.stored_skeleton(sid)?.1),
+            None => None,
+        };
+        Ok(rebuild::load_stored(
+            rec,
+            &bytes,
+            skeleton,
+            &(&self.config.limits).into(),
+        )?)
     }
 
     /// The task registry.
@@ -251,8 +456,9 @@ impl Engine {
         &self.tasks
     }
 
-    /// Flushes the store (graceful shutdown).
+    /// Flushes the store (graceful shutdown, after [`Engine::drain`]).
     pub fn shutdown(&self) -> Result<(), Error> {
+        self.stopping.store(true, Ordering::SeqCst);
         self.ready.store(false, Ordering::SeqCst);
         self.store.flush()?;
         Ok(())
@@ -260,26 +466,31 @@ impl Engine {
 }
 
 /// What `reindex` did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ReindexReport {
     /// Motions whose features were recomputed from their files.
     pub motions: usize,
     /// Frames processed.
     pub frames: usize,
+    /// Motions that could not be recomputed: `(motion id, reason)`; their
+    /// stored features were kept.
+    pub skipped: Vec<(String, String)>,
 }
 
 impl Engine {
-    /// Rebuilds everything derived from the stored files: every motion's
-    /// feature matrix (parse → FK → features on the CPU pool) and the index.
+    /// Recomputes every catalogued motion's feature matrix from its stored
+    /// files (parse → FK → features on the CPU pool) and rebuilds the index.
+    /// A motion whose files are damaged is reported and keeps its features.
     pub fn reindex(&self) -> Result<ReindexReport, Error> {
         use rayon::prelude::*;
         let motions = self.store.motions()?;
         let set = FeatureSet::standard();
-        let computed: Vec<Result<(String, StoredFeatures, usize), Error>> =
-            self.pool.install(|| {
-                motions
-                    .par_iter()
-                    .map(|rec| {
+        type Recomputed = (String, Result<(StoredFeatures, usize), Error>);
+        let computed: Vec<Recomputed> = self.pool.install(|| {
+            motions
+                .par_iter()
+                .map(|rec| {
+                    let r = (|| {
                         let m = self.reload(rec)?;
                         let jm = rec
                             .joint_map
@@ -289,7 +500,6 @@ impl Engine {
                         let st = crate::mocap::load::standard_trajectories(&m, jm.as_ref())?;
                         let f = set.compute(&st);
                         Ok((
-                            rec.id.clone(),
                             StoredFeatures {
                                 fps: f.fps(),
                                 mask: f.feature_mask(),
@@ -297,25 +507,29 @@ impl Engine {
                             },
                             m.n_frames(),
                         ))
-                    })
-                    .collect()
-            });
-        let mut frames = 0;
-        for c in computed {
-            let (id, f, n) = c?;
-            self.store.put_features(&id, &f)?;
-            frames += n;
+                    })();
+                    (rec.id.clone(), r)
+                })
+                .collect()
+        });
+        let mut report = ReindexReport {
+            motions: 0,
+            frames: 0,
+            skipped: Vec::new(),
+        };
+        for (id, c) in computed {
+            match c {
+                Ok((f, n)) => {
+                    self.store.put_features(&id, &f)?;
+                    report.motions += 1;
+                    report.frames += n;
+                }
+                Err(e) => report.skipped.push((id, ingest::public_message(&e))),
+            }
         }
-        self.store
-            .trees()
-            .meta
-            .remove("index")
-            .map_err(crate::store::StoreError::from)?;
-        *self.index.write().expect("index lock") = query::open_index(&self.store)?;
+        self.store.remove_meta("index")?;
+        *self.write_index() = query::open_index(&self.store)?;
         self.store.flush()?;
-        Ok(ReindexReport {
-            motions: motions.len(),
-            frames,
-        })
+        Ok(report)
     }
 }

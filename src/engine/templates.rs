@@ -212,15 +212,8 @@ impl Engine {
     }
 
     fn put_template(&self, rec: &TemplateRecord) -> Result<(), Error> {
-        self.store
-            .trees()
-            .templates
-            .insert(
-                rec.id.as_bytes(),
-                serde_json::to_vec(rec).expect("templates serialise"),
-            )
-            .map_err(StoreError::from)?;
-        self.store.flush()?;
+        let json = serde_json::to_value(rec).expect("templates serialise");
+        self.store.put_template(&rec.id, &json)?;
         Ok(())
     }
 
@@ -297,16 +290,10 @@ impl Engine {
 
     /// One template.
     pub fn template(&self, id: &str) -> Result<TemplateRecord, Error> {
-        let b = self
-            .store
-            .trees()
-            .templates
-            .get(id)
-            .map_err(StoreError::from)?
-            .ok_or_else(|| Error::NotFound {
-                what: "template",
-                id: id.to_string(),
-            })?;
+        let b = self.store.template(id)?.ok_or_else(|| Error::NotFound {
+            what: "template",
+            id: id.to_string(),
+        })?;
         serde_json::from_slice(&b)
             .map_err(|e| Error::Store(StoreError::Corrupt(format!("template {id}: {e}"))))
     }
@@ -314,12 +301,9 @@ impl Engine {
     /// Every template, by id.
     pub fn templates(&self) -> Result<Vec<TemplateRecord>, Error> {
         self.store
-            .trees()
-            .templates
-            .iter()
-            .values()
+            .templates()?
+            .into_iter()
             .map(|v| {
-                let v = v.map_err(StoreError::from)?;
                 serde_json::from_slice(&v)
                     .map_err(|e| Error::Store(StoreError::Corrupt(format!("template: {e}"))))
             })
@@ -361,20 +345,12 @@ impl Engine {
 
     /// Deletes a template.
     pub fn delete_template(&self, id: &str) -> Result<(), Error> {
-        if self
-            .store
-            .trees()
-            .templates
-            .remove(id)
-            .map_err(StoreError::from)?
-            .is_none()
-        {
+        if !self.store.delete_template(id)? {
             return Err(Error::NotFound {
                 what: "template",
                 id: id.to_string(),
             });
         }
-        self.store.flush()?;
         Ok(())
     }
 

@@ -5,6 +5,7 @@
 //! health, metrics). Routes are declared with utoipa-axum, so every route is
 //! in the OpenAPI spec ([`openapi`]); [`error`] alone picks status codes.
 
+mod conn;
 pub mod error;
 mod extract;
 pub mod meta;
@@ -24,6 +25,7 @@ use axum::http::{HeaderName, HeaderValue, Method, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::Router;
+use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::compression::CompressionLayer;
 use tower_http::cors::CorsLayer;
 use tower_http::request_id::{
@@ -125,12 +127,34 @@ fn is_write(method: &Method, path: &str) -> bool {
     }
 }
 
+/// Whether `given` is `key`, in time that depends on neither's bytes nor on
+/// where they differ: both are hashed to fixed-size SHA-256 digests, which
+/// are compared by folding every byte's XOR (no early return, no length
+/// comparison of the secrets themselves).
+fn key_matches(given: &[u8], key: &[u8]) -> bool {
+    use sha2::{Digest, Sha256};
+    let a = Sha256::digest(given);
+    let b = Sha256::digest(key);
+    let diff = a
+        .iter()
+        .zip(b.iter())
+        .fold(0u8, |acc, (x, y)| acc | (x ^ y));
+    std::hint::black_box(diff) == 0
+}
+
+/// The API key check. It is a route layer: it runs only for requests that
+/// matched a route and method, so a wrong method is 405 and an unknown path
+/// 404 whatever the key.
 async fn api_key(State(engine): State<AppState>, req: Request, next: Next) -> Response {
     let key = &engine.config().server.api_key;
     let write = is_write(req.method(), req.uri().path());
     if write && !key.is_empty() {
-        let given = req.headers().get("x-api-key").and_then(|v| v.to_str().ok());
-        if given != Some(key.as_str()) {
+        let given = req
+            .headers()
+            .get("x-api-key")
+            .map(|v| v.as_bytes())
+            .unwrap_or(b"");
+        if !key_matches(given, key.as_bytes()) {
             return ApiError::new(
                 StatusCode::UNAUTHORIZED,
                 "unauthorized",
@@ -138,6 +162,114 @@ async fn api_key(State(engine): State<AppState>, req: Request, next: Next) -> Re
             )
             .into_response();
         }
+    }
+    next.run(req).await
+}
+
+/// 413 from the declared `Content-Length` alone, before a byte of the body
+/// is read (chunked bodies meet [`DefaultBodyLimit`] while they stream).
+async fn declared_length_limit(State(limit): State<u64>, req: Request, next: Next) -> Response {
+    let declared = req
+        .headers()
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    if let Some(n) = declared.filter(|&n| n > limit) {
+        return ApiError::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "payload_too_large",
+            format!(
+                "the request body declares {n} bytes; at most {limit} are accepted (server.body_limit_mb)"
+            ),
+        )
+        .into_response();
+    }
+    next.run(req).await
+}
+
+/// The answer to a handler that panicked ([`CatchPanicLayer`]): the panic
+/// message goes to the log, never to the client.
+fn panic_response(err: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    let msg = err
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| err.downcast_ref::<&str>().copied())
+        .unwrap_or("(a panic payload that is not a string)");
+    tracing::error!(panic = %msg, "a request handler panicked");
+    ApiError::new(
+        StatusCode::INTERNAL_SERVER_ERROR,
+        "internal",
+        "internal error; see the server log",
+    )
+    .into_response()
+}
+
+/// Options of [`app_with`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AppOptions {
+    /// Honour the test-only header `x-relmo-fault` (see [`Fault`]). Off in
+    /// production: [`app`] turns it on only when the environment variable
+    /// `RELMO_FAULTS=1` is set when the app is built (at start-up).
+    pub faults: bool,
+}
+
+impl AppOptions {
+    /// The options from the environment (`RELMO_FAULTS=1`: faults on).
+    pub fn from_env() -> AppOptions {
+        AppOptions {
+            faults: std::env::var("RELMO_FAULTS").is_ok_and(|v| v == "1"),
+        }
+    }
+}
+
+/// A fault asked for with the test-only header `x-relmo-fault`, honoured
+/// only with [`AppOptions::faults`] (tests of failure paths; never set in
+/// production):
+/// - `panic`: the request panics before its handler runs (the 500 of
+///   [`CatchPanicLayer`]);
+/// - `pause-ms=N`: handlers that have a race to test wait N ms (at most
+///   10 000) at the racy point (trajectories: between the catalogue lookup
+///   and reading the motion's file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// Panic in the request.
+    Panic,
+    /// Pause at the racy point of a handler.
+    PauseMs(u64),
+}
+
+impl Fault {
+    fn parse(v: &str) -> Option<Fault> {
+        let v = v.trim();
+        if v == "panic" {
+            return Some(Fault::Panic);
+        }
+        let ms = v.strip_prefix("pause-ms=")?.parse::<u64>().ok()?;
+        Some(Fault::PauseMs(ms.min(10_000)))
+    }
+
+    /// Waits when the fault asks for a pause.
+    pub(crate) async fn pause(fault: Option<Fault>) {
+        if let Some(Fault::PauseMs(ms)) = fault {
+            tokio::time::sleep(Duration::from_millis(ms)).await;
+        }
+    }
+}
+
+async fn inject_faults(mut req: Request, next: Next) -> Response {
+    let fault = req
+        .headers()
+        .get("x-relmo-fault")
+        .and_then(|v| v.to_str().ok())
+        .and_then(Fault::parse);
+    if let Some(f) = fault {
+        if f == Fault::Panic {
+            panic!(
+                "relmo test fault: x-relmo-fault: panic (at {})",
+                std::env::temp_dir().join("relmo-fault").display()
+            );
+        }
+        req.extensions_mut().insert(f);
     }
     next.run(req).await
 }
@@ -162,8 +294,14 @@ async fn method_not_allowed() -> ApiError {
 
 /// The whole application: API routes, Swagger UI at `/docs`, the spec at
 /// `/openapi.json`, and the tower-http layers (request ids, tracing, gzip,
-/// body limit, timeout, CORS, API key for writes).
+/// body limits, timeout, panics as 500, CORS, API key for writes). Test-only
+/// faults follow `RELMO_FAULTS` ([`AppOptions::from_env`]).
 pub fn app(engine: AppState) -> Router {
+    app_with(engine, AppOptions::from_env())
+}
+
+/// [`app`] with explicit options.
+pub fn app_with(engine: AppState, opts: AppOptions) -> Router {
     let cfg = engine.config().server.clone();
     let (api, spec) = router(engine.clone());
     let request_id = HeaderName::from_static("x-request-id");
@@ -184,14 +322,20 @@ pub fn app(engine: AppState) -> Router {
             ])
     };
     let limit = (cfg.body_limit_mb as usize).saturating_mul(1 << 20);
-    api.merge(SwaggerUi::new("/docs").url("/openapi.json", spec))
+    let mut app = api
+        .route_layer(middleware::from_fn_with_state(engine.clone(), api_key))
+        .merge(SwaggerUi::new("/docs").url("/openapi.json", spec))
         .merge(ui::routes())
         .fallback(not_found)
-        .method_not_allowed_fallback(method_not_allowed)
-        .layer(middleware::from_fn_with_state(engine.clone(), api_key))
-        .layer(DefaultBodyLimit::max(limit))
+        .method_not_allowed_fallback(method_not_allowed);
+    if opts.faults {
+        app = app.layer(middleware::from_fn(inject_faults));
+    }
+    app.layer(DefaultBodyLimit::max(limit))
+        .layer(middleware::from_fn_with_state(limit as u64, declared_length_limit))
         .layer(CompressionLayer::new().gzip(true))
         .layer(TimeoutLayer::with_status_code(StatusCode::REQUEST_TIMEOUT, Duration::from_secs(cfg.request_timeout_s)))
+        .layer(CatchPanicLayer::custom(panic_response))
         .layer(cors)
         .layer(middleware::from_fn_with_state(engine, count_responses))
         .layer(PropagateRequestIdLayer::new(request_id.clone()))
@@ -202,17 +346,42 @@ pub fn app(engine: AppState) -> Router {
         .layer(SetRequestIdLayer::new(request_id, Counter::default()))
 }
 
+/// How long a shutdown waits for open requests before it closes their
+/// connections.
+pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(5);
+
 /// Serves `app` on `listener` until Ctrl-C or SIGTERM, then drains requests
-/// and flushes the store.
+/// (at most [`SHUTDOWN_GRACE`]) and shuts the engine down.
+///
+/// Connections are HTTP/1.1 with keep-alive. One that has not sent a whole
+/// request head within `server.header_read_timeout_s` of its opening (or of
+/// the first byte of a later request) is closed, as is one idle between
+/// requests for `server.idle_timeout_s`. At most `server.max_connections`
+/// are served at once; more wait in the kernel's accept queue.
 pub async fn serve(engine: AppState, listener: tokio::net::TcpListener) -> std::io::Result<()> {
-    let app = app(engine.clone());
-    axum::serve(listener, app)
-        .with_graceful_shutdown(shutdown_signal())
-        .await?;
+    serve_until(engine, listener, shutdown_signal()).await
+}
+
+/// [`serve`] until `signal` completes instead of Ctrl-C or SIGTERM (tests).
+pub async fn serve_until(
+    engine: AppState,
+    listener: tokio::net::TcpListener,
+    signal: impl std::future::Future<Output = ()> + Send,
+) -> std::io::Result<()> {
+    conn::serve_connections(
+        app(engine.clone()),
+        &engine.config().server,
+        listener,
+        signal,
+    )
+    .await;
+    // Running upload tasks finish their current item within
+    // `ingest.shutdown_grace_s`; the rest stays queued and resumes.
+    engine.drain().await;
     if let Err(e) = engine.shutdown() {
-        tracing::error!(error = %e, "flushing the store at shutdown failed");
+        tracing::error!(error = %e, "shutting the engine down failed");
     }
-    tracing::info!("relmo stopped; store flushed");
+    tracing::info!("relmo stopped");
     Ok(())
 }
 
@@ -235,5 +404,5 @@ async fn shutdown_signal() {
         _ = ctrl_c => {},
         _ = term => {},
     }
-    tracing::info!("shutting down: draining requests");
+    tracing::info!("shutdown signal received");
 }

@@ -6,7 +6,7 @@
 //!   sidecar record per motion, skeleton and template, and one file per
 //!   upload task. Everything acknowledged is here, synced, before the
 //!   answer says so.
-//! - `db/`: sled, with one tree per kind of record ([`Trees`]): the motion and
+//! - `db/`: sled, with one tree per kind of record: the motion and
 //!   skeleton catalogue, feature matrices, content keys (deduplication), blob
 //!   reference counts, templates and the schema version. `relmo reindex`
 //!   rebuilds all of it from `blobs/` alone.

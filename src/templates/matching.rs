@@ -348,52 +348,13 @@ impl Matcher {
     }
 }
 
-fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vpopcntdq")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-        {
-            // SAFETY: the features were detected at run time.
-            unsafe { dp_avx512(m, rows, sc, vals, starts) };
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2")
-            && std::arch::is_x86_feature_detected!("popcnt")
-            && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the features were detected at run time.
-            unsafe { dp_avx2(m, rows, sc, vals, starts) };
-            return;
-        }
-    }
-    dp_kernel(m, rows, sc, vals, starts);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vpopcntdq,avx512dq,avx512vl,avx512bw,popcnt,fma,bmi2")]
-unsafe fn dp_avx512(
-    m: &Matcher,
-    rows: &[u64],
-    sc: &mut Scratch,
-    vals: &mut [f64],
-    starts: &mut [u32],
-) {
-    dp_kernel(m, rows, sc, vals, starts)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,popcnt,fma,bmi2")]
-unsafe fn dp_avx2(
-    m: &Matcher,
-    rows: &[u64],
-    sc: &mut Scratch,
-    vals: &mut [f64],
-    starts: &mut [u32],
-) {
-    dp_kernel(m, rows, sc, vals, starts)
+crate::simd::dispatch! {
+    /// [`dp_kernel`] built for the crate-wide SIMD level ([`crate::simd`]:
+    /// AVX-512 or AVX2 with FMA, POPCNT and BMI2 only when every one was
+    /// detected). Bit-identical at every level: no fast-math, and LLVM never
+    /// fuses the DP's `best + w * cost` into an FMA without it.
+    fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) -> ()
+        = dp_kernel
 }
 
 /// The DP over columns j with three rolling columns (index i + 1 holds row
