@@ -190,12 +190,7 @@ pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Erro
         .iter()
         .map(|m| (m.id.clone(), m.name.clone()))
         .collect();
-    if let Some(bytes) = store
-        .trees()
-        .meta
-        .get(INDEX_KEY)
-        .map_err(StoreError::from)?
-    {
+    if let Some(bytes) = store.meta(INDEX_KEY)? {
         if let Ok(index) = MotionIndex::from_bytes(&bytes) {
             let state = IndexState::from_index(index, names.clone());
             let same = state.doc_of.len() == motions.len()
@@ -223,11 +218,7 @@ pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Erro
             .add_motion(&m.id, &fm)
             .map_err(|e| Error::Internal(e.to_string()))?;
     }
-    store
-        .trees()
-        .meta
-        .insert(INDEX_KEY, index.to_bytes())
-        .map_err(StoreError::from)?;
+    store.put_meta(INDEX_KEY, &index.to_bytes())?;
     Ok(IndexState::from_index(index, names))
 }
 
@@ -268,11 +259,7 @@ impl Engine {
         Arc::make_mut(&mut st.doc_of).insert(motion_id.to_string(), doc);
         Arc::make_mut(&mut st.names).insert(motion_id.to_string(), name.to_string());
         st.searcher = None;
-        self.store
-            .trees()
-            .meta
-            .insert(INDEX_KEY, st.index.to_bytes())
-            .map_err(StoreError::from)?;
+        self.store.put_meta(INDEX_KEY, &st.index.to_bytes())?;
         Ok(())
     }
 
@@ -283,11 +270,7 @@ impl Engine {
             st.index.remove(doc);
             Arc::make_mut(&mut st.names).remove(motion_id);
             st.searcher = None;
-            self.store
-                .trees()
-                .meta
-                .insert(INDEX_KEY, st.index.to_bytes())
-                .map_err(StoreError::from)?;
+            self.store.put_meta(INDEX_KEY, &st.index.to_bytes())?;
         }
         Ok(())
     }

@@ -211,6 +211,9 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
     let clip_features = match ex.clip {
         None => None,
         Some(c) => {
+            // Parsing a clip holds its bytes, motion and trajectories: it
+            // shares the in-flight budget with uploads (503 when spent).
+            let _admission = engine.admit(c.content_base64.len() as u64)?;
             let bytes = base64::engine::general_purpose::STANDARD
                 .decode(c.content_base64.as_bytes())
                 .map_err(|e| invalid(format!("clip.content_base64: {e}")))?;
@@ -229,10 +232,11 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
                         name: &c.file_name,
                         bytes: &bytes,
                     };
+                    let limits: crate::mocap::Limits = (&e.config().limits).into();
                     let mut m = match &c.skeleton_id {
                         Some(sid) => {
                             let (_, skel) = e.stored_skeleton(sid)?;
-                            load_amc(src, skel, Vec::new())?.value
+                            load_amc(src, skel, Vec::new(), &limits)?.value
                         }
                         None => {
                             load_motion(
@@ -240,6 +244,7 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
                                 None,
                                 &LoadOptions {
                                     joint_map: jm.clone(),
+                                    limits: limits.clone(),
                                     ..Default::default()
                                 },
                             )?
@@ -247,6 +252,7 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
                         }
                     };
                     if let Some(f) = c.fps {
+                        crate::mocap::load::check_fps_override(&c.file_name, f, &limits)?;
                         m.set_fps(f);
                     }
                     let st = standard_trajectories(&m, jm.as_ref())?;

@@ -342,7 +342,7 @@ impl Store {
     }
 
     /// The trees (for migrations).
-    pub(crate) fn trees(&self) -> &Trees {
+    fn trees(&self) -> &Trees {
         &self.trees
     }
 
