@@ -12,18 +12,27 @@
 //! A constant-velocity track therefore gives its exact velocity at every
 //! frame, the ends included (algorithms.md Appendix C.4).
 
+/// The longest smoothing window, in frames (a guard: the readers keep frame
+/// rates within `limits.max_fps`, so real windows are far shorter, e.g.
+/// 500 frames for 250 ms at 2000 Hz). A longer window would cost memory and
+/// time in proportion to its length, whatever the motion's.
+pub const MAX_WINDOW_FRAMES: usize = 1 << 16;
+
 /// Window length in frames for a window of `window_ms` milliseconds at `fps`.
 ///
 /// Follows algorithms.md correction 3 (our deliberate choice):
 /// w = max(1, ⌈ms · fs / 1000 − 10⁻⁴⌉), so that `Frame Time: 0.0333333`
 /// (fs = 30.00003) gives 3 frames for 100 ms, as at exactly 30 Hz.
 /// At 120 Hz and 60 Hz this equals the toolbox's plain ceiling.
+/// At most [`MAX_WINDOW_FRAMES`] (an absurd rate or window gives that).
 pub fn window_frames(window_ms: f64, fps: f64) -> usize {
     let w = (window_ms * fps / 1000.0 - 1e-4).ceil();
-    if w.is_finite() && w >= 1.0 {
-        w as usize
-    } else {
+    if w.is_nan() || w < 1.0 {
         1
+    } else if w >= MAX_WINDOW_FRAMES as f64 {
+        MAX_WINDOW_FRAMES
+    } else {
+        w as usize
     }
 }
 
@@ -45,6 +54,7 @@ pub struct VelocityScratch {
 
 /// Writes the §2 velocity estimate of the track `x` (window `w` frames, rate
 /// `fps`) into `out` (same length as `x`). See the module docs for the steps.
+/// `w` is clamped to 1 ..= [`MAX_WINDOW_FRAMES`].
 pub fn smoothed_velocity(
     x: &[f64],
     w: usize,
@@ -57,7 +67,7 @@ pub fn smoothed_velocity(
     if n_frames == 0 {
         return;
     }
-    let w = w.max(1);
+    let w = w.clamp(1, MAX_WINDOW_FRAMES);
     let diff = &mut scratch.diff;
     diff.clear();
     if n_frames == 1 {
@@ -148,6 +158,25 @@ mod tests {
         assert_eq!(window_frames(1.0, 120.0), 1);
         assert_eq!(window_frames(0.0, 120.0), 1);
         assert_eq!(window_frames(f64::NAN, 120.0), 1);
+    }
+
+    #[test]
+    fn absurd_rates_and_windows_are_clamped() {
+        // 1e300 Hz (a BVH `Frame Time: 1e-300`) asked for an infinite
+        // window, which the old code turned into 1 frame, and 5e8 Hz into
+        // 5e7 frames (400 MB per track); both are now MAX_WINDOW_FRAMES.
+        assert_eq!(window_frames(100.0, 1e300), MAX_WINDOW_FRAMES);
+        assert_eq!(window_frames(100.0, 5e8), MAX_WINDOW_FRAMES);
+        assert_eq!(window_frames(1e300, 120.0), MAX_WINDOW_FRAMES);
+        assert_eq!(window_frames(f64::INFINITY, 120.0), MAX_WINDOW_FRAMES);
+        assert_eq!(window_frames(250.0, 2000.0), 500);
+        assert_eq!(window_frames(100.0, 0.0), 1);
+        // Called directly with a huge window, the scratch stays bounded.
+        let mut scratch = VelocityScratch::default();
+        let mut out = vec![0.0; 3];
+        smoothed_velocity(&[0.0, 1.0, 2.0], usize::MAX, 120.0, &mut scratch, &mut out);
+        assert!(scratch.diff.capacity() <= 2 * MAX_WINDOW_FRAMES);
+        assert!(out.iter().all(|v| v.is_finite()), "{out:?}");
     }
 
     #[test]

@@ -20,20 +20,35 @@ use std::sync::Arc;
 use super::error::{Ctx, ErrorKind, ParseError, Warning};
 use super::skeleton::{AngleUnit, Skeleton};
 use super::text::{name, number, show, trim, Lines, Tokens};
-use super::{Motion, Parsed};
+use super::{Limits, Motion, Parsed};
 
 /// The AMC default frame rate (CMU and HDM05 record at 120 Hz).
 pub const DEFAULT_FPS: f64 = 120.0;
 
 /// Parses an AMC motion for `skeleton`. `file` names the input in messages.
+/// Checks the default [`Limits`].
 pub fn parse_amc(
     bytes: &[u8],
     file: &str,
     skeleton: Arc<Skeleton>,
 ) -> Result<Parsed<Motion>, ParseError> {
+    parse_amc_with(bytes, file, skeleton, &Limits::default())
+}
+
+/// [`parse_amc`] checking `limits`: the rate of `:SAMPLES-PER-SECOND`, and
+/// the number of frames (and frames × channels) as each frame opens, so a
+/// file holding more stops at the limit. (The skeleton's own size was
+/// checked when it was read.)
+pub fn parse_amc_with(
+    bytes: &[u8],
+    file: &str,
+    skeleton: Arc<Skeleton>,
+    limits: &Limits,
+) -> Result<Parsed<Motion>, ParseError> {
     let ctx = Ctx { file };
     let skel = &*skeleton;
     let nc = skel.n_channels();
+    let (cap_frames, cap_key) = limits.frame_cap(nc, skel.n_joints());
     let mut warnings: Vec<Warning> = Vec::new();
     let mut by_name: HashMap<Vec<u8>, usize> = HashMap::with_capacity(skel.joints.len());
     for (i, j) in skel.joints.iter().enumerate() {
@@ -45,8 +60,10 @@ pub fn parse_amc(
 
     let mut fps = DEFAULT_FPS;
     let mut angle_unit = skel.angle_unit;
-    // Bytes per frame are at least ~10 per channel; reserve from the file size.
-    let mut values: Vec<f64> = Vec::with_capacity((bytes.len() / 8).min(1 << 28));
+    // Bytes per frame are at least ~10 per channel; reserve from the file
+    // size, never more than the limits allow.
+    let mut values: Vec<f64> =
+        Vec::with_capacity((bytes.len() / 8).min(cap_frames.saturating_mul(nc)));
     let mut frame_buf = vec![0.0f64; nc];
     let mut stamp = vec![0u32; skel.joints.len()];
     let mut frame_no: u32 = 0; // frames opened so far
@@ -123,6 +140,7 @@ pub fn parse_amc(
                     if v <= 0.0 {
                         return Err(ctx.expected(ln, "a positive frame rate", format!("{v}")));
                     }
+                    limits.check_fps(file, ln, ":SAMPLES-PER-SECOND", v)?;
                     fps = v;
                 }
                 _ => warnings.push(ctx.warning(
@@ -167,6 +185,16 @@ pub fn parse_amc(
                     ),
                 ));
                 warned_numbering = true;
+            }
+            if frame_no as usize >= cap_frames {
+                return Err(limits.frames_error(
+                    &ctx,
+                    ln,
+                    cap_key,
+                    &format!("the file holds more than {cap_frames} frames"),
+                    nc,
+                    skel.n_joints(),
+                ));
             }
             frame_no = frame_no.checked_add(1).ok_or_else(|| {
                 ctx.err(
@@ -283,10 +311,10 @@ pub fn parse_amc(
         }
     }
     if values.is_empty() || nc == 0 {
-        return Err(ctx.eof(0, "at least one complete frame"));
+        return Err(ctx.eof(lines.line().max(1), "at least one complete frame"));
     }
-    let motion =
-        Motion::new(skeleton.clone(), fps, angle_unit, values).map_err(|m| ctx.invalid(0, m))?;
+    let motion = Motion::new(skeleton.clone(), fps, angle_unit, values)
+        .map_err(|m| ctx.invalid(lines.line().max(1), m))?;
     Ok(Parsed {
         value: motion,
         warnings,

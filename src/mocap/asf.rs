@@ -15,10 +15,7 @@ use glam::{DMat3, DVec3};
 use super::error::{Ctx, ErrorKind, ParseError, Warning};
 use super::skeleton::{AngleUnit, Axis, Channel, Joint, Skeleton, SkeletonFormat};
 use super::text::{name, numbers, show, trim, Lines, Tokens};
-use super::Parsed;
-
-/// Most bones an ASF skeleton may have.
-pub const MAX_BONES: usize = 4096;
+use super::{Limits, Parsed};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Section {
@@ -120,7 +117,18 @@ fn push_limits(
 }
 
 /// Parses an ASF skeleton from bytes. `file` names the input in messages.
+/// Checks the default [`Limits`].
 pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseError> {
+    parse_asf_with(bytes, file, &Limits::default())
+}
+
+/// [`parse_asf`] checking `limits`: the number of bones (the root counts
+/// as a joint) as each `begin` opens one, and the depth of the `:hierarchy`.
+pub fn parse_asf_with(
+    bytes: &[u8],
+    file: &str,
+    limits: &Limits,
+) -> Result<Parsed<Skeleton>, ParseError> {
     let ctx = Ctx { file };
     let mut warnings: Vec<Warning> = Vec::new();
     let mut section = Section::None;
@@ -139,8 +147,11 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
     let mut hierarchy_open = false;
     let mut saw_bonedata = false;
     let mut saw_hierarchy = false;
+    let mut hierarchy_line = 0;
+    let mut last_line = 1;
 
     for (ln, raw) in Lines::new(bytes) {
+        last_line = ln;
         let line = trim(raw);
         if line.is_empty() || line[0] == b'#' {
             continue;
@@ -164,6 +175,7 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                 }
                 b"hierarchy" => {
                     saw_hierarchy = true;
+                    hierarchy_line = ln;
                     Section::Hierarchy
                 }
                 b"name" => {
@@ -253,16 +265,8 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                             "\"begin\"",
                         ));
                     }
-                    if bones.len() >= MAX_BONES {
-                        return Err(ctx.err(
-                            ln,
-                            ErrorKind::TooLarge {
-                                what: "the number of bones",
-                                value: bones.len() as u64 + 1,
-                                limit: MAX_BONES as u64,
-                            },
-                        ));
-                    }
+                    // The root, the bones read, this one.
+                    limits.check_joints(&ctx, ln, bones.len() + 2)?;
                     current = Some(BoneDef {
                         line: ln,
                         ..Default::default()
@@ -375,10 +379,10 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
         return Err(ctx.eof(b.line, "\"end\" closing the bone"));
     }
     if !saw_bonedata {
-        return Err(ctx.eof(0, "a :bonedata section"));
+        return Err(ctx.eof(last_line, "a :bonedata section"));
     }
     if !saw_hierarchy {
-        return Err(ctx.eof(0, "a :hierarchy section"));
+        return Err(ctx.eof(last_line, "a :hierarchy section"));
     }
     let to_rad = angle_unit.to_radians();
 
@@ -437,6 +441,8 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
         joints.push(j);
     }
 
+    // The line that gave each joint its parent, for the depth check.
+    let mut parent_line = vec![hierarchy_line; joints.len()];
     for (ln, parent, children) in edges {
         let &p = by_name.get(&parent).ok_or_else(|| {
             ctx.err(
@@ -478,6 +484,7 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
                 ));
             }
             joints[ci].parent = Some(p);
+            parent_line[ci] = ln;
         }
     }
     let metres = 0.0254 / length_scale;
@@ -488,7 +495,13 @@ pub fn parse_asf(bytes: &[u8], file: &str) -> Result<Parsed<Skeleton>, ParseErro
         metres,
         angle_unit,
     )
-    .map_err(|m| ctx.err(0, ErrorKind::Hierarchy { message: m }))?;
+    .map_err(|m| ctx.err(hierarchy_line, ErrorKind::Hierarchy { message: m }))?;
+    // Depth in joints from the root (1), parents before children.
+    let mut depth = vec![0usize; skel.n_joints()];
+    for &i in skel.eval_order() {
+        depth[i] = skel.joints[i].parent.map_or(1, |p| depth[p] + 1);
+        limits.check_depth(&ctx, parent_line[i], &skel.joints[i].name, depth[i])?;
+    }
     Ok(Parsed {
         value: skel,
         warnings,
@@ -627,5 +640,26 @@ mod tests {
 
         let e = err(&TINY.replace("  end\n  begin", "  begin"));
         assert!(e.to_string().contains("\"end\""), "{e}");
+    }
+
+    /// Found by tests/fuzz_readers.rs: these errors had line 0, so their
+    /// message named no line.
+    #[test]
+    fn whole_file_errors_still_name_a_line() {
+        let cut = &TINY[..TINY.find(":hierarchy").unwrap()];
+        let e = err(cut);
+        assert_eq!(e.line, cut.lines().count(), "{e}");
+        let e = err(":units\n");
+        assert!(e.to_string().starts_with("bad.asf:1: "), "{e}");
+        let e = err("");
+        assert!(e.to_string().starts_with("bad.asf:1: "), "{e}");
+        // A cycle: the line of :hierarchy.
+        let text = TINY.replace(
+            "root upper\n    UPPER lower",
+            "upper lower\n    lower upper",
+        );
+        let e = err(&text);
+        let line = text.lines().position(|l| l == ":hierarchy").unwrap() + 1;
+        assert_eq!(e.line, line, "{e}");
     }
 }

@@ -20,10 +20,8 @@ use glam::DVec3;
 use super::error::{Ctx, ErrorKind, ParseError, Warning};
 use super::skeleton::{AngleUnit, Axis, Channel, Joint, Skeleton, SkeletonFormat};
 use super::text::{name, number, show, Lines, Tokens};
-use super::{Motion, Parsed};
+use super::{Limits, Motion, Parsed};
 
-/// Most joints (End Sites included) a BVH skeleton may have.
-pub const MAX_JOINTS: usize = 4096;
 /// Most channels one joint may declare.
 pub const MAX_CHANNELS_PER_JOINT: usize = 16;
 
@@ -81,11 +79,24 @@ pub fn guess_metres_per_unit(skel: &Skeleton) -> f64 {
 }
 
 /// Parses a BVH file: its skeleton and motion. `metres_per_unit`: the length
-/// unit, or `None` to guess it (module docs).
+/// unit, or `None` to guess it (module docs). Checks the default [`Limits`].
 pub fn parse_bvh(
     bytes: &[u8],
     file: &str,
     metres_per_unit: Option<f64>,
+) -> Result<Parsed<Motion>, ParseError> {
+    parse_bvh_with(bytes, file, metres_per_unit, &Limits::default())
+}
+
+/// [`parse_bvh`] checking `limits`: the joint count and nesting depth while
+/// the hierarchy is read, the rate 1 / `Frame Time`, the declared `Frames:`
+/// (and frames × channels) before anything is reserved, and the values
+/// while they are read (reading stops at the limit).
+pub fn parse_bvh_with(
+    bytes: &[u8],
+    file: &str,
+    metres_per_unit: Option<f64>,
+    limits: &Limits,
 ) -> Result<Parsed<Motion>, ParseError> {
     let ctx = Ctx { file };
     let mut warnings: Vec<Warning> = Vec::new();
@@ -128,16 +139,7 @@ pub fn parse_bvh(
                             format!("\"{}\"", show(tok)),
                         ));
                     }
-                    if joints.len() >= MAX_JOINTS {
-                        return Err(ctx.err(
-                            ln,
-                            ErrorKind::TooLarge {
-                                what: "the number of joints",
-                                value: joints.len() as u64 + 1,
-                                limit: MAX_JOINTS as u64,
-                            },
-                        ));
-                    }
+                    limits.check_joints(&ctx, ln, joints.len() + 1)?;
                     // The name: the remaining tokens up to `{`.
                     let mut parts = Vec::new();
                     let mut k = i + 1;
@@ -193,6 +195,7 @@ pub fn parse_bvh(
                         ));
                     };
                     stack.push(p);
+                    limits.check_depth(&ctx, ln, &joints[p].name, stack.len())?;
                 }
                 b"}" => {
                     if pending.is_some() {
@@ -310,10 +313,10 @@ pub fn parse_bvh(
         }
     }
     if !saw_hierarchy && joints.is_empty() {
-        return Err(ctx.eof(lines.line(), "a BVH HIERARCHY"));
+        return Err(ctx.eof(lines.line().max(1), "a BVH HIERARCHY"));
     }
     if motion_line == 0 {
-        return Err(ctx.eof(lines.line(), "MOTION after the hierarchy"));
+        return Err(ctx.eof(lines.line().max(1), "MOTION after the hierarchy"));
     }
     if joints.is_empty() {
         return Err(ctx.eof(motion_line, "a ROOT joint before MOTION"));
@@ -321,7 +324,7 @@ pub fn parse_bvh(
 
     // `Frames: N` and `Frame Time: dt`, then the values.
     let mut declared: Option<(usize, u64)> = None;
-    let mut frame_time: Option<f64> = None;
+    let mut frame_time: Option<(usize, f64)> = None;
     let mut data_start_line = 0;
     let mut header_rest: Vec<(usize, Vec<u8>)> = Vec::new();
     for (ln, line) in lines.by_ref() {
@@ -371,7 +374,13 @@ pub fn parse_bvh(
             if dt <= 0.0 {
                 return Err(ctx.expected(ln, "a positive frame time", format!("{dt}")));
             }
-            frame_time = Some(dt);
+            limits.check_fps(
+                file,
+                ln,
+                &format!("frame time {} s is", show(tok)),
+                1.0 / dt,
+            )?;
+            frame_time = Some((ln, dt));
             data_start_line = ln;
             if declared.is_some() {
                 break;
@@ -384,7 +393,7 @@ pub fn parse_bvh(
     let Some((frames_line, n_declared)) = declared else {
         return Err(ctx.eof(lines.line(), "\"Frames:\" after MOTION"));
     };
-    let Some(dt) = frame_time else {
+    let Some((dt_line, dt)) = frame_time else {
         return Err(ctx.eof(frames_line, "\"Frame Time:\" after \"Frames:\""));
     };
     if let Some((ln, _)) = header_rest.first() {
@@ -402,12 +411,31 @@ pub fn parse_bvh(
         1.0,
         AngleUnit::Degrees,
     )
-    .map_err(|m| ctx.err(0, ErrorKind::Hierarchy { message: m }))?;
+    .map_err(|m| ctx.err(motion_line, ErrorKind::Hierarchy { message: m }))?;
     let nc = skel.n_channels();
+    // The declared size is checked before anything is reserved, and the
+    // values while they are read: no more than `cap` values are ever kept.
+    let (cap_frames, cap_key) = limits.frame_cap(nc, skel.n_joints());
+    let frames_error =
+        |ln: usize, found: &str| limits.frames_error(&ctx, ln, cap_key, found, nc, skel.n_joints());
+    if n_declared > cap_frames as u64 {
+        return Err(frames_error(
+            frames_line,
+            &format!("\"Frames:\" declares {n_declared} frames"),
+        ));
+    }
+    let cap = if nc == 0 {
+        limits.max_values
+    } else {
+        cap_frames * nc
+    };
     let reserve = (n_declared as usize)
         .saturating_mul(nc)
-        .min(lines.remaining() / 2 + nc);
+        .min(lines.remaining() / 2 + nc)
+        .min(cap);
     let mut values: Vec<f64> = Vec::with_capacity(reserve);
+    let too_many =
+        |ln: usize| frames_error(ln, &format!("the file holds more than {cap_frames} frames"));
     let mut last_line = data_start_line;
     for (ln, line) in lines.by_ref() {
         // Fast path: plain decimals; anything else is re-read carefully.
@@ -419,6 +447,9 @@ pub fn parse_bvh(
             if i == line.len() {
                 break;
             }
+            if values.len() >= cap {
+                return Err(too_many(ln));
+            }
             match super::text::fast_decimal(line, i) {
                 Some((v, end)) => {
                     values.push(v);
@@ -426,6 +457,9 @@ pub fn parse_bvh(
                 }
                 None => {
                     for tok in Tokens::new(&line[i..]) {
+                        if values.len() >= cap {
+                            return Err(too_many(ln));
+                        }
                         values.push(number(&ctx, ln, tok, "a channel value")?);
                     }
                     break;
@@ -460,7 +494,7 @@ pub fn parse_bvh(
         None => guess_metres_per_unit(&skel),
     };
     let motion = Motion::new(Arc::new(skel), 1.0 / dt, AngleUnit::Degrees, values)
-        .map_err(|m| ctx.invalid(0, m))?;
+        .map_err(|m| ctx.invalid(dt_line, m))?;
     Ok(Parsed {
         value: motion,
         warnings,
@@ -487,19 +521,26 @@ pub fn write_bvh(motion: &Motion) -> Result<String, String> {
         }
     }
     let mut out = String::from("HIERARCHY\n");
-    // Depth-first, writing joints in the order their values follow.
+    // Depth-first, writing joints in the order their values follow; an
+    // explicit stack (no recursion), so any depth is fine. `false` = open
+    // the joint, `true` = close it.
     let mut order = Vec::with_capacity(n);
-    fn emit(
-        i: usize,
-        depth: usize,
-        skel: &Skeleton,
-        children: &[Vec<usize>],
-        cm: f64,
-        out: &mut String,
-        order: &mut Vec<usize>,
-    ) {
+    let mut todo: Vec<(usize, usize, bool)> = vec![(0, 0, false)];
+    while let Some((i, depth, close)) = todo.pop() {
         let pad = "  ".repeat(depth);
         let j = &skel.joints[i];
+        if close {
+            if children[i].is_empty() && j.parent.is_some() {
+                let e = j.offset * cm;
+                let _ = writeln!(
+                    out,
+                    "{pad}  End Site\n{pad}  {{\n{pad}    OFFSET {} {} {}\n{pad}  }}",
+                    e.x, e.y, e.z
+                );
+            }
+            let _ = writeln!(out, "{pad}}}");
+            continue;
+        }
         // A BVH joint sits at the start of its ASF bone: the end of the parent bone.
         let off = match j.parent {
             Some(p) if skel.joints[p].parent.is_some() => skel.joints[p].offset * cm,
@@ -520,20 +561,9 @@ pub fn write_bvh(motion: &Motion) -> Result<String, String> {
         } else {
             let _ = writeln!(out, "{pad}  CHANNELS 3 Zrotation Xrotation Yrotation");
         }
-        for &c in &children[i] {
-            emit(c, depth + 1, skel, children, cm, out, order);
-        }
-        if children[i].is_empty() && j.parent.is_some() {
-            let e = j.offset * cm;
-            let _ = writeln!(
-                out,
-                "{pad}  End Site\n{pad}  {{\n{pad}    OFFSET {} {} {}\n{pad}  }}",
-                e.x, e.y, e.z
-            );
-        }
-        let _ = writeln!(out, "{pad}}}");
+        todo.push((i, depth, true));
+        todo.extend(children[i].iter().rev().map(|&c| (c, depth + 1, false)));
     }
-    emit(0, 0, skel, &children, cm, &mut out, &mut order);
     let _ = writeln!(
         out,
         "MOTION\nFrames: {}\nFrame Time: {}",
@@ -623,6 +653,11 @@ mod tests {
         assert!(e.to_string().contains("at least one frame"), "{e}");
         let e = err(&good.replace("ROOT a\n{", "ROOT a\n{\n}\n}"));
         assert!(e.line > 0, "{e}");
+        // Found by tests/fuzz_readers.rs: an empty file gave line 0.
+        for src in ["", "\n", "HIERARCHY\n"] {
+            let e = err(src);
+            assert!(e.line >= 1 && e.to_string().starts_with("bad.bvh:"), "{e}");
+        }
         // Truncated data: complete frames are kept, with a warning.
         let p = parse_bvh(
             good.replace("Frames: 1", "Frames: 3")

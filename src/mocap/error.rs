@@ -84,9 +84,30 @@ pub enum ErrorKind {
         /// The accepted maximum.
         limit: u64,
     },
+    /// A size or rate beyond a configured limit ([`super::Limits`]); nothing
+    /// was allocated for it.
+    #[error("{message}")]
+    Limit {
+        /// The limit's config key, e.g. `limits.max_fps`.
+        limit: &'static str,
+        /// What was found and the limit, e.g. `frame time 1e-300 s is
+        /// 1e300 Hz, above limits.max_fps = 2000`.
+        message: String,
+    },
     /// Anything else, described in words.
     #[error("{0}")]
     Invalid(String),
+}
+
+impl ErrorKind {
+    /// The config key of the limit this error is about (`limits.max_fps`,
+    /// …), or `None` when it is not a [`ErrorKind::Limit`].
+    pub fn limit_key(&self) -> Option<&'static str> {
+        match self {
+            ErrorKind::Limit { limit, .. } => Some(limit),
+            _ => None,
+        }
+    }
 }
 
 /// A parse error: file, line and what was expected.
@@ -180,6 +201,17 @@ pub enum Error {
         /// The underlying error.
         source: std::io::Error,
     },
+}
+
+impl Error {
+    /// The config key of the limit a file exceeded (`limits.max_fps`, …), for
+    /// a `limit_exceeded` answer with `details.limit`; `None` for any other error.
+    pub fn limit_key(&self) -> Option<&'static str> {
+        match self {
+            Error::Parse(p) => p.kind.limit_key(),
+            _ => None,
+        }
+    }
 }
 
 /// Builds [`ParseError`]s for one file.

@@ -61,6 +61,17 @@ enum OneOrMany {
     Many(Vec<String>),
 }
 
+/// The 1-based line where `key` first appears in `text` (1 when it cannot
+/// be found as written, e.g. a JSON key spelt with escapes).
+fn key_line(text: &str, key: &str) -> usize {
+    if key.is_empty() {
+        return 1;
+    }
+    text.lines()
+        .position(|l| l.contains(key))
+        .map_or(1, |i| i + 1)
+}
+
 /// Metres per unit for a unit name (`m`, `cm`, `mm`, `in`, `ft`).
 pub fn unit_factor(unit: &str) -> Option<f64> {
     Some(match unit.to_ascii_lowercase().as_str() {
@@ -244,32 +255,42 @@ impl JointMap {
         } else {
             toml::from_str(text).map_err(|e| err(e.to_string().trim_end().to_string()))?
         };
+        // Serde's errors say where; ours name the line of the key.
+        let at =
+            |key: &str, message: String| err(format!("line {}: {message}", key_line(text, key)));
         let metres_per_unit = match raw.unit {
             None => None,
             Some(UnitSpec::Factor(f)) if f.is_finite() && f > 0.0 => Some(f),
             Some(UnitSpec::Factor(f)) => {
-                return Err(err(format!("unit factor {f} is not a positive number")))
+                return Err(at(
+                    "unit",
+                    format!("unit factor {f} is not a positive number"),
+                ))
             }
             Some(UnitSpec::Name(n)) => Some(unit_factor(&n).ok_or_else(|| {
-                err(format!(
-                    "unknown unit \"{n}\" (expected m, cm, mm, in, ft or a number)"
-                ))
+                at(
+                    "unit",
+                    format!("unknown unit \"{n}\" (expected m, cm, mm, in, ft or a number)"),
+                )
             })?),
         };
         let mut candidates = vec![Vec::new(); StandardJoint::COUNT];
         for (k, v) in raw.joints {
             let j = StandardJoint::from_name(&k).ok_or_else(|| {
-                err(format!(
-                    "unknown standard joint \"{k}\" (expected one of {})",
-                    StandardJoint::ALL.map(|j| j.name()).join(", ")
-                ))
+                at(
+                    &k,
+                    format!(
+                        "unknown standard joint \"{k}\" (expected one of {})",
+                        StandardJoint::ALL.map(|j| j.name()).join(", ")
+                    ),
+                )
             })?;
             let names = match v {
                 OneOrMany::One(s) => vec![s],
                 OneOrMany::Many(v) => v,
             };
             if names.is_empty() || names.iter().any(|n| n.trim().is_empty()) {
-                return Err(err(format!("standard joint \"{k}\" has an empty name")));
+                return Err(at(&k, format!("standard joint \"{k}\" has an empty name")));
             }
             candidates[j.index()] = names;
         }
@@ -365,7 +386,8 @@ mod tests {
     fn rejects_unknown_joints_and_units() {
         let e = JointMap::parse("[joints]\nknee = \"K\"\n", "m.toml").unwrap_err();
         assert!(
-            e.to_string().contains("unknown standard joint \"knee\""),
+            e.to_string()
+                .starts_with("m.toml: joint map: line 2: unknown standard joint \"knee\""),
             "{e}"
         );
         let e = JointMap::parse("unit = \"furlong\"\n[joints]\n", "m.toml").unwrap_err();

@@ -7,7 +7,7 @@ use super::error::Error;
 use super::jointmap::{resolve_standard, JointMap};
 use super::skeleton::{Skeleton, SkeletonFormat};
 use super::{
-    amc, asf, bvh, standard_names, Motion, Parsed, StandardJoint, StandardTrajectories,
+    amc, asf, bvh, standard_names, Limits, Motion, Parsed, StandardJoint, StandardTrajectories,
     Trajectories,
 };
 
@@ -73,13 +73,16 @@ pub struct LoadOptions {
     pub metres_per_unit: Option<f64>,
     /// A user joint map (BVH); `None` = the built-in maps.
     pub joint_map: Option<JointMap>,
+    /// Sizes and rates checked while reading (the frame rate of the file
+    /// and of `fps`); the default is `config/default.toml`'s `[limits]`.
+    pub limits: Limits,
 }
 
-/// Parses an ASF skeleton.
-pub fn load_skeleton(src: Source<'_>) -> Result<Parsed<Arc<Skeleton>>, Error> {
+/// Parses an ASF skeleton, checking `limits` (joints, depth).
+pub fn load_skeleton(src: Source<'_>, limits: &Limits) -> Result<Parsed<Arc<Skeleton>>, Error> {
     match Format::detect(src.name, src.bytes) {
         Some(Format::Asf) | None => {
-            let p = asf::parse_asf(src.bytes, src.name)?;
+            let p = asf::parse_asf_with(src.bytes, src.name, limits)?;
             Ok(Parsed {
                 value: Arc::new(p.value),
                 warnings: p.warnings,
@@ -93,6 +96,7 @@ pub fn load_skeleton(src: Source<'_>) -> Result<Parsed<Arc<Skeleton>>, Error> {
 }
 
 /// Parses a motion file. AMC needs `skeleton` (its ASF); BVH carries its own.
+/// Everything is checked against `opts.limits`, the `opts.fps` override too.
 pub fn load_motion(
     motion: Source<'_>,
     skeleton: Option<Source<'_>>,
@@ -113,30 +117,42 @@ pub fn load_motion(
             let skel = skeleton.ok_or_else(|| Error::MissingSkeleton {
                 file: motion.name.to_string(),
             })?;
-            let s = load_skeleton(skel)?;
-            load_amc(motion, s.value, s.warnings)?
+            let s = load_skeleton(skel, &opts.limits)?;
+            load_amc(motion, s.value, s.warnings, &opts.limits)?
         }
         Format::Bvh => {
             let unit = opts
                 .metres_per_unit
                 .or_else(|| opts.joint_map.as_ref().and_then(|m| m.metres_per_unit));
-            bvh::parse_bvh(motion.bytes, motion.name, unit)?
+            bvh::parse_bvh_with(motion.bytes, motion.name, unit, &opts.limits)?
         }
     };
     if let Some(fps) = opts.fps {
+        check_fps_override(motion.name, fps, &opts.limits)?;
         parsed.value.set_fps(fps);
     }
     Ok(parsed)
 }
 
+/// Checks a frame-rate override (the `fps` field, `--fps`) against
+/// `limits` before [`Motion::set_fps`]: a [`crate::mocap::ErrorKind::Limit`]
+/// naming `limits.min_fps` or `limits.max_fps` (or NaN).
+pub fn check_fps_override(file: &str, fps: f64, limits: &Limits) -> Result<(), Error> {
+    limits.check_fps(file, 0, "the fps override", fps)?;
+    Ok(())
+}
+
 /// Parses an AMC motion for an already parsed skeleton (`warnings` are the
-/// skeleton's, carried along).
+/// skeleton's, carried along), checking `limits` (the file's rate, frames,
+/// values). An fps override is the caller's: check it with
+/// [`check_fps_override`] before [`Motion::set_fps`].
 pub fn load_amc(
     motion: Source<'_>,
     skeleton: Arc<Skeleton>,
     mut warnings: Vec<super::Warning>,
+    limits: &Limits,
 ) -> Result<Parsed<Motion>, Error> {
-    let p = amc::parse_amc(motion.bytes, motion.name, skeleton)?;
+    let p = amc::parse_amc_with(motion.bytes, motion.name, skeleton, limits)?;
     warnings.extend(p.warnings);
     Ok(Parsed {
         value: p.value,

@@ -6,6 +6,8 @@
 //! - [`Skeleton`] / [`Joint`]: named joints, parents, rest offsets, axes,
 //!   channels, rotation orders, units ([`asf`], [`bvh`]).
 //! - [`Motion`]: a skeleton, a frame rate and per-frame channel values ([`amc`], [`bvh`]).
+//! - [`Limits`]: the sizes and rates the readers accept, checked before
+//!   anything is allocated.
 //! - [`Trajectories`]: world positions from [`kinematics::forward`], metres, Y up.
 //! - [`StandardJoint`] / [`StandardTrajectories`] / [`JointMap`]: the 22
 //!   points the features are defined on (algorithms.md §1.1).
@@ -17,6 +19,7 @@ mod error;
 pub mod io;
 mod jointmap;
 pub mod kinematics;
+pub mod limits;
 pub mod load;
 mod motion;
 mod skeleton;
@@ -27,6 +30,7 @@ mod trig;
 
 pub use error::{Error, ErrorKind, ParseError, Warning};
 pub use jointmap::{resolve_standard, unit_factor, JointMap};
+pub use limits::Limits;
 pub use load::{Format, LoadOptions, Source};
 pub use motion::Motion;
 pub use skeleton::{AngleUnit, Axis, Channel, Joint, Skeleton, SkeletonFormat};

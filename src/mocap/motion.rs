@@ -21,7 +21,8 @@ pub struct Motion {
 
 impl Motion {
     /// Assembles a motion; `values.len()` must be a multiple of the skeleton's
-    /// channel count (checked).
+    /// channel count (checked). The readers check `fps` and the size against
+    /// their [`super::Limits`] before they call this.
     pub fn new(
         skeleton: Arc<Skeleton>,
         fps: f64,
@@ -68,6 +69,10 @@ impl Motion {
     }
 
     /// Overrides the frame rate (AMC files carry none; the caller may know it).
+    /// Ignores a rate that is not a positive number. It does not know the
+    /// configured [`super::Limits`]: check an untrusted rate first with
+    /// [`super::load::check_fps_override`] ([`super::load::load_motion`]
+    /// does for `LoadOptions::fps`).
     pub fn set_fps(&mut self, fps: f64) {
         if fps.is_finite() && fps > 0.0 {
             self.fps = fps;
