@@ -288,22 +288,36 @@ pub async fn get_features(
 pub struct TrajectoryParams {
     /// `standard` (the 22 standard joints, default) or `all` (plus every bone / joint).
     joints: Option<String>,
+    /// First frame of the page (the file's own rate, 0-based; default 0).
+    /// At most `total_frames`.
+    from_frame: Option<usize>,
+    /// Frames in the page (default and at most `limits.max_response_frames`;
+    /// more is 422 `limit_exceeded`). The page ends early at the motion's end.
+    n_frames: Option<usize>,
 }
 
-/// Joint positions over time (metres, Y up).
+/// Joint positions over time (metres, Y up): one page of frames.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct TrajectoriesView {
     /// Frames per second.
     pub fps: f64,
     /// Point names.
     pub joints: Vec<String>,
-    /// `[frame][joint][x, y, z]`.
+    /// `[frame][joint][x, y, z]`: frames `from_frame` to `from_frame + n_frames − 1`.
     pub positions: Vec<Vec<[f32; 3]>>,
     /// Index (into `joints`) of each point's parent, `null` for the root:
     /// the bones to draw. The 22 standard joints use the standard tree
     /// (hips and belly from the root, shoulders from the neck); the extra
     /// points of `joints=all` use the skeleton's own hierarchy.
     pub parents: Vec<Option<usize>>,
+    /// First frame of this page.
+    pub from_frame: usize,
+    /// Frames in this page (the length of `positions`).
+    pub n_frames: usize,
+    /// Frames of the whole motion.
+    pub total_frames: usize,
+    /// `from_frame` of the next page, `null` on the last page.
+    pub next_from_frame: Option<usize>,
 }
 
 /// Parent of each standard joint (index into [`crate::mocap::StandardJoint::ALL`]):
@@ -364,22 +378,44 @@ fn point_parents(
     out
 }
 
-/// The serialised answer: the trajectories plus the parents.
+/// The serialised answer: the trajectories plus the parents and the page.
 #[derive(Serialize)]
 struct TrajectoriesOut<'a> {
     #[serde(flatten)]
     tr: &'a crate::mocap::Trajectories,
     parents: Vec<Option<usize>>,
+    from_frame: usize,
+    n_frames: usize,
+    total_frames: usize,
+    next_from_frame: Option<usize>,
 }
 
-/// A motion's joint positions (forward kinematics of the stored file).
+/// Frames `from..to` of `m` as a motion of their own (forward kinematics is
+/// per frame, so a page costs only its own frames).
+fn frame_range(
+    m: &crate::mocap::Motion,
+    from: usize,
+    to: usize,
+) -> Result<crate::mocap::Motion, crate::engine::Error> {
+    let nc = m.skeleton().n_channels();
+    let values = m.values()[from * nc..to * nc].to_vec();
+    crate::mocap::Motion::new(m.skeleton_arc().clone(), m.fps(), m.angle_unit(), values)
+        .map_err(crate::engine::Error::Internal)
+}
+
+/// A motion's joint positions (forward kinematics of the stored file), one
+/// page of frames at a time.
+///
+/// A page holds at most `limits.max_response_frames` frames; follow
+/// `next_from_frame` until it is `null` for the whole motion.
 #[utoipa::path(get, path = "/v1/motions/{id}/trajectories", tag = "motions",
     params(("id" = String, Path, description = "Motion id"), TrajectoryParams),
-    responses((status = 200, description = "Joint positions", body = TrajectoriesView), CommonErrors))]
+    responses((status = 200, description = "Joint positions of a page of frames", body = TrajectoriesView), CommonErrors))]
 pub async fn get_trajectories(
     State(engine): State<AppState>,
     Path(id): Path<String>,
     Query(p): Query<TrajectoryParams>,
+    fault: Option<axum::Extension<super::Fault>>,
 ) -> ApiResult<axum::response::Response> {
     let all = match p.joints.as_deref() {
         None | Some("standard") => false,
@@ -391,30 +427,77 @@ pub async fn get_trajectories(
             ))
         }
     };
+    let cap = engine.config().limits.max_response_frames;
+    let want = match p.n_frames {
+        None => cap,
+        Some(0) => return Err(field_err("invalid_field", "n_frames must be at least 1")),
+        Some(n) if n > cap => {
+            return Err(crate::engine::Error::LimitExceeded {
+                limit: "limits.max_response_frames",
+                message: format!(
+                    "n_frames {n} is more than the {cap} frames one page may hold; page with from_frame"
+                ),
+            }
+            .into())
+        }
+        Some(n) => n,
+    };
+    let from = p.from_frame.unwrap_or(0);
     let rec = engine.motion(&id)?;
+    if from > rec.n_frames {
+        return Err(field_err(
+            "invalid_field",
+            format!(
+                "from_frame {from} is past the end of the motion ({} frames)",
+                rec.n_frames
+            ),
+        ));
+    }
+    super::Fault::pause(fault.map(|f| f.0)).await;
     let e = engine.clone();
-    let body = engine
+    let result = engine
         .cpu(move || -> Result<Vec<u8>, crate::engine::Error> {
             let m = e.reload(&rec)?;
+            let total = m.n_frames();
+            let from = from.min(total);
+            let to = from.saturating_add(want).min(total);
+            let page = frame_range(&m, from, to)?;
             let jm = rec
                 .joint_map
                 .as_deref()
                 .map(|t| crate::mocap::JointMap::parse(t, "joint_map"))
                 .transpose()?;
             let tr = if all {
-                crate::mocap::load::all_trajectories(&m, jm.as_ref())?
+                crate::mocap::load::all_trajectories(&page, jm.as_ref())?
             } else {
-                crate::mocap::load::standard_trajectories(&m, jm.as_ref())?.into_trajectories()
+                crate::mocap::load::standard_trajectories(&page, jm.as_ref())?.into_trajectories()
             };
             let suffix = match m.skeleton().format {
                 crate::mocap::SkeletonFormat::Asf => "_bone",
                 crate::mocap::SkeletonFormat::Bvh => "_joint",
             };
             let parents = point_parents(&tr, m.skeleton(), suffix);
-            let out = TrajectoriesOut { tr: &tr, parents };
-            Ok(serde_json::to_vec(&out).expect("trajectories serialise"))
+            let out = TrajectoriesOut {
+                tr: &tr,
+                parents,
+                from_frame: from,
+                n_frames: to - from,
+                total_frames: total,
+                next_from_frame: (to < total).then_some(to),
+            };
+            serde_json::to_vec(&out).map_err(|e| {
+                crate::engine::Error::Internal(format!("serialising trajectories: {e}"))
+            })
         })
-        .await??;
+        .await
+        .and_then(|r| r);
+    // Deleted while we read it (the catalogue lookup above came first): the
+    // motion is gone, a 404 whether its file could still be read or not
+    // (not the 500 of a stored file gone missing).
+    if let Err(gone @ crate::engine::Error::NotFound { .. }) = engine.motion(&id) {
+        return Err(gone.into());
+    }
+    let body = result?;
     Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 

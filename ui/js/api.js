@@ -59,7 +59,25 @@ export const getMotion = (id) => call('GET', `/v1/motions/${enc(id)}`);
 export const deleteMotion = (id) => call('DELETE', `/v1/motions/${enc(id)}`);
 export const upload = (form) => call('POST', '/v1/motions', form);
 export const getTask = (id) => call('GET', `/v1/tasks/${enc(id)}`);
-export const trajectories = (id) => call('GET', `/v1/motions/${enc(id)}/trajectories`);
+/**
+ * A motion's joint positions, every frame: the server answers pages of at
+ * most `limits.max_response_frames` frames, followed here through
+ * `next_from_frame` and joined into one answer.
+ */
+export async function trajectories(id) {
+  const path = `/v1/motions/${enc(id)}/trajectories`;
+  const traj = await call('GET', path);
+  for (let next = traj.next_from_frame; next != null; ) {
+    const page = await call('GET', `${path}?from_frame=${next}`);
+    for (const f of page.positions) traj.positions.push(f);
+    // Stop on a page that does not move forward (never loop forever).
+    next = page.next_from_frame != null && page.next_from_frame > next ? page.next_from_frame : null;
+  }
+  traj.from_frame = 0;
+  traj.n_frames = traj.positions.length;
+  traj.next_from_frame = null;
+  return traj;
+}
 export const features = (id) => call('GET', `/v1/motions/${enc(id)}/features?rate=native&format=rows`);
 export const segments = (id) => call('GET', `/v1/motions/${enc(id)}/segments`);
 export const featureSet = () => call('GET', '/v1/features');
