@@ -173,7 +173,11 @@ impl Config {
             )));
         }
         let l = &self.limits;
-        if !(l.min_fps.is_finite() && l.min_fps > 0.0 && l.max_fps.is_finite() && l.max_fps >= l.min_fps) {
+        if !(l.min_fps.is_finite()
+            && l.min_fps > 0.0
+            && l.max_fps.is_finite()
+            && l.max_fps >= l.min_fps)
+        {
             return Err(ConfigError(format!(
                 "limits.min_fps {} and limits.max_fps {} must be positive with min ≤ max",
                 l.min_fps, l.max_fps
@@ -187,7 +191,10 @@ impl Config {
             ("limits.max_values", l.max_values),
             ("limits.max_joints", l.max_joints),
             ("limits.max_depth", l.max_depth),
-            ("limits.max_examples_per_template", l.max_examples_per_template),
+            (
+                "limits.max_examples_per_template",
+                l.max_examples_per_template,
+            ),
             ("limits.max_response_frames", l.max_response_frames),
             ("ingest.queue_capacity", self.ingest.queue_capacity),
             ("ingest.workers", self.ingest.workers),
@@ -208,6 +215,20 @@ impl Config {
             ));
         }
         Ok(())
+    }
+}
+
+impl From<&LimitsConfig> for crate::mocap::Limits {
+    /// The limits the mocap readers check.
+    fn from(l: &LimitsConfig) -> crate::mocap::Limits {
+        crate::mocap::Limits {
+            min_fps: l.min_fps,
+            max_fps: l.max_fps,
+            max_frames: l.max_frames,
+            max_values: l.max_values,
+            max_joints: l.max_joints,
+            max_depth: l.max_depth,
+        }
     }
 }
 

@@ -102,11 +102,15 @@ impl Loaded {
         };
         Ok(match &self.skel {
             Some((sb, sn)) => {
-                let skel = load_skeleton(Source {
-                    name: sn,
-                    bytes: sb,
-                })?;
-                load_amc(src, skel.value, Vec::new())?.value
+                let limits = crate::mocap::Limits::default();
+                let skel = load_skeleton(
+                    Source {
+                        name: sn,
+                        bytes: sb,
+                    },
+                    &limits,
+                )?;
+                load_amc(src, skel.value, Vec::new(), &limits)?.value
             }
             None => bvh::parse_bvh(&self.bytes, &self.name, None)?.value,
         })

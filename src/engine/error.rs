@@ -81,6 +81,9 @@ impl FileError {
     pub fn from_mocap(file: &str, e: &crate::mocap::Error) -> FileError {
         use crate::mocap::Error as M;
         let (line, code) = match e {
+            M::Parse(p) if p.kind.limit_key().is_some() => {
+                ((p.line > 0).then_some(p.line), "limit_exceeded")
+            }
             M::Parse(p) => ((p.line > 0).then_some(p.line), "parse_error"),
             M::MissingJoints { .. } => (None, "missing_joints"),
             M::MissingSkeleton { .. } => (None, "missing_skeleton"),

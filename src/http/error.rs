@@ -110,8 +110,12 @@ impl From<Error> for ApiError {
             Error::Unavailable {
                 ref message,
                 retry_after_s,
-            } => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "overloaded", message.clone())
-                .with_retry_after(retry_after_s),
+            } => ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "overloaded",
+                message.clone(),
+            )
+            .with_retry_after(retry_after_s),
             Error::InsufficientStorage(m) => {
                 tracing::error!(error = %m, "disk full");
                 ApiError::new(

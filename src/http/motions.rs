@@ -59,9 +59,14 @@ fn multipart_err(e: axum::extract::multipart::MultipartError) -> ApiError {
 ///
 /// Parses every file while the request waits: a file that does not parse
 /// fails the whole request with 400 (its line in `details`) and nothing is
-/// stored. Otherwise answers 202 with a task that computes kinematics and
-/// features and stores the motions; follow it at `/v1/tasks/{id}`.
+/// stored. Otherwise the files and the task are written to disk and synced,
+/// and only then is the answer 202, with a task that computes kinematics
+/// and features and stores the motions; follow it at `/v1/tasks/{id}`. A
+/// task interrupted by a stop or a crash runs again at the next start.
 /// Identical uploads are stored once (the task lists them as `duplicates`).
+/// When the queue is full (`ingest.queue_capacity`) or too many bodies are
+/// being read (`ingest.max_inflight_mb`), the answer is 503 with
+/// Retry-After and nothing is kept; a full disk answers 507.
 #[utoipa::path(
     post,
     path = "/v1/motions",
@@ -88,6 +93,20 @@ pub async fn upload_motions(
             "uploads are multipart/form-data with a `motion` file field",
         ));
     }
+    // The body is read only within the in-flight budget: its declared
+    // length, or the body limit when it declares none.
+    let declared = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok())
+        .unwrap_or_else(|| {
+            let cfg = engine.config();
+            cfg.server
+                .body_limit_mb
+                .min(cfg.ingest.max_inflight_mb)
+                .saturating_mul(1 << 20)
+        });
+    let _admission = engine.admit(declared)?;
     let mut multipart =
         multipart.map_err(|r| ApiError::new(r.status(), "invalid_multipart", r.body_text()))?;
     let mut up = Upload::default();

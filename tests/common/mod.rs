@@ -255,3 +255,83 @@ pub fn stick_variant(n: usize, frames: usize) -> Vec<u8> {
     }
     out.into_bytes()
 }
+
+/// A process's memory and thread count from `/proc/<pid>/status` (Linux).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ProcStatus {
+    /// Resident set size now (`VmRSS`), KiB.
+    pub rss_kib: u64,
+    /// Peak resident set size (`VmHWM`), KiB.
+    pub hwm_kib: u64,
+    /// Threads now (`Threads`).
+    pub threads: u64,
+}
+
+/// [`ProcStatus`] of process `pid`, or `None` when it is gone (or not Linux).
+pub fn proc_status(pid: u32) -> Option<ProcStatus> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let mut s = ProcStatus::default();
+    for line in text.lines() {
+        let mut it = line.split_whitespace();
+        let (Some(key), Some(val)) = (it.next(), it.next()) else {
+            continue;
+        };
+        let Ok(v) = val.parse::<u64>() else { continue };
+        match key {
+            "VmRSS:" => s.rss_kib = v,
+            "VmHWM:" => s.hwm_kib = v,
+            "Threads:" => s.threads = v,
+            _ => {}
+        }
+    }
+    Some(s)
+}
+
+/// [`spawn_server_with`] that also keeps the server's last `keep` stderr
+/// lines (its log: panics, 5xx causes), for reports when it dies or errs.
+pub fn spawn_server_logged(
+    data_dir: &Path,
+    env: &[(&str, &str)],
+    keep: usize,
+) -> (
+    std::process::Child,
+    String,
+    std::sync::Arc<std::sync::Mutex<std::collections::VecDeque<String>>>,
+) {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_relmo"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--data-dir"])
+        .arg(data_dir)
+        .envs(env.iter().copied())
+        .env("RELMO__LOG__FILTER", "info")
+        .env_remove("RUST_LOG")
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("the relmo binary starts");
+    let stderr = child.stderr.take().expect("piped stderr");
+    let log = std::sync::Arc::new(std::sync::Mutex::new(std::collections::VecDeque::new()));
+    let log2 = log.clone();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(i) = line.find("addr=") {
+                let addr: String = line[i + 5..]
+                    .chars()
+                    .take_while(|c| !c.is_whitespace())
+                    .collect();
+                let _ = tx.send(addr);
+            }
+            let mut l = log2.lock().unwrap();
+            if l.len() >= keep.max(1) {
+                l.pop_front();
+            }
+            l.push_back(line);
+        }
+    });
+    let addr = rx
+        .recv_timeout(std::time::Duration::from_secs(60))
+        .expect("the server printed its address");
+    (child, format!("http://{addr}"), log)
+}
