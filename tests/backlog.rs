@@ -1,8 +1,8 @@
 //! A backlog of uploads that nobody waits for: the `relmo serve` binary is
 //! sent thousands of small distinct uploads as fast as several client
 //! threads can, without waiting for their tasks. A 503 with `Retry-After`
-//! (the ingest queue is full) is counted and the upload is retried after
-//! the time it asks for. The server's memory and threads are sampled from
+//! (the ingest queue is full) is counted, and the thread that got it waits
+//! the time it asks for and sends the same upload again. The server's memory and threads are sampled from
 //! `/proc/<pid>/status` every 100 ms.
 //!
 //! Invariants (both tests): every 202 becomes a task that succeeds with
@@ -21,7 +21,7 @@
 
 mod common;
 
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -169,26 +169,17 @@ fn backlog(
                     .timeout(Duration::from_secs(120))
                     .build()
                     .unwrap();
-                // Variants this thread must retry, and not before when.
-                let mut retry: VecDeque<(usize, Instant)> = VecDeque::new();
+                // The variant to send again after a 503's Retry-After.
+                let mut retry: Option<usize> = None;
                 loop {
-                    let now = Instant::now();
-                    let v = match retry.front() {
-                        Some(&(v, at)) if at <= now => {
-                            retry.pop_front();
-                            v
-                        }
-                        _ => {
+                    let v = match retry.take() {
+                        Some(v) => v,
+                        None => {
                             let v = next.fetch_add(1, Ordering::Relaxed);
-                            if v < n {
-                                v
-                            } else if let Some(&(v, at)) = retry.front() {
-                                std::thread::sleep(at.saturating_duration_since(now));
-                                retry.pop_front();
-                                v
-                            } else {
+                            if v >= n {
                                 return;
                             }
+                            v
                         }
                     };
                     let (ct, body) = upload_body(&asf, v, frames);
@@ -219,8 +210,12 @@ fn backlog(
                         503 => {
                             rejected.fetch_add(1, Ordering::Relaxed);
                             match after {
-                                Some(s) => retry
-                                    .push_back((v, Instant::now() + Duration::from_secs(s.max(1)))),
+                                Some(s) => {
+                                    // This thread waits as asked; the
+                                    // others keep firing.
+                                    std::thread::sleep(Duration::from_secs(s.max(1)));
+                                    retry = Some(v);
+                                }
                                 None => failures
                                     .lock()
                                     .unwrap()

@@ -479,3 +479,12 @@ async fn a_database_that_does_not_open_is_kept_aside_and_rebuilt_from_the_files(
         .collect();
     assert_eq!(aside.len(), 1, "the damaged database is kept");
 }
+
+#[tokio::test]
+async fn deleting_a_template_that_cannot_exist_is_404_not_500() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = App::open(App::config(dir.path(), |_| {}));
+    let (s, e) = app.delete("/v1/templates/%2B").await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "{e}");
+    app.close().await;
+}

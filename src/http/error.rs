@@ -66,6 +66,15 @@ impl From<Error> for ApiError {
     fn from(e: Error) -> ApiError {
         use crate::mocap::Error as M;
         match e {
+            Error::Mocap(ref m) if m.limit_key().is_some() => {
+                let fe = crate::engine::FileError::from_mocap("", m);
+                ApiError::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "limit_exceeded",
+                    e.to_string(),
+                )
+                .with_details(serde_json::json!({ "limit": m.limit_key(), "line": fe.line }))
+            }
             Error::Mocap(ref m) => {
                 let fe = crate::engine::FileError::from_mocap("", m);
                 let status = match m {

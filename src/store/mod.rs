@@ -700,8 +700,10 @@ impl Store {
     /// Deletes a template (sled, then its sidecar). Returns false when absent.
     pub fn delete_template(&self, id: &str) -> Result<bool, StoreError> {
         let existed = self.trees.templates.remove(id)?.is_some();
-        self.flush()?;
-        self.files.remove_record(id)?;
+        if existed {
+            self.flush()?;
+            self.files.remove_record(id)?;
+        }
         Ok(existed)
     }
 }
