@@ -2,8 +2,8 @@
 //! sent thousands of small distinct uploads as fast as several client
 //! threads can, without waiting for their tasks. A 503 with `Retry-After`
 //! (the ingest queue is full) is counted, and the thread that got it waits
-//! the time it asks for and sends the same upload again. The server's memory and threads are sampled from
-//! `/proc/<pid>/status` every 100 ms.
+//! the time it asks for and sends the same upload again. The server's
+//! memory and threads are sampled from `/proc/<pid>/status` every 100 ms.
 //!
 //! Invariants (both tests): every 202 becomes a task that succeeds with
 //! exactly one stored motion, and the catalogue holds exactly the accepted
@@ -13,8 +13,8 @@
 //!   ingest queue of 4 so that uploads are refused and retried.
 //! - `a_10000_upload_backlog_stays_under_1_gib` (`#[ignore]`): 10,000
 //!   uploads, 4 threads, asserts peak RSS ≤ 1 GiB and reports peak RSS,
-//!   RSS after the backlog drained and after 30 s idle, peak threads and
-//!   the drain time. Run it in release:
+//!   RSS after the backlog drained, after 30 s idle and after a fresh start
+//!   on the same store, peak threads and the drain time. Run it in release:
 //!   `cargo test --release --test backlog -- --ignored --nocapture`
 //!   (`RELMO_BACKLOG_UPLOADS`, `RELMO_BACKLOG_THREADS`,
 //!   `RELMO_BACKLOG_FRAMES` change the figures).
@@ -129,6 +129,7 @@ struct Report {
     peak_threads: u64,
     rss_drained_kib: u64,
     rss_idle_kib: Option<u64>,
+    rss_restart_kib: Option<u64>,
     baseline_rss_kib: u64,
 }
 
@@ -332,6 +333,21 @@ fn backlog(
         srv.child.id() == pid && common::proc_status(pid).is_some(),
         "the server is gone"
     );
+    // What this catalogue costs at rest: a fresh start on the same store.
+    let rss_restart_kib = idle.map(|_| {
+        drop(srv);
+        let (child, base) = common::spawn_server_with(dir.path(), env);
+        let srv = Server { child, base };
+        let start = Instant::now();
+        while get(format!("{}/readyz", srv.base)).0 != 200 {
+            assert!(start.elapsed() < Duration::from_secs(120), "not ready");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let (s, p) = get(format!("{}/v1/motions?limit=1", srv.base));
+        assert_eq!((s, p["total"].as_u64()), (200, Some(n as u64)), "{p}");
+        std::thread::sleep(Duration::from_secs(5));
+        common::proc_status(srv.child.id()).unwrap().rss_kib
+    });
     Report {
         uploads: n,
         accepted: accepted.len(),
@@ -343,6 +359,7 @@ fn backlog(
         peak_threads,
         rss_drained_kib,
         rss_idle_kib,
+        rss_restart_kib,
         baseline_rss_kib,
     }
 }
@@ -351,7 +368,7 @@ fn print(r: &Report, threads: usize, frames: usize) {
     println!(
         "backlog: {} uploads ({frames} frames each) from {threads} threads: accepted {}, 503 + Retry-After {} (retried); \
          fired in {:.1} s, drained {:.1} s later; RSS: start {:.0} MiB, peak {:.0} MiB (VmHWM {:.0} MiB), \
-         after drain {:.0} MiB, after idle {}; peak threads {}",
+         after drain {:.0} MiB, after idle {}, fresh start on the same store {}; peak threads {}",
         r.uploads,
         r.accepted,
         r.rejected_503,
@@ -362,6 +379,8 @@ fn print(r: &Report, threads: usize, frames: usize) {
         mib(r.hwm_kib),
         mib(r.rss_drained_kib),
         r.rss_idle_kib
+            .map_or("-".to_string(), |k| format!("{:.0} MiB", mib(k))),
+        r.rss_restart_kib
             .map_or("-".to_string(), |k| format!("{:.0} MiB", mib(k))),
         r.peak_threads,
     );

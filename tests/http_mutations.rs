@@ -25,7 +25,10 @@
 //! garbage in every field of the query body.
 //!
 //! Deterministic: `RELMO_MUTATION_SEED` (default below) and
-//! `RELMO_MUTATIONS=N` (default 300) inputs. A summary line gives the counts.
+//! `RELMO_MUTATIONS=N` (default 300) inputs; `RELMO_MUTATION_ONLY=i,j` sends
+//! only those inputs (after the same baseline), `RELMO_MUTATION_DRY=1` only
+//! makes them, `RELMO_MUTATION_VERBOSE=1` prints every answer. A summary
+//! line gives the counts.
 //! Every input behind a finding is saved under `target/mutation-failures/`
 //! with a `repro.sh` (curl against `$BASE`, the address of a running
 //! `relmo serve`); the test fails on any death, 5xx, hang, loss or leak.
@@ -892,6 +895,9 @@ fn targeted(v: &[u8], kind: Kind, rng: &mut Rng) -> Option<(Vec<u8>, String)> {
             }
             3 => {
                 let ls = line_spans(v);
+                if ls.is_empty() {
+                    return None;
+                }
                 let (_, e) = *rng.pick(&ls);
                 let mut end = e;
                 while end > 0 && matches!(v[end - 1], b'\n' | b'\r') {
@@ -1787,6 +1793,7 @@ struct Stats {
     tasks_succeeded: usize,
     tasks_failed: usize,
     motions_checked: usize,
+    probes: usize,
 }
 
 struct Harness {
@@ -2182,7 +2189,9 @@ impl Harness {
             if let Err(e) = self.check_motion(id) {
                 self.stats.lost += 1;
                 self.finding("lost", Some(input), e);
+                continue;
             }
+            self.probe_motion(id, input);
         }
         for id in checked {
             if self.baseline.contains(&id) {
@@ -2200,6 +2209,98 @@ impl Harness {
                     self.finding("delete", None, format!("DELETE {id}: {s} {b}"));
                 }
                 Err(e) => self.finding("delete", None, format!("DELETE {id}: {e}")),
+            }
+        }
+    }
+
+    /// Reads a stored motion in more ways: its 30 Hz matrix, segments, all
+    /// trajectories, sometimes its picture, and a query by its example. A
+    /// 5xx, hang or death is a finding of the upload that stored it.
+    fn probe_motion(&mut self, id: &str, input: &Input) {
+        let h = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+        });
+        let mut r = Rng(self.seed ^ h);
+        let mut reqs: Vec<(String, Option<Value>)> = vec![
+            (
+                format!("/v1/motions/{id}/features?rate=30&format=matrix"),
+                None,
+            ),
+            (format!("/v1/motions/{id}/segments"), None),
+            (format!("/v1/motions/{id}/trajectories?joints=all"), None),
+        ];
+        if r.chance(20) {
+            reqs.push((format!("/v1/motions/{id}/features.png"), None));
+        }
+        let mode = *r.pick(&["exact", "fuzzy", "adaptive"]);
+        let mut q = json!({"example": {"motion_id": id}, "mode": mode});
+        if r.chance(25) {
+            q["rank"] = json!("dtw");
+        }
+        if r.chance(20) {
+            q["body_part"] = json!(*r.pick(&["legs", "arms", "torso", "upper+lower"]));
+        }
+        reqs.push(("/v1/queries".into(), Some(q)));
+        for (path, body) in reqs {
+            self.stats.probes += 1;
+            let url = format!("{}{path}", self.srv.base);
+            let what = match &body {
+                Some(b) => format!("POST {path} {b}"),
+                None => format!("GET {path}"),
+            };
+            let rb = match &body {
+                Some(b) => self.c.post(url).json(b),
+                None => self.c.get(url),
+            };
+            let res = rb.send().and_then(|r| {
+                let s = r.status().as_u16();
+                r.bytes().map(|b| (s, b))
+            });
+            self.srv.sample();
+            match res {
+                Ok((s, b)) => {
+                    self.check_leak(&b, &path);
+                    if s >= 500 {
+                        self.stats.fivexx += 1;
+                        let log = self.srv.log_tail(10);
+                        let text = String::from_utf8_lossy(&b[..b.len().min(600)]).to_string();
+                        self.finding(
+                            "5xx",
+                            Some(input),
+                            format!("reading stored {id}: {what}: {s} {text}\n  log: {log}"),
+                        );
+                    }
+                }
+                Err(e) => {
+                    std::thread::sleep(Duration::from_millis(200));
+                    if let Some(st) = self.srv.exited() {
+                        self.stats.deaths += 1;
+                        let log = self.srv.log_tail(30);
+                        self.finding(
+                            "death",
+                            Some(input),
+                            format!(
+                                "reading stored {id}: {what}: server exited: {st}\n  log:\n{log}"
+                            ),
+                        );
+                        self.restart_after_death();
+                        return;
+                    } else if e.is_timeout() {
+                        self.stats.hangs += 1;
+                        self.finding(
+                            "hang",
+                            Some(input),
+                            format!("reading stored {id}: {what}: {e}"),
+                        );
+                    } else {
+                        self.stats.transport += 1;
+                        self.finding(
+                            "transport",
+                            Some(input),
+                            format!("reading stored {id}: {what}: {e}"),
+                        );
+                    }
+                }
             }
         }
     }
@@ -2285,12 +2386,51 @@ fn upload_baseline(h: &mut Harness, src: &Sources) -> Stored {
     stored
 }
 
+/// Input `i` of the run with `seed`: each from its own stream, so that one
+/// can be made again alone (`RELMO_MUTATION_ONLY=i`).
+fn generate(i: usize, seed: u64, src: &Sources, stored: &Stored) -> Input {
+    let mut r = Rng(seed ^ (i as u64).wrapping_mul(0xA24B_AED4_963E_E407));
+    if r.chance(60) {
+        gen_upload(i, src, stored, &mut r)
+    } else {
+        gen_query(i, src, stored, &mut r)
+    }
+}
+
+/// `0..n`, or the indices of `RELMO_MUTATION_ONLY` (comma-separated).
+fn indices(n: usize) -> Vec<usize> {
+    match std::env::var("RELMO_MUTATION_ONLY") {
+        Ok(v) => v.split(',').filter_map(|x| x.trim().parse().ok()).collect(),
+        Err(_) => (0..n).collect(),
+    }
+}
+
 #[test]
 fn mutated_uploads_and_query_clips_never_kill_5xx_hang_or_lose() {
     let n: usize = env_or("RELMO_MUTATIONS", 300);
     let seed: u64 = env_or("RELMO_MUTATION_SEED", DEFAULT_SEED);
     let timeout_s: u64 = env_or("RELMO_MUTATION_TIMEOUT_S", 60);
     let src = sources();
+    if std::env::var_os("RELMO_MUTATION_DRY").is_some() {
+        // Only make the inputs (checks the generator; no server).
+        let stored = Stored {
+            skeleton_ids: (0..src.skeletons.len())
+                .map(|k| Some(format!("s{k}")))
+                .collect(),
+            motions: vec![("m0".into(), 10)],
+        };
+        let (mut total, mut max) = (0usize, 0usize);
+        for i in indices(n) {
+            let size = match generate(i, seed, &src, &stored).req {
+                Request::Upload(p) => p.iter().map(|p| p.bytes.len()).sum(),
+                Request::Query { body, .. } => body.len(),
+            };
+            total += size;
+            max = max.max(size);
+        }
+        eprintln!("http_mutations dry run: {n} inputs, {total} bytes, largest {max}");
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let t0 = Instant::now();
     let mut h = Harness {
@@ -2317,14 +2457,8 @@ fn mutated_uploads_and_query_clips_never_kill_5xx_hang_or_lose() {
         t0.elapsed().as_secs_f64()
     );
     let progress_every = (n / 20).max(100);
-    for i in 0..n {
-        // Each input from its own stream, so one can be regenerated alone.
-        let mut r = Rng(seed ^ (i as u64).wrapping_mul(0xA24B_AED4_963E_E407));
-        let input = if r.chance(60) {
-            gen_upload(i, &src, &stored, &mut r)
-        } else {
-            gen_query(i, &src, &stored, &mut r)
-        };
+    for i in indices(n) {
+        let input = generate(i, seed, &src, &stored);
         h.run_input(input);
         if h.pending.len() >= 16 || (i + 1) % 25 == 0 {
             h.drain();
@@ -2348,7 +2482,7 @@ fn mutated_uploads_and_query_clips_never_kill_5xx_hang_or_lose() {
         .map(|(c, n)| format!("{c}:{n}"))
         .collect();
     let summary = format!(
-        "http_mutations summary: inputs={} (uploads {}, queries {}) 2xx={ok2} (202 {}, tasks succeeded {} failed {}) 4xx={{{}}} 5xx={} 503+Retry-After={} deaths={} hangs={} transport={} lost={} leaks={} malformed_bodies={} motions_checked={} peak_rss={} MiB wall={:.1} s seed={seed:#x} corpus={}",
+        "http_mutations summary: inputs={} (uploads {}, queries {}) 2xx={ok2} (202 {}, tasks succeeded {} failed {}) 4xx={{{}}} 5xx={} 503+Retry-After={} deaths={} hangs={} transport={} lost={} leaks={} malformed_bodies={} motions_checked={} probes={} peak_rss={} MiB wall={:.1} s seed={seed:#x} corpus={}",
         s.inputs,
         s.uploads,
         s.queries,
@@ -2365,6 +2499,7 @@ fn mutated_uploads_and_query_clips_never_kill_5xx_hang_or_lose() {
         s.leaks,
         s.malformed_errors,
         s.motions_checked,
+        s.probes,
         h.srv.peak_hwm_kib / 1024,
         t0.elapsed().as_secs_f64(),
         src.corpus,
@@ -2378,4 +2513,144 @@ fn mutated_uploads_and_query_clips_never_kill_5xx_hang_or_lose() {
         h.out.display(),
         h.findings.join("\n")
     );
+}
+
+/// Found by this harness (seed 2, input 14057; default seed, input 15756:
+/// `unit=furlong` before a 3 MiB `joint_map`): an upload whose *first*
+/// field is refused (here `fps=abc`, 422) while a large motion file follows
+/// is answered and the connection closed before the body is read, so a
+/// client still sending (reqwest/hyper, which `relmo ingest` uses too) gets
+/// a broken pipe instead of the answer. curl, which waits for
+/// `100 Continue`, sees the 422. Every early refusal of `upload_motions`
+/// (a bad `fps`/`unit`/non-UTF-8 text field, an unknown field, and the
+/// in-flight admission: `limit_exceeded` and its 503 + Retry-After) meets
+/// the same fate.
+#[test]
+fn an_upload_refused_at_its_first_field_is_answered_to_a_client_still_sending() {
+    let dir = tempfile::tempdir().unwrap();
+    let (child, base, _log) =
+        common::spawn_server_logged(dir.path(), &[("RELMO__INGEST__MAX_INFLIGHT_MB", "4")], 50);
+    let _srv = Server {
+        child,
+        base: base.clone(),
+        dir: dir.path().to_path_buf(),
+        log: _log,
+        peak_hwm_kib: 0,
+    };
+    let c = reqwest::blocking::Client::builder()
+        .timeout(Duration::from_secs(60))
+        .build()
+        .unwrap();
+    let big = "1 2 3 4 5 6\n".repeat(3 << 18).into_bytes(); // 9 MiB
+    let small = "1 2 3 4 5 6\n".repeat(1 << 18).into_bytes(); // 3 MiB
+    type Parts<'a> = Vec<(&'a str, Option<&'a str>, Vec<u8>)>;
+    let cases: Vec<(&str, Parts, u16)> = vec![
+        (
+            "bad fps first",
+            vec![
+                ("fps", None, b"abc".to_vec()),
+                ("motion", Some("x.bvh"), small.clone()),
+            ],
+            422,
+        ),
+        (
+            "unknown field first",
+            vec![
+                ("evil", None, b"1".to_vec()),
+                ("motion", Some("x.bvh"), small.clone()),
+            ],
+            400,
+        ),
+        (
+            "larger than the in-flight budget",
+            vec![("motion", Some("x.bvh"), big)],
+            422,
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (what, parts, want) in &cases {
+        let (ct, body) = common::multipart(parts);
+        for round in 0..5 {
+            match c
+                .post(format!("{base}/v1/motions"))
+                .header("content-type", ct.clone())
+                .body(body.clone())
+                .send()
+            {
+                Ok(r) if r.status().as_u16() == *want => {}
+                Ok(r) => failures.push(format!("{what} #{round}: {} not {want}", r.status())),
+                Err(e) => failures.push(format!("{what} #{round}: no answer: {e:?}")),
+            }
+        }
+    }
+    // The in-flight budget taken by a body still being sent (3 of 4 MiB):
+    // the next 3 MiB upload gets 503 + Retry-After before its body is read.
+    let addr = base.trim_start_matches("http://").to_string();
+    let mut hold = std::net::TcpStream::connect(&addr).unwrap();
+    use std::io::Write as _;
+    hold.write_all(
+        format!(
+            "POST /v1/motions HTTP/1.1\r\nHost: {addr}\r\nContent-Type: multipart/form-data; boundary=b\r\nContent-Length: {}\r\n\r\n--b\r\n",
+            3 << 20
+        )
+        .as_bytes(),
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let (ct, body) = common::multipart(&[("motion", Some("x.bvh"), small.clone())]);
+    for round in 0..5 {
+        match c
+            .post(format!("{base}/v1/motions"))
+            .header("content-type", ct.clone())
+            .body(body.clone())
+            .send()
+        {
+            Ok(r) if r.status().as_u16() == 503 && r.headers().contains_key("retry-after") => {}
+            Ok(r) => failures.push(format!("budget taken #{round}: {} not 503", r.status())),
+            Err(e) => failures.push(format!("budget taken #{round}: no answer: {e:?}")),
+        }
+    }
+    drop(hold);
+    // A guard, not reproduced yet: refused mid-body (a non-UTF-8
+    // `joint_map` after a 1.5 MiB motion, a label after it), the client has
+    // sent everything and reads the 422, which does not say `connection:
+    // close`, so the connection may go back to its pool while the server
+    // closes it. Once in 60,000 inputs the request after such a refusal got
+    // no answer (hyper's IncompleteMessage: seed 0x6d75746174652121, input
+    // 13812 after input 13811); replays did not repeat it.
+    let motion = "1 2 3 4 5 6\n".repeat(1 << 17).into_bytes();
+    let (ct, body) = common::multipart(&[
+        ("motion", Some("x.bvh"), motion),
+        ("joint_map", None, vec![b'z', 0xff, 0xfe]),
+        ("label", None, b"after".to_vec()),
+    ]);
+    let mut reuse_failures = 0;
+    for _ in 0..40 {
+        let r = c
+            .post(format!("{base}/v1/motions"))
+            .header("content-type", ct.clone())
+            .body(body.clone())
+            .send();
+        if let Ok(r) = r {
+            let _ = r.bytes();
+        }
+        let (ct2, next) = common::multipart(&common::stick_upload());
+        if let Err(e) = c
+            .post(format!("{base}/v1/motions"))
+            .header("content-type", ct2)
+            .body(next)
+            .send()
+        {
+            reuse_failures += 1;
+            if reuse_failures == 1 {
+                failures.push(format!("a request after a mid-body refusal: {e:?}"));
+            }
+        }
+    }
+    if reuse_failures > 0 {
+        failures.push(format!(
+            "{reuse_failures} of 40 requests after a mid-body refusal got no answer"
+        ));
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
