@@ -2,7 +2,7 @@
 
 use axum::extract::{Multipart, State};
 use axum::http::{header, HeaderMap, StatusCode};
-use axum::response::IntoResponse;
+use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -81,18 +81,25 @@ pub async fn upload_motions(
     State(engine): State<AppState>,
     headers: HeaderMap,
     multipart: Result<Multipart, axum::extract::multipart::MultipartRejection>,
-) -> ApiResult<impl IntoResponse> {
+) -> Response {
     let ct = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
     if !ct.to_ascii_lowercase().starts_with("multipart/form-data") {
-        return Err(ApiError::new(
+        return ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
             "unsupported_media_type",
             "uploads are multipart/form-data with a `motion` file field",
-        ));
+        )
+        .into_response();
     }
+    let mut multipart = match multipart {
+        Ok(m) => m,
+        Err(r) => {
+            return ApiError::new(r.status(), "invalid_multipart", r.body_text()).into_response()
+        }
+    };
     // The body is read only within the in-flight budget: its declared
     // length, or the body limit when it declares none.
     let declared = headers
@@ -106,9 +113,58 @@ pub async fn upload_motions(
                 .min(cfg.ingest.max_inflight_mb)
                 .saturating_mul(1 << 20)
         });
-    let _admission = engine.admit(declared)?;
-    let mut multipart =
-        multipart.map_err(|r| ApiError::new(r.status(), "invalid_multipart", r.body_text()))?;
+    let _admission = match engine.admit(declared) {
+        Ok(a) => a,
+        Err(e) => return refuse(e.into(), multipart).await,
+    };
+    let up = match read_upload(&mut multipart).await {
+        Ok(up) => up,
+        Err(e) => return refuse(e, multipart).await,
+    };
+    match engine.ingest(up).await {
+        Ok(task) => (StatusCode::ACCEPTED, Json(task)).into_response(),
+        Err(e) => ApiError::from(e).into_response(),
+    }
+}
+
+/// How long a refused upload's remaining body is read and thrown away.
+const DISCARD_BUDGET: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// Answers an upload refused before its body was read to the end.
+///
+/// A client still sending its body would meet a closed connection (a
+/// broken pipe) instead of the answer, so the rest of the body is read and
+/// dropped chunk by chunk, never held: within the body limit
+/// (`server.body_limit_mb`) and [`DISCARD_BUDGET`]. If the body does not end
+/// in time, the answer says `Connection: close`.
+async fn refuse(err: ApiError, mut multipart: Multipart) -> Response {
+    let drained = tokio::time::timeout(DISCARD_BUDGET, async {
+        loop {
+            match multipart.next_field().await {
+                Ok(Some(mut field)) => loop {
+                    match field.chunk().await {
+                        Ok(Some(_)) => {}
+                        Ok(None) => break,
+                        Err(_) => return false,
+                    }
+                },
+                Ok(None) => return true,
+                Err(_) => return false,
+            }
+        }
+    })
+    .await
+    .unwrap_or(false);
+    let mut res = err.into_response();
+    if !drained {
+        res.headers_mut()
+            .insert(header::CONNECTION, header::HeaderValue::from_static("close"));
+    }
+    res
+}
+
+/// Reads the form fields of an upload (see [`UploadForm`]).
+async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
     let mut up = Upload::default();
     while let Some(field) = multipart.next_field().await.map_err(multipart_err)? {
         let name = field.name().unwrap_or("").to_string();
@@ -162,8 +218,7 @@ pub async fn upload_motions(
             }
         }
     }
-    let task = engine.ingest(up).await?;
-    Ok((StatusCode::ACCEPTED, Json(task)))
+    Ok(up)
 }
 
 /// Paging and filtering of `GET /v1/motions`.
