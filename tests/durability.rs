@@ -444,7 +444,7 @@ async fn relmo_reindex_rebuilds_a_deleted_database_and_lists_what_it_skipped() {
     );
     assert!(
         text.contains(&format!(
-            "records/{}.json",
+            ".jsonl:1 (motion {})",
             motions[1]["id"].as_str().unwrap()
         )),
         "{text}"

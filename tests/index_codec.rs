@@ -66,6 +66,43 @@ proptest! {
         }
     }
 
+    /// Issue 16: the index persisted one record per document. Re-adding the
+    /// records of the documents left (in id order, as the engine does at
+    /// open) gives the same documents and the same answers as the index
+    /// that wrote them, compacted; any damage is an error, never a panic.
+    #[test]
+    fn document_records_rebuild_the_index_and_its_answers(
+        docs in rows(),
+        drop in prop::collection::vec(any::<bool>(), 5),
+        edit in (any::<prop::sample::Index>(), any::<u8>()),
+    ) {
+        let ix = index_of(&docs, &drop);
+        let mut back = MotionIndex::standard();
+        for (&d, info) in ix.documents() {
+            let bytes = ix.document_bytes(d).unwrap();
+            prop_assert_eq!(MotionIndex::document_id(&bytes).unwrap(), d);
+            prop_assert_eq!(back.insert_document(&info.name, &bytes).unwrap(), d);
+            // the same record twice is refused
+            prop_assert!(back.insert_document(&info.name, &bytes).is_err());
+            let (i, b) = edit;
+            let mut bad = bytes.clone();
+            let at = i.index(bad.len());
+            if bad[at] != b {
+                bad[at] = b;
+                let mut other = MotionIndex::standard();
+                prop_assert!(other.insert_document("x", &bad).is_err());
+            }
+        }
+        let mut compacted = ix.clone();
+        compacted.compact();
+        prop_assert_eq!(back.documents(), ix.documents());
+        prop_assert_eq!(back.parts(), compacted.parts());
+        if let Some(ex) = docs.iter().find(|d| !d.is_empty()) {
+            let q = Query::from_example(ix.searcher().layout(), &ex[..ex.len().min(8)], FeatureMask::ALL, Mode::Adaptive).unwrap();
+            prop_assert_eq!(ix.searcher().search(&q).unwrap(), back.searcher().search(&q).unwrap());
+        }
+    }
+
     #[test]
     fn damaged_bodies_are_errors_not_panics(
         docs in rows(),

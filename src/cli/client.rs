@@ -79,8 +79,9 @@ pub struct IngestArgs {
     /// Most files per upload request.
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
-    /// Upload requests in flight at once.
-    #[arg(long, default_value_t = 2)]
+    /// Upload requests in flight at once (each waits for its task, so a few
+    /// per server core keep the server busy).
+    #[arg(long, default_value_t = 8)]
     pub jobs: usize,
     /// Plain log lines on stderr instead of progress bars.
     #[arg(long, short = 'q')]

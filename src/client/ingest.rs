@@ -67,7 +67,7 @@ impl Default for IngestOptions {
             labels: LabelSource::None,
             fps: None,
             batch: 32,
-            jobs: 2,
+            jobs: 8,
             poll: Duration::from_millis(100),
         }
     }

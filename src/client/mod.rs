@@ -420,21 +420,26 @@ impl Client {
         self.typed(&path, v)
     }
 
-    /// Polls a task every `poll` until it has finished, calling `on_update`
-    /// with every answer (the last one is the finished task).
+    /// Polls a task until it has finished (first after 2 ms, then twice as
+    /// late each time, at most every `poll`), calling `on_update` with
+    /// every answer (the last one is the finished task).
     pub fn wait_task(
         &self,
         id: &str,
         poll: Duration,
         mut on_update: impl FnMut(&Task),
     ) -> Result<Task, ClientError> {
+        // Small tasks end within milliseconds: the first polls come soon,
+        // then twice as late each time, up to `poll`.
+        let mut wait = Duration::from_millis(2).min(poll);
         loop {
             let t = self.task(id)?;
             on_update(&t);
             if t.is_finished() {
                 return Ok(t);
             }
-            std::thread::sleep(poll);
+            std::thread::sleep(wait);
+            wait = (wait * 2).min(poll);
         }
     }
 

@@ -26,7 +26,10 @@ use crate::mocap::load::{
     load_amc, load_motion, load_skeleton, standard_trajectories, Format, LoadOptions, Source,
 };
 use crate::mocap::{resolve_standard, JointMap, Motion, Skeleton};
-use crate::store::{now_s, sha256_hex, MotionRecord, Sidecar, SkeletonRecord, StoredFeatures};
+use crate::features::FeatureMatrix;
+use crate::store::{
+    now_s, sha256_hex, MotionRecord, NewMotion, Sidecar, SkeletonRecord, StoredFeatures,
+};
 
 /// An uploaded file.
 #[derive(Debug, Clone)]
@@ -273,7 +276,8 @@ impl Engine {
 
     /// Checks an upload: the request's fields, then every file, parsed
     /// one after the other (a parsed motion is dropped before the next one).
-    fn check_upload(&self, up: &Upload) -> Result<Option<SkeletonRecord>, Error> {
+    /// Returns the skeleton record and every file's SHA-256 (its blob name).
+    fn check_upload(&self, up: &Upload) -> Result<(Option<SkeletonRecord>, Vec<String>), Error> {
         if up.motions.is_empty() {
             return Err(bad(
                 "missing_motion",
@@ -303,18 +307,19 @@ impl Engine {
             up.skeleton_id.as_deref(),
             SharedFields::of(up),
         )?;
-        let errors: Vec<FileError> = up
-            .motions
-            .iter()
-            .filter_map(|f| {
-                self.parse_item(&sh, &f.name, &f.bytes, &sha256_hex(&f.bytes))
-                    .err()
-            })
-            .collect();
+        let mut hashes = Vec::with_capacity(up.motions.len());
+        let mut errors: Vec<FileError> = Vec::new();
+        for f in &up.motions {
+            let hash = sha256_hex(&f.bytes);
+            if let Err(e) = self.parse_item(&sh, &f.name, &f.bytes, &hash) {
+                errors.push(e);
+            }
+            hashes.push(hash);
+        }
         if !errors.is_empty() {
             return Err(Error::Uploads(errors));
         }
-        Ok(sh.skeleton.map(|(_, rec)| rec))
+        Ok((sh.skeleton.map(|(_, rec)| rec), hashes))
     }
 
     /// Accepts an upload: checks it, makes its bytes and its task durable,
@@ -353,7 +358,7 @@ impl Engine {
     /// Steps 2 and 3 of an upload (module docs), on the CPU pool.
     fn accept(&self, up: Upload) -> Result<TaskView, Error> {
         super::faults::hit("ingest.accept");
-        let skeleton = self.check_upload(&up)?;
+        let (skeleton, hashes) = self.check_upload(&up)?;
         let total: u64 = up.motions.iter().map(|f| f.bytes.len() as u64).sum::<u64>()
             + up.skeleton.as_ref().map_or(0, |f| f.bytes.len() as u64);
         // Blob + sidecar + task file + the database's share, roughly.
@@ -370,8 +375,8 @@ impl Engine {
                 _ => None,
             };
             let mut items = Vec::with_capacity(up.motions.len());
-            for f in &up.motions {
-                let blob = self.store.put_blob_pinned(&f.bytes, |h| {
+            for (f, blob) in up.motions.iter().zip(hashes) {
+                self.store.put_blob_hashed(&blob, &f.bytes, |h| {
                     self.tasks.pin(h);
                     pinned.push(h.to_string());
                 })?;
@@ -466,122 +471,169 @@ impl Engine {
         }
     }
 
-    /// Stores the items of a task not stored yet. Returns false when it
-    /// stopped early because the server is shutting down.
+    /// Stores the items of a task not stored yet, [`BATCH_ITEMS`] at a
+    /// time (one group commit each). Returns false when it stopped early
+    /// because the server is shutting down. The task is marked done once a
+    /// query snapshot with its motions is published, so that a client that
+    /// saw it succeed finds its motions in queries.
     async fn run_task(self: &Arc<Self>, id: &str) -> Result<bool, Error> {
-        let spec = self.tasks.spec(id)?;
+        let spec = Arc::new(self.tasks.spec(id)?);
         let view = self
             .tasks
             .update(id, false, |t| t.state = TaskState::Processing)?;
-        for i in view.progress.done..spec.items.len() {
+        let mut first = view.progress.done;
+        while first < spec.items.len() {
             if self.is_stopping() {
                 return Ok(false);
             }
+            let end = (first + BATCH_ITEMS).min(spec.items.len());
             let engine = self.clone();
             let (spec2, id2) = (spec.clone(), id.to_string());
-            let outcome = self
-                .cpu(move || engine.store_item(&id2, &spec2, i))
-                .await
-                .map_err(ItemError::Engine)
-                .and_then(|r| r);
-            let blob = &spec.items[i].blob;
-            match outcome {
-                Ok(stored) => {
-                    if stored.fresh {
-                        self.metrics.ingested(stored.frames);
-                    }
-                    self.tasks.update(id, false, |t| {
-                        t.progress.done = i + 1;
-                        t.progress.frames += stored.frames;
-                        if stored.fresh {
-                            t.motion_ids.push(stored.id);
-                        } else {
-                            t.duplicates.push(stored.id);
-                        }
-                    })?;
+            // An engine error leaves the batch's items pinned: the task runs
+            // them again (or fails and unpins the rest, `spawn_task`).
+            let prepared = self
+                .cpu(move || engine.prepare_items(&id2, &spec2, first..end))
+                .await??;
+            let (engine, id2) = (self.clone(), id.to_string());
+            let outcomes = self
+                .blocking(move || engine.commit_items(&id2, prepared))
+                .await??;
+            for o in &outcomes {
+                match o {
+                    Ok(stored) if stored.fresh => self.metrics.ingested(stored.frames),
+                    Ok(_) => {}
+                    Err(_) => self.metrics.ingest_failed(),
                 }
-                Err(ItemError::File(fe)) => {
-                    self.metrics.ingest_failed();
-                    self.tasks.update(id, false, |t| {
-                        t.progress.done = i + 1;
-                        t.errors.push(fe.into());
-                    })?;
-                }
-                // The item stays pinned: the task runs it again (or fails and
-                // unpins the rest, `spawn_task`).
-                Err(ItemError::Engine(e)) => return Err(e),
             }
-            self.tasks.unpin(blob);
+            self.tasks.update(id, false, |t| {
+                t.progress.done = end;
+                for o in outcomes {
+                    match o {
+                        Ok(stored) => {
+                            t.progress.frames += stored.frames;
+                            if stored.fresh {
+                                t.motion_ids.push(stored.id);
+                            } else {
+                                t.duplicates.push(stored.id);
+                            }
+                        }
+                        Err(fe) => t.errors.push(fe.into()),
+                    }
+                }
+            })?;
+            for it in &spec.items[first..end] {
+                self.tasks.unpin(&it.blob);
+            }
+            first = end;
         }
-        self.tasks.update(id, true, |t| {
-            t.state = if t.errors.is_empty() {
-                TaskState::Succeeded
-            } else {
-                TaskState::Failed
-            };
-            t.finished_at = Some(now_s());
-        })?;
+        let generation = self.index_generation();
+        let engine = self.clone();
+        let id = id.to_string();
+        // The worker goes on with the next task meanwhile.
+        tokio::spawn(async move {
+            engine.wait_published(generation).await;
+            let done = engine.tasks.update(&id, true, |t| {
+                t.state = if t.errors.is_empty() {
+                    TaskState::Succeeded
+                } else {
+                    TaskState::Failed
+                };
+                t.finished_at = Some(now_s());
+            });
+            if let Err(e) = done {
+                // Left processing: it ends at the next start.
+                tracing::error!(task = %id, error = %e, "could not record the end of a task");
+            }
+        });
         Ok(true)
     }
 
-    /// Reads item `i` of a task back from its blob, computes its features
-    /// and stores it (CPU pool). An item a crash already stored for this
-    /// task is recognised by its sidecar's task id.
-    fn store_item(&self, task: &str, spec: &IngestSpec, i: usize) -> Result<StoredItem, ItemError> {
+    /// Reads items `range` of a task back from their blobs (each checked
+    /// against its hash) and computes their features in parallel (CPU
+    /// pool), for [`Engine::commit_items`]. An item a crash already stored
+    /// for this task is recognised by the task recorded with it. A file's
+    /// own fault is its item's error; an engine error fails the batch.
+    fn prepare_items(
+        &self,
+        task: &str,
+        spec: &IngestSpec,
+        range: std::ops::Range<usize>,
+    ) -> Result<Batch, Error> {
+        use rayon::prelude::*;
         super::faults::hit("ingest.item");
-        let it = &spec.items[i];
-        let file_err = |code: &str, message: String| {
-            ItemError::File(FileError {
-                file: it.file_name.clone(),
-                line: None,
-                code: code.to_string(),
-                message,
-            })
+        let skel_bytes = match &spec.skeleton {
+            Some((blob, _)) => Some(self.store.get_blob(blob)?),
+            None => None,
         };
+        let items = &spec.items[range];
+        let sh = match self.shared(
+            spec.skeleton
+                .as_ref()
+                .zip(skel_bytes.as_deref())
+                .map(|((_, name), b)| (name.as_str(), b)),
+            spec.skeleton_id.as_deref(),
+            SharedFields::of_spec(spec),
+        ) {
+            Ok(sh) => sh,
+            Err(e) => {
+                let msg = public_message(&e);
+                return Ok(Batch {
+                    items: items
+                        .iter()
+                        .map(|it| {
+                            Err(ItemError::File(item_error(
+                                it,
+                                "invalid_upload",
+                                msg.clone(),
+                            )))
+                        })
+                        .collect(),
+                    skeleton_blob: None,
+                });
+            }
+        };
+        Ok(Batch {
+            items: items
+                .par_iter()
+                .map(|it| self.prepare_item(task, &sh, it))
+                .collect(),
+            skeleton_blob: sh.skeleton.as_ref().map(|s| s.1.blob.clone()),
+        })
+    }
+
+    /// Parses one item and computes its features, unless it is stored
+    /// already.
+    fn prepare_item(
+        &self,
+        task: &str,
+        sh: &Shared<'_>,
+        it: &ItemSpec,
+    ) -> Result<Prepared, ItemError> {
         let bytes = match self.store.get_blob(&it.blob) {
             Ok(b) => b,
             Err(
                 e @ (crate::store::StoreError::MissingBlob(_)
                 | crate::store::StoreError::DamagedBlob(_)),
-            ) => return Err(file_err("damaged_blob", public_message(&e.into()))),
+            ) => {
+                return Err(ItemError::File(item_error(
+                    it,
+                    "damaged_blob",
+                    public_message(&e.into()),
+                )))
+            }
             Err(e) => return Err(ItemError::Engine(e.into())),
         };
-        let skel_bytes = match &spec.skeleton {
-            Some((blob, _)) => Some(
-                self.store
-                    .get_blob(blob)
-                    .map_err(|e| ItemError::Engine(e.into()))?,
-            ),
-            None => None,
-        };
-        let sh = self
-            .shared(
-                spec.skeleton
-                    .as_ref()
-                    .zip(skel_bytes.as_deref())
-                    .map(|((_, name), b)| (name.as_str(), b)),
-                spec.skeleton_id.as_deref(),
-                SharedFields::of_spec(spec),
-            )
-            .map_err(|e| file_err("invalid_upload", public_message(&e)))?;
         let item = self
-            .parse_item(&sh, &it.file_name, &bytes, &it.blob)
+            .parse_item(sh, &it.file_name, &bytes, &it.blob)
             .map_err(ItemError::File)?;
         drop(bytes);
-        let n = item.rec.n_frames;
+        let frames = item.rec.n_frames;
         if let Some(existing) = self.store.lookup_hash(&item.key)? {
-            let ours = matches!(
-                self.store.files().record(&existing)?,
-                Some(Sidecar::Motion { task: Some(t), .. }) if t == task
-            );
-            if ours {
-                let _g = self.catalog.lock();
-                self.index_add_stored(&existing)?;
-            }
-            return Ok(StoredItem {
+            let ours = self.stored_by(&existing, task)?;
+            return Ok(Prepared::Existing {
                 id: existing,
-                fresh: ours,
-                frames: n,
+                ours,
+                frames,
             });
         }
         let Item {
@@ -593,49 +645,109 @@ impl Engine {
         let st = standard_trajectories(&motion, joint_map.as_ref())
             .map_err(|e| ItemError::File(FileError::from_mocap(&it.file_name, &e)))?;
         drop(motion);
-        let f = FeatureSet::standard().compute(&st);
-        drop(st);
-        let features = StoredFeatures {
-            fps: f.fps(),
-            mask: f.feature_mask(),
-            rows: f.rows().to_vec(),
-        };
-        let skeleton_blob = sh.skeleton.as_ref().map(|s| s.1.blob.as_str());
-        let skeleton_blob = if rec.skeleton_id.is_some() {
-            skeleton_blob
-        } else {
-            None
-        };
-        let fresh = {
-            let _g = self.catalog.lock();
-            let fresh =
-                self.store
-                    .insert_motion(&rec, &key, skeleton_blob, Some(task), &features)?;
-            if fresh {
-                self.index_add(&rec.id, &rec.name, &f)?;
-            }
-            fresh
-        };
-        // Durable before the task reports it (sled alone syncs every 500 ms).
-        self.store.flush()?;
-        let id = if fresh {
-            rec.id
-        } else {
-            self.store.lookup_hash(&key)?.unwrap_or(rec.id)
-        };
-        Ok(StoredItem {
-            id,
-            fresh,
-            frames: n,
+        let features = FeatureSet::standard().compute(&st);
+        Ok(Prepared::New {
+            rec: Box::new(rec),
+            key,
+            features,
         })
     }
 
-    /// Adds a motion already in the catalogue to the index (a task resumed
-    /// after a crash between storing a motion and indexing it).
-    fn index_add_stored(&self, id: &str) -> Result<(), Error> {
-        let rec = self.motion(id)?;
-        let fm = self.features(id, None)?;
-        self.index_add(id, &rec.name, &fm)
+    /// Whether motion `id` was stored by `task` (a task resumed after a
+    /// crash between its commit and its progress).
+    fn stored_by(&self, id: &str, task: &str) -> Result<bool, Error> {
+        if let (_, Some(t)) = self.store.motion_origin(id)? {
+            return Ok(t == task);
+        }
+        // Stored by format 2: the task is in its sidecar.
+        Ok(matches!(
+            self.store.files().record(id)?,
+            Some(Sidecar::Motion { task: Some(t), .. }) if t == task
+        ))
+    }
+
+    /// The group commit of a batch: every new motion of it is stored and
+    /// indexed together, under the catalogue lock.
+    fn commit_items(
+        &self,
+        task: &str,
+        batch: Batch,
+    ) -> Result<Vec<Result<StoredItem, FileError>>, Error> {
+        let Batch {
+            items: prepared,
+            skeleton_blob,
+        } = batch;
+        let _g = self.catalog.lock();
+        let mut out: Vec<Option<Result<StoredItem, FileError>>> = Vec::new();
+        let mut new: Vec<(usize, Box<MotionRecord>, String, FeatureMatrix)> = Vec::new();
+        for p in prepared {
+            let slot = out.len();
+            out.push(None);
+            match p {
+                Err(ItemError::Engine(e)) => return Err(e),
+                Err(ItemError::File(fe)) => out[slot] = Some(Err(fe)),
+                Ok(Prepared::Existing { id, ours, frames }) => {
+                    if ours && !self.is_indexed(&id) {
+                        let rec = self.motion(&id)?;
+                        let fm = self.features(&id, None)?;
+                        self.index_add(&id, &rec.name, &fm)?;
+                    }
+                    out[slot] = Some(Ok(StoredItem {
+                        id,
+                        fresh: ours,
+                        frames,
+                    }));
+                }
+                Ok(Prepared::New { rec, key, features }) => {
+                    new.push((slot, rec, key, features));
+                }
+            }
+        }
+        if !new.is_empty() {
+            let motions: Vec<(&str, &str, &FeatureMatrix)> = new
+                .iter()
+                .map(|(_, rec, _, f)| (rec.id.as_str(), rec.name.as_str(), f))
+                .collect();
+            let mut st = self.write_index();
+            // Documents first: their records go in the motions' transaction.
+            let docs = self.index_documents(&mut st, &motions)?;
+            let rows: Vec<NewMotion> = new
+                .iter()
+                .zip(&docs)
+                .map(|((_, rec, key, f), (_, doc))| NewMotion {
+                    // An AMC motion's skeleton blob (a BVH has none).
+                    skeleton_blob: rec.skeleton_id.as_ref().and(skeleton_blob.clone()),
+                    record: (**rec).clone(),
+                    content_key: key.clone(),
+                    task: Some(task.to_string()),
+                    features: StoredFeatures::of(f),
+                    index_doc: doc.clone(),
+                })
+                .collect();
+            let committed = match self.store.insert_motions(&rows) {
+                Ok(c) => c,
+                Err(e) => {
+                    self.index_commit(&mut st, &motions, &docs, &vec![false; rows.len()]);
+                    return Err(e.into());
+                }
+            };
+            self.index_commit(&mut st, &motions, &docs, &committed);
+            drop(st);
+            self.changed();
+            for ((slot, rec, key, f), fresh) in new.into_iter().zip(committed) {
+                let id = if fresh {
+                    rec.id.clone()
+                } else {
+                    self.store.lookup_hash(&key)?.unwrap_or_else(|| rec.id.clone())
+                };
+                out[slot] = Some(Ok(StoredItem {
+                    id,
+                    fresh,
+                    frames: f.n_frames(),
+                }));
+            }
+        }
+        Ok(out.into_iter().map(|o| o.expect("every slot set")).collect())
     }
 
     /// Queues the tasks a stop interrupted (called once at start-up).
@@ -692,6 +804,47 @@ struct StoredItem {
     id: String,
     fresh: bool,
     frames: usize,
+}
+
+/// Most items of a task prepared (in parallel) and stored in one group
+/// commit. A commit costs a few synced writes whatever its size (the group
+/// file, its directory, the database flush: a few milliseconds on the
+/// virtual disks measured), against about 2 ms of CPU per file of a few
+/// hundred frames; 64 files make the commit a small share of the batch
+/// while a batch holds at most 64 feature matrices in memory.
+pub const BATCH_ITEMS: usize = 64;
+
+/// A batch of items prepared for the group commit (CPU pool) and the blob
+/// of their skeleton.
+struct Batch {
+    items: Vec<Result<Prepared, ItemError>>,
+    skeleton_blob: Option<String>,
+}
+
+/// An item ready for the group commit.
+enum Prepared {
+    /// Its content key is stored already (`ours`: by this task, before a
+    /// crash).
+    Existing {
+        id: String,
+        ours: bool,
+        frames: usize,
+    },
+    /// To store.
+    New {
+        rec: Box<MotionRecord>,
+        key: String,
+        features: FeatureMatrix,
+    },
+}
+
+fn item_error(it: &ItemSpec, code: &str, message: String) -> FileError {
+    FileError {
+        file: it.file_name.clone(),
+        line: None,
+        code: code.to_string(),
+        message,
+    }
 }
 
 /// Why an item was not stored: its own fault (the task goes on), or the

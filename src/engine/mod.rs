@@ -17,7 +17,7 @@ pub mod tasks;
 pub mod templates;
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, RwLock};
+use std::sync::Arc;
 
 pub use error::{Error, FileError};
 pub use ingest::{NamedFile, Upload};
@@ -38,7 +38,16 @@ pub struct Engine {
     tasks: tasks::Registry,
     metrics: metrics::Metrics,
     ready: AtomicBool,
-    index: RwLock<query::IndexState>,
+    /// The writer side of the index.
+    index: parking_lot::Mutex<query::IndexState>,
+    /// The query snapshot queries read ([`Engine::publish`]).
+    published: arc_swap::ArcSwap<query::Snapshot>,
+    /// The generation of the published snapshot, for those who wait for it.
+    published_gen: tokio::sync::watch::Sender<u64>,
+    /// Wakes the publisher after a change.
+    publisher: Arc<tokio::sync::Notify>,
+    /// Whether the publisher runs (else changes publish at once).
+    publisher_running: AtomicBool,
     /// Permits of the `ingest.workers` task workers.
     workers: Arc<tokio::sync::Semaphore>,
     /// MiB of request bodies being read and parsed (`ingest.max_inflight_mb`).
@@ -148,7 +157,16 @@ impl Engine {
             .build()
             .map_err(|e| Error::Internal(format!("cpu pool: {e}")))?;
         let (tasks, resume) = tasks::Registry::open(store.clone())?;
-        let index = RwLock::new(query::open_index(&store)?);
+        let state = query::open_index(&store, false)?;
+        let t0 = std::time::Instant::now();
+        let snap = pool.install(|| state.snapshot());
+        tracing::info!(
+            motions = snap.doc_of.len(),
+            ms = t0.elapsed().as_millis() as u64,
+            "snapshot built"
+        );
+        let (published_gen, _) = tokio::sync::watch::channel(snap.generation);
+        let index = parking_lot::Mutex::new(state);
         let workers = Arc::new(tokio::sync::Semaphore::new(config.ingest.workers.max(1)));
         let inflight = Arc::new(tokio::sync::Semaphore::new(
             usize::try_from(config.ingest.max_inflight_mb)
@@ -163,12 +181,17 @@ impl Engine {
             metrics: metrics::Metrics::default(),
             ready: AtomicBool::new(false),
             index,
+            published: arc_swap::ArcSwap::from_pointee(snap),
+            published_gen,
+            publisher: Arc::new(tokio::sync::Notify::new()),
+            publisher_running: AtomicBool::new(false),
             workers,
             inflight,
             running: Running::default(),
             stopping: AtomicBool::new(false),
             catalog: parking_lot::Mutex::new(()),
         });
+        engine.start_publisher();
         engine.resume_tasks(resume);
         engine.ready.store(true, Ordering::SeqCst);
         Ok(engine)
@@ -377,12 +400,7 @@ impl Engine {
             what: "motion",
             id: id.to_string(),
         })?;
-        let m = FeatureMatrix::from_rows(
-            f.fps,
-            f.rows,
-            f.mask,
-            FeatureSet::standard().mirror_permutation(),
-        );
+        let m = f.into_matrix();
         Ok(match fps {
             Some(r) => m.decimate_to(r),
             None => m,
@@ -399,7 +417,17 @@ impl Engine {
                 id: id.to_string(),
             });
         }
-        self.index_remove(id)?;
+        self.index_remove(id);
+        Ok(())
+    }
+
+    /// [`Engine::delete_motion`] off the async workers, answered once the
+    /// query snapshot without the motion is published: a query sent after
+    /// the answer never finds it.
+    pub async fn delete(self: &Arc<Self>, id: &str) -> Result<(), Error> {
+        let (e, id) = (self.clone(), id.to_string());
+        self.blocking(move || e.delete_motion(&id)).await??;
+        self.wait_published(self.index_generation()).await;
         Ok(())
     }
 
@@ -498,15 +526,7 @@ impl Engine {
                             .map(|t| JointMap::parse(t, "joint_map"))
                             .transpose()?;
                         let st = crate::mocap::load::standard_trajectories(&m, jm.as_ref())?;
-                        let f = set.compute(&st);
-                        Ok((
-                            StoredFeatures {
-                                fps: f.fps(),
-                                mask: f.feature_mask(),
-                                rows: f.rows().to_vec(),
-                            },
-                            m.n_frames(),
-                        ))
+                        Ok((StoredFeatures::of(&set.compute(&st)), m.n_frames()))
                     })();
                     (rec.id.clone(), r)
                 })
@@ -527,8 +547,8 @@ impl Engine {
                 Err(e) => report.skipped.push((id, ingest::public_message(&e))),
             }
         }
-        self.store.remove_meta("index")?;
-        *self.write_index() = query::open_index(&self.store)?;
+        *self.write_index() = query::open_index(&self.store, true)?;
+        self.changed();
         self.store.flush()?;
         Ok(report)
     }

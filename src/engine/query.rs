@@ -1,21 +1,25 @@
-//! The engine's view of the inverted-list index: kept in memory, persisted in
-//! the store (`meta/index`), rebuilt from the stored feature matrices when
+//! The engine's view of the inverted-list index: kept in memory, persisted
+//! in the store one record per document (written in the transaction that
+//! stores its motion, so persisting an upload costs the same at any store
+//! size), rebuilt from the stored feature matrices when the records are
 //! missing or out of step with the catalogue, and queried by example or by
-//! an explicit feature progression.
+//! an explicit feature progression on published snapshots.
 //!
 //! Index documents are named by motion id, so the mapping between the two
 //! lives in the index itself.
 //!
-//! The index lock is taken poison-tolerantly: a panic while it is held
-//! (caught on the CPU pool, answered 500) leaves the state as it was and
-//! later queries go on.
+//! Writers (upload, delete) change the index under a mutex that does not
+//! poison. After every committed change a snapshot ([`Snapshot`]) is built
+//! on the CPU pool and published atomically ([`Engine::publish`], an
+//! `ArcSwap`): queries load the published one and never build one or wait
+//! on a writer.
 
 use std::collections::HashMap;
-use std::sync::{Arc, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard};
+use std::sync::Arc;
 
 use super::{faults, Engine, Error};
 use crate::cancel::{Cancel, Cancelled};
-use crate::features::{decimated_span, FeatureMatrix, FeatureSet};
+use crate::features::{decimated_span, FeatureMatrix};
 use crate::index::rank::dtw_score_with_cancel;
 use crate::index::{
     DocId, DtwRerank, FeatureMask, Hit, Mode, MotionIndex, PartialVector, Plan, Query, Searcher,
@@ -29,23 +33,27 @@ impl From<Cancelled> for Error {
     }
 }
 
+/// The whole index as one value (format 2; removed once its documents are
+/// records of their own).
 const INDEX_KEY: &str = "index";
 
-/// A query snapshot: the searcher, motion names, motion id → document.
-type Snapshot = (
-    Arc<Searcher>,
-    Arc<HashMap<String, String>>,
-    Arc<HashMap<String, DocId>>,
-);
+/// The publisher's pause after a snapshot build, in build times: building
+/// takes at most 1 / (1 + this) of a core during a bulk ingest.
+pub const PUBLISH_PAUSE_FACTOR: u32 = 3;
 
-/// The in-memory index and its query snapshot.
+/// The longest pause of the publisher between two builds.
+pub const MAX_PUBLISH_PAUSE: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// The writer side of the index: changed under its mutex by the catalogue
+/// writers (upload, delete), never read by queries.
 pub(super) struct IndexState {
     index: MotionIndex,
     /// Motion id → index document.
-    doc_of: Arc<HashMap<String, DocId>>,
+    doc_of: HashMap<String, DocId>,
     /// Motion id → display name, so hits need no store look-up.
-    names: Arc<HashMap<String, String>>,
-    searcher: Option<Arc<Searcher>>,
+    names: HashMap<String, String>,
+    /// Changes so far; a snapshot is up to date when it has this number.
+    generation: u64,
 }
 
 impl IndexState {
@@ -57,11 +65,118 @@ impl IndexState {
             .collect();
         IndexState {
             index,
-            doc_of: Arc::new(doc_of),
-            names: Arc::new(names),
-            searcher: None,
+            doc_of,
+            names,
+            generation: 1,
         }
     }
+
+    /// The query snapshot of this state.
+    pub(super) fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            searcher: Arc::new(self.index.searcher()),
+            names: Arc::new(self.names.clone()),
+            doc_of: Arc::new(self.doc_of.clone()),
+            generation: self.generation,
+        }
+    }
+}
+
+/// What queries read: an immutable snapshot of the index, published
+/// atomically after every committed change ([`Engine::publish`]); a query
+/// sees one snapshot from start to end, never a mix of two.
+#[derive(Clone)]
+pub struct Snapshot {
+    /// The query structures.
+    pub searcher: Arc<Searcher>,
+    /// Motion id → display name.
+    pub names: Arc<HashMap<String, String>>,
+    /// Motion id → index document.
+    pub doc_of: Arc<HashMap<String, DocId>>,
+    /// The [`IndexState`] generation it shows.
+    pub generation: u64,
+}
+
+/// The index of a store: from its document records when they agree with
+/// the catalogue, else rebuilt from the stored feature matrices (format 2
+/// stores, a crash between the two, damaged records), and the records
+/// rewritten. `rebuild` forces the second path (after `reindex`).
+pub(super) fn open_index(
+    store: &crate::store::Store,
+    rebuild: bool,
+) -> Result<IndexState, Error> {
+    let t0 = std::time::Instant::now();
+    let motions = store.motions()?;
+    let names: HashMap<String, String> = motions
+        .iter()
+        .map(|m| (m.id.clone(), m.name.clone()))
+        .collect();
+    if !rebuild {
+        match index_from_docs(store, &names) {
+            Ok(index) => {
+                let state = IndexState::from_index(index, names);
+                tracing::info!(
+                    motions = state.doc_of.len(),
+                    ms = t0.elapsed().as_millis() as u64,
+                    "index opened from its document records"
+                );
+                return Ok(state);
+            }
+            Err(why) => tracing::warn!(%why, "rebuilding the index from the feature matrices"),
+        }
+    }
+    let mut index = MotionIndex::standard();
+    let mut docs = Vec::with_capacity(motions.len());
+    for m in &motions {
+        let f = store
+            .features(&m.id)?
+            .ok_or_else(|| StoreError::Corrupt(format!("motion {} has no features", m.id)))?;
+        let doc = index
+            .add_motion(&m.id, &f.into_matrix())
+            .map_err(|e| Error::Internal(e.to_string()))?;
+        docs.push((
+            m.id.clone(),
+            index.document_bytes(doc).expect("just added"),
+        ));
+    }
+    store.replace_index_docs(&docs)?;
+    if store.meta(INDEX_KEY)?.is_some() {
+        store.remove_meta(INDEX_KEY)?;
+    }
+    tracing::info!(
+        motions = docs.len(),
+        ms = t0.elapsed().as_millis() as u64,
+        "index rebuilt from the feature matrices"
+    );
+    Ok(IndexState::from_index(index, names))
+}
+
+/// The index from the store's document records, in document order; an
+/// error when they do not match the catalogue one to one.
+fn index_from_docs(
+    store: &crate::store::Store,
+    names: &HashMap<String, String>,
+) -> Result<MotionIndex, String> {
+    let mut docs: Vec<(DocId, String, Vec<u8>)> = Vec::new();
+    for (id, bytes) in store.index_docs().map_err(|e| e.to_string())? {
+        let doc = MotionIndex::document_id(&bytes).map_err(|e| format!("motion {id}: {e}"))?;
+        docs.push((doc, id, bytes));
+    }
+    if docs.len() != names.len() || docs.iter().any(|(_, id, _)| !names.contains_key(id)) {
+        return Err(format!(
+            "{} index documents for {} motions",
+            docs.len(),
+            names.len()
+        ));
+    }
+    docs.sort_unstable_by_key(|d| d.0);
+    let mut index = MotionIndex::standard();
+    for (_, id, bytes) in &docs {
+        index
+            .insert_document(id, bytes)
+            .map_err(|e| format!("motion {id}: {e}"))?;
+    }
+    Ok(index)
 }
 
 /// What the example of a query is.
@@ -184,122 +299,184 @@ impl PreparedQuery {
     }
 }
 
-pub(super) fn open_index(store: &crate::store::Store) -> Result<IndexState, Error> {
-    let motions = store.motions()?;
-    let names: HashMap<String, String> = motions
-        .iter()
-        .map(|m| (m.id.clone(), m.name.clone()))
-        .collect();
-    if let Some(bytes) = store.meta(INDEX_KEY)? {
-        if let Ok(index) = MotionIndex::from_bytes(&bytes) {
-            let state = IndexState::from_index(index, names.clone());
-            let same = state.doc_of.len() == motions.len()
-                && motions.iter().all(|m| state.doc_of.contains_key(&m.id));
-            if same {
-                return Ok(state);
-            }
-            tracing::warn!("the stored index is out of step with the catalogue; rebuilding it");
-        } else {
-            tracing::warn!("the stored index does not decode; rebuilding it");
-        }
-    }
-    let mut index = MotionIndex::standard();
-    for m in &motions {
-        let f = store
-            .features(&m.id)?
-            .ok_or_else(|| StoreError::Corrupt(format!("motion {} has no features", m.id)))?;
-        let fm = FeatureMatrix::from_rows(
-            f.fps,
-            f.rows,
-            f.mask,
-            FeatureSet::standard().mirror_permutation(),
-        );
-        index
-            .add_motion(&m.id, &fm)
-            .map_err(|e| Error::Internal(e.to_string()))?;
-    }
-    store.put_meta(INDEX_KEY, &index.to_bytes())?;
-    Ok(IndexState::from_index(index, names))
-}
-
 impl Engine {
-    fn index_lock(&self) -> &RwLock<IndexState> {
-        &self.index
+    /// The writer side of the index; a panic while it was held leaves it
+    /// as it was (parking_lot locks do not poison).
+    pub(super) fn write_index(&self) -> parking_lot::MutexGuard<'_, IndexState> {
+        self.index.lock()
     }
 
-    /// The index, read-locked; a poisoned lock is taken over (module docs).
-    pub(super) fn read_index(&self) -> RwLockReadGuard<'_, IndexState> {
-        self.index_lock()
-            .read()
-            .unwrap_or_else(PoisonError::into_inner)
+    /// Adds motions just committed to the index, under the ids their
+    /// records were written with (see [`Engine::index_documents`]).
+    pub(super) fn index_documents(
+        &self,
+        st: &mut IndexState,
+        motions: &[(&str, &str, &FeatureMatrix)],
+    ) -> Result<Vec<(DocId, Vec<u8>)>, Error> {
+        let mut out = Vec::with_capacity(motions.len());
+        for (id, _, f) in motions {
+            let doc = st.index.add_motion(id, f).map_err(|e| {
+                for (d, _) in &out {
+                    st.index.remove(*d);
+                }
+                Error::Internal(e.to_string())
+            })?;
+            out.push((doc, st.index.document_bytes(doc).expect("just added")));
+        }
+        Ok(out)
     }
 
-    /// The index, write-locked; a poisoned lock is taken over (module docs).
-    pub(super) fn write_index(&self) -> RwLockWriteGuard<'_, IndexState> {
-        self.index_lock()
-            .write()
-            .unwrap_or_else(PoisonError::into_inner)
+    /// Ends [`Engine::index_documents`]: `committed` tells per motion
+    /// whether its store commit happened. The others' documents are taken
+    /// out again; the index is marked changed.
+    pub(super) fn index_commit(
+        &self,
+        st: &mut IndexState,
+        motions: &[(&str, &str, &FeatureMatrix)],
+        docs: &[(DocId, Vec<u8>)],
+        committed: &[bool],
+    ) {
+        for (((id, name, _), (doc, _)), &ok) in motions.iter().zip(docs).zip(committed) {
+            if ok {
+                st.doc_of.insert(id.to_string(), *doc);
+                st.names.insert(id.to_string(), name.to_string());
+            } else {
+                st.index.remove(*doc);
+            }
+        }
+        st.generation += 1;
     }
 
-    /// Adds a stored motion to the index (and persists the index).
+    /// Whether a motion is in the index.
+    pub(super) fn is_indexed(&self, motion_id: &str) -> bool {
+        self.write_index().doc_of.contains_key(motion_id)
+    }
+
+    /// Adds a stored motion to the index, with its document record (a task
+    /// resumed after a crash, the rebuild path).
     pub(super) fn index_add(
         &self,
         motion_id: &str,
         name: &str,
         features: &FeatureMatrix,
     ) -> Result<(), Error> {
-        let mut st = self.write_index();
-        if st.doc_of.contains_key(motion_id) {
-            return Ok(());
-        }
-        let doc = st
-            .index
-            .add_motion(motion_id, features)
-            .map_err(|e| Error::Internal(e.to_string()))?;
-        Arc::make_mut(&mut st.doc_of).insert(motion_id.to_string(), doc);
-        Arc::make_mut(&mut st.names).insert(motion_id.to_string(), name.to_string());
-        st.searcher = None;
-        self.store.put_meta(INDEX_KEY, &st.index.to_bytes())?;
-        Ok(())
-    }
-
-    /// Drops a motion from the index (and persists the index).
-    pub(super) fn index_remove(&self, motion_id: &str) -> Result<(), Error> {
-        let mut st = self.write_index();
-        if let Some(doc) = Arc::make_mut(&mut st.doc_of).remove(motion_id) {
-            st.index.remove(doc);
-            Arc::make_mut(&mut st.names).remove(motion_id);
-            st.searcher = None;
-            self.store.put_meta(INDEX_KEY, &st.index.to_bytes())?;
-        }
-        Ok(())
-    }
-
-    /// The current query snapshot (built on first use after a change), the
-    /// motion names it refers to and the index document of each motion.
-    fn snapshot(&self) -> Snapshot {
         {
-            let st = self.read_index();
-            if let Some(s) = &st.searcher {
-                return (s.clone(), st.names.clone(), st.doc_of.clone());
+            let mut st = self.write_index();
+            if st.doc_of.contains_key(motion_id) {
+                return Ok(());
             }
+            let m = [(motion_id, name, features)];
+            let docs = self.index_documents(&mut st, &m)?;
+            let ok = self
+                .store
+                .put_index_doc(motion_id, &docs[0].1)
+                .map_err(Error::from);
+            self.index_commit(&mut st, &m, &docs, &[ok.is_ok()]);
+            ok?;
         }
-        let mut st = self.write_index();
-        let searcher = match &st.searcher {
-            Some(s) => s.clone(),
-            None => {
-                faults::hit("index.write_locked");
-                let s = Arc::new(st.index.searcher());
-                st.searcher = Some(s.clone());
-                s
-            }
-        };
-        (searcher, st.names.clone(), st.doc_of.clone())
+        self.changed();
+        Ok(())
     }
 
-    /// The current query snapshot (built on first use after a change).
+    /// Drops a motion from the index (its record went with the motion's
+    /// transaction).
+    pub(super) fn index_remove(&self, motion_id: &str) {
+        {
+            let mut st = self.write_index();
+            let Some(doc) = st.doc_of.remove(motion_id) else {
+                return;
+            };
+            st.index.remove(doc);
+            st.names.remove(motion_id);
+            st.generation += 1;
+        }
+        self.changed();
+    }
+
+    /// Builds and publishes the snapshot of the current index state unless
+    /// the published one is up to date (CPU work). Writers wait meanwhile;
+    /// queries never do: they go on with the snapshot published before.
+    pub(super) fn publish(&self) {
+        let t0 = std::time::Instant::now();
+        let st = self.write_index();
+        if self.published.load().generation == st.generation {
+            return;
+        }
+        faults::hit("index.write_locked");
+        let snap = st.snapshot();
+        drop(st);
+        let (generation, docs) = (snap.generation, snap.searcher.documents().len());
+        self.published.store(Arc::new(snap));
+        self.published_gen.send_replace(generation);
+        tracing::debug!(
+            generation,
+            motions = docs,
+            ms = t0.elapsed().as_secs_f64() * 1e3,
+            "snapshot published"
+        );
+    }
+
+    /// Says the index changed: the publisher builds a new snapshot soon
+    /// (at once when there is no publisher, outside a runtime).
+    pub(super) fn changed(&self) {
+        if self.publisher_running.load(std::sync::atomic::Ordering::SeqCst) {
+            self.publisher.notify_one();
+        } else {
+            self.publish();
+        }
+    }
+
+    /// Starts the publisher: after each change it builds the snapshot on
+    /// the CPU pool, then pauses [`PUBLISH_PAUSE_FACTOR`] times the build's
+    /// time (at most [`MAX_PUBLISH_PAUSE`]) so that during a bulk ingest
+    /// building snapshots takes a bounded share of the CPU while changes
+    /// coalesce. Needs a tokio runtime; without one, [`Engine::changed`]
+    /// publishes at once.
+    pub(super) fn start_publisher(self: &Arc<Self>) {
+        if tokio::runtime::Handle::try_current().is_err() {
+            return;
+        }
+        self.publisher_running
+            .store(true, std::sync::atomic::Ordering::SeqCst);
+        let notify = self.publisher.clone();
+        let weak = Arc::downgrade(self);
+        tokio::spawn(async move {
+            loop {
+                notify.notified().await;
+                let Some(engine) = weak.upgrade() else {
+                    return;
+                };
+                let t0 = std::time::Instant::now();
+                let e = engine.clone();
+                if let Err(err) = engine.cpu(move || e.publish()).await {
+                    tracing::error!(error = %err, "building a snapshot failed");
+                }
+                drop(engine);
+                let pause = (t0.elapsed() * PUBLISH_PAUSE_FACTOR).min(MAX_PUBLISH_PAUSE);
+                tokio::time::sleep(pause).await;
+            }
+        });
+    }
+
+    /// The current query snapshot.
+    pub fn snapshot(&self) -> Arc<Snapshot> {
+        self.published.load_full()
+    }
+
+    /// The current query snapshot's searcher.
     pub fn searcher(&self) -> Arc<Searcher> {
-        self.snapshot().0
+        self.snapshot().searcher.clone()
+    }
+
+    /// The index generation now (a snapshot of it is published soon).
+    pub(super) fn index_generation(&self) -> u64 {
+        self.write_index().generation
+    }
+
+    /// Waits until a snapshot of at least `generation` is published.
+    pub(super) async fn wait_published(&self, generation: u64) {
+        let mut rx = self.published_gen.subscribe();
+        let _ = rx.wait_for(|&g| g >= generation).await;
     }
 
     /// Answers a query (CPU work: call from the pool, or see
@@ -315,7 +492,12 @@ impl Engine {
     /// is short enough for an async worker.
     pub fn prepare_query(&self, q: &QueryRequest) -> Result<PreparedQuery, Error> {
         let t0 = std::time::Instant::now();
-        let (searcher, names, doc_of) = self.snapshot();
+        let snap = self.snapshot();
+        let (searcher, names, doc_of) = (
+            snap.searcher.clone(),
+            snap.names.clone(),
+            snap.doc_of.clone(),
+        );
         let bad = |e: crate::index::QueryError| Error::BadRequest {
             code: "invalid_query",
             message: e.to_string(),
@@ -568,6 +750,7 @@ fn indexed_example(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::features::FeatureSet;
 
     /// `n` rows of `mask` bits, a new xorshift value every `run` frames (so
     /// segments are longer than one frame).

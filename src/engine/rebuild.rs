@@ -79,14 +79,7 @@ fn recompute(
     rec.fps = m.fps();
     rec.n_frames = m.n_frames();
     rec.duration_s = m.duration_s();
-    Ok((
-        rec,
-        StoredFeatures {
-            fps: f.fps(),
-            mask: f.feature_mask(),
-            rows: f.rows().to_vec(),
-        },
-    ))
+    Ok((rec, StoredFeatures::of(&f)))
 }
 
 /// Rebuilds the database of the store under `config.store.data_dir` from

@@ -266,8 +266,7 @@ pub async fn delete_motion(
     State(engine): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
-    let e = engine.clone();
-    engine.blocking(move || e.delete_motion(&id)).await??;
+    engine.delete(&id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 

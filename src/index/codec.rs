@@ -27,6 +27,7 @@ use roaring::RoaringBitmap;
 use super::error::IndexError;
 use super::lists::{DocSegments, InvertedIndex};
 use super::motion_index::{DocInfo, MotionIndex};
+use super::DocId;
 use crate::segment::Segment;
 
 /// The format version written.
@@ -52,6 +53,14 @@ fn put_v(out: &mut Vec<u8>, mut x: u64) {
     out.push(x as u8);
 }
 
+/// fps f64, n_frames v, step v, n_frames_30 v.
+fn put_doc_info(b: &mut Vec<u8>, d: &DocInfo) {
+    b.extend_from_slice(&d.fps.to_le_bytes());
+    put_v(b, d.n_frames as u64);
+    put_v(b, d.step as u64);
+    put_v(b, d.n_frames_30 as u64);
+}
+
 impl MotionIndex {
     /// Serialises the index (format in the `codec` module's docs).
     pub fn to_bytes(&self) -> Vec<u8> {
@@ -62,10 +71,7 @@ impl MotionIndex {
             put_v(&mut b, id as u64);
             put_v(&mut b, d.name.len() as u64);
             b.extend_from_slice(d.name.as_bytes());
-            b.extend_from_slice(&d.fps.to_le_bytes());
-            put_v(&mut b, d.n_frames as u64);
-            put_v(&mut b, d.step as u64);
-            put_v(&mut b, d.n_frames_30 as u64);
+            put_doc_info(&mut b, d);
         }
         put_v(&mut b, self.parts.len() as u64);
         for p in &self.parts {
@@ -128,6 +134,136 @@ impl MotionIndex {
         }
         decode_body(&mut Reader { b: body, pos: 0 })
     }
+}
+
+/// Magic bytes of one document's record ([`MotionIndex::document_bytes`]).
+const DOC_MAGIC: &[u8; 4] = b"RXD1";
+
+impl MotionIndex {
+    /// One document as its own record, so that a store persists a change
+    /// of the index at the cost of the documents changed, whatever the
+    /// index's size:
+    ///
+    /// ```text
+    /// magic "RXD1", doc id v, fps f64, n_frames v, step v, n_frames_30 v,
+    /// n_parts v; per sub-index: mask u64, n_segments v, per segment: code v, len v;
+    /// checksum u64 (FNV-1a 64 of everything before it)
+    /// ```
+    ///
+    /// The name is not in it (the store keys the record by it). `None` when
+    /// the document is not in the index.
+    pub fn document_bytes(&self, doc: DocId) -> Option<Vec<u8>> {
+        let d = self.docs.get(&doc)?;
+        let mut b = DOC_MAGIC.to_vec();
+        put_v(&mut b, doc as u64);
+        put_doc_info(&mut b, d);
+        put_v(&mut b, self.parts.len() as u64);
+        for p in &self.parts {
+            b.extend_from_slice(&p.projection().mask().to_le_bytes());
+            let segs = p.document(doc).map_or(&[][..], |e| e.segments.as_slice());
+            put_v(&mut b, segs.len() as u64);
+            for s in segs {
+                put_v(&mut b, s.code as u64);
+                put_v(&mut b, s.len as u64);
+            }
+        }
+        let sum = fnv1a(&b);
+        b.extend_from_slice(&sum.to_le_bytes());
+        Some(b)
+    }
+
+    /// The document id of a record written by [`MotionIndex::document_bytes`].
+    pub fn document_id(bytes: &[u8]) -> Result<DocId, IndexError> {
+        let body = checked_document(bytes)?;
+        Reader { b: body, pos: 4 }.v32("document id")
+    }
+
+    /// Adds a document from its record ([`MotionIndex::document_bytes`])
+    /// under its recorded id and `name`, checking it completely (the
+    /// layout must be this index's, the segments valid). Documents added in
+    /// increasing id order rebuild the index that wrote them.
+    pub fn insert_document(&mut self, name: &str, bytes: &[u8]) -> Result<DocId, IndexError> {
+        let corrupt = |m: String| IndexError::Corrupt(m);
+        let r = &mut Reader {
+            b: checked_document(bytes)?,
+            pos: 4,
+        };
+        let doc = r.v32("document id")?;
+        if self.docs.contains_key(&doc) {
+            return Err(IndexError::DuplicateDocument { doc });
+        }
+        let fps = f64::from_le_bytes(r.take(8, "fps")?.try_into().expect("8 bytes"));
+        let n_frames = r.v32("frame count")?;
+        let step = r.v32("decimation step")?;
+        let n_frames_30 = r.v32("30 Hz frame count")?;
+        if !(fps.is_finite() && fps > 0.0) || step == 0 {
+            return Err(corrupt(format!("document {doc}: fps {fps}, step {step}")));
+        }
+        let n_parts = r.count("sub-index count", 9)?;
+        if n_parts != self.parts.len() {
+            return Err(corrupt(format!(
+                "document {doc} has {n_parts} sub-indices, the index {}",
+                self.parts.len()
+            )));
+        }
+        let mut tables = Vec::with_capacity(n_parts);
+        for p in &self.parts {
+            let mask = r.u64("sub-index mask")?;
+            if mask != p.projection().mask() {
+                return Err(corrupt(format!(
+                    "document {doc}: sub-index mask {mask:#x}, the index has {:#x}",
+                    p.projection().mask()
+                )));
+            }
+            let n = r.count("segment count", 2)?;
+            let mut segs = Vec::with_capacity(n);
+            let mut start = 0u32;
+            for _ in 0..n {
+                let code = r.v32("segment code")?;
+                let len = r.v32("segment length")?;
+                segs.push(Segment { code, start, len });
+                start = start
+                    .checked_add(len)
+                    .ok_or_else(|| corrupt(format!("document {doc}: segments overflow")))?;
+            }
+            if start != n_frames_30 {
+                return Err(corrupt(format!(
+                    "document {doc}: segments cover {start} of {n_frames_30} frames"
+                )));
+            }
+            tables.push(segs);
+        }
+        if r.remaining() != 0 {
+            return Err(corrupt(format!("document {doc}: trailing bytes")));
+        }
+        let mut tables = tables.into_iter();
+        self.add_document(
+            doc,
+            DocInfo {
+                name: name.to_string(),
+                fps,
+                n_frames,
+                step,
+                n_frames_30,
+            },
+            |part, _| part.add_segments(doc, tables.next().unwrap_or_default()),
+        )?;
+        Ok(doc)
+    }
+}
+
+/// The body of a document record, its magic and checksum checked.
+fn checked_document(bytes: &[u8]) -> Result<&[u8], IndexError> {
+    if bytes.len() < 12 || &bytes[..4] != DOC_MAGIC {
+        return Err(IndexError::Corrupt(
+            "not a relmo index document (bad magic bytes)".into(),
+        ));
+    }
+    let (body, sum) = bytes.split_at(bytes.len() - 8);
+    if fnv1a(body) != u64::from_le_bytes(sum.try_into().expect("8 bytes")) {
+        return Err(IndexError::Corrupt("document checksum mismatch".into()));
+    }
+    Ok(body)
 }
 
 struct Reader<'a> {

@@ -153,15 +153,7 @@ impl MotionIndex {
         let doc = self.next_doc;
         let n30 = u32::try_from(rows_30hz.len())
             .map_err(|_| IndexError::Layout(format!("{name}: too many frames")))?;
-        for i in 0..self.parts.len() {
-            if let Err(e) = self.parts[i].add_rows(doc, rows_30hz) {
-                for p in &mut self.parts[..i] {
-                    p.remove_document(doc);
-                }
-                return Err(e);
-            }
-        }
-        self.docs.insert(
+        self.add_document(
             doc,
             DocInfo {
                 name: name.to_string(),
@@ -170,9 +162,30 @@ impl MotionIndex {
                 step: step.max(1),
                 n_frames_30: n30,
             },
-        );
-        self.next_doc += 1;
+            |part, _| part.add_rows(doc, rows_30hz),
+        )?;
         Ok(doc)
+    }
+
+    /// Adds document `doc` to every sub-index with `add(part, i)`; a
+    /// failure takes it out of the parts it was added to.
+    pub(crate) fn add_document(
+        &mut self,
+        doc: DocId,
+        info: DocInfo,
+        mut add: impl FnMut(&mut InvertedIndex, usize) -> Result<(), IndexError>,
+    ) -> Result<(), IndexError> {
+        for i in 0..self.parts.len() {
+            if let Err(e) = add(&mut self.parts[i], i) {
+                for p in &mut self.parts[..i] {
+                    p.remove_document(doc);
+                }
+                return Err(e);
+            }
+        }
+        self.docs.insert(doc, info);
+        self.next_doc = self.next_doc.max(doc + 1);
+        Ok(())
     }
 
     /// Removes a document from every sub-index; whether it was there.

@@ -16,6 +16,27 @@ pub struct StoredFeatures {
     pub rows: Vec<u64>,
 }
 
+impl StoredFeatures {
+    /// A computed feature matrix as stored.
+    pub fn of(f: &crate::features::FeatureMatrix) -> StoredFeatures {
+        StoredFeatures {
+            fps: f.fps(),
+            mask: f.feature_mask(),
+            rows: f.rows().to_vec(),
+        }
+    }
+
+    /// The feature matrix again (the standard set's mirror permutation).
+    pub fn into_matrix(self) -> crate::features::FeatureMatrix {
+        crate::features::FeatureMatrix::from_rows(
+            self.fps,
+            self.rows,
+            self.mask,
+            crate::features::FeatureSet::standard().mirror_permutation(),
+        )
+    }
+}
+
 const MAGIC: &[u8; 4] = b"RFM1";
 
 /// Encodes a feature matrix.

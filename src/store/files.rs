@@ -2,10 +2,16 @@
 //!
 //! Under `DATA_DIR/blobs/`:
 //! - `ab/abcdef…`: every uploaded file, named by its SHA-256;
-//! - `records/<id>.json`: one sidecar record per motion, skeleton and
-//!   template ([`Sidecar`]), everything sled knows about it that is not
-//!   derived from the blobs (names, labels, skeleton pairing, fps overrides,
-//!   units, joint maps, creation times);
+//! - `records/<id>.json`: one sidecar record per skeleton and template
+//!   ([`Sidecar`]), and per motion stored by format 2: everything sled knows
+//!   about it that is not derived from the blobs (names, labels, skeleton
+//!   pairing, fps overrides, units, joint maps, creation times);
+//! - `records/g-<seq>.jsonl`: the sidecars of the motions one group commit
+//!   stored (format 3), one per line, written and synced once for the group
+//!   ([`Files::put_group`]); `seq` grows with every group;
+//! - `records/<id>.deleted`: a tombstone holding the group sequence number at
+//!   the motion's deletion: it hides the motion's records in every older
+//!   group (and a format-2 `<id>.json`), never a later re-upload;
 //! - `tasks/<id>.json`: one file per upload task, written before the upload
 //!   is acknowledged, so an accepted upload survives any crash and resumes.
 //!
@@ -68,6 +74,18 @@ const STRIPES: usize = 64;
 pub struct Files {
     root: PathBuf,
     stripes: Vec<parking_lot::Mutex<()>>,
+    /// The sequence number of the next group file.
+    next_group: AtomicU64,
+}
+
+/// The file name of group `seq`.
+fn group_name(seq: u64) -> String {
+    format!("g-{seq:020}.jsonl")
+}
+
+/// The sequence number of a group file name.
+fn group_seq(name: &str) -> Option<u64> {
+    name.strip_prefix("g-")?.strip_suffix(".jsonl")?.parse().ok()
 }
 
 static NEXT_TMP: AtomicU64 = AtomicU64::new(0);
@@ -113,6 +131,13 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8], durable: bool) -> Result<(
     Ok(())
 }
 
+fn stripe_of(hash: &str) -> usize {
+    hash.get(..2)
+        .and_then(|h| usize::from_str_radix(h, 16).ok())
+        .unwrap_or(0)
+        % STRIPES
+}
+
 fn is_hash(s: &str) -> bool {
     s.len() == 64 && s.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'))
 }
@@ -128,11 +153,21 @@ impl Files {
         for d in [root.to_path_buf(), root.join("records"), root.join("tasks")] {
             std::fs::create_dir_all(&d).map_err(io(&d))?;
         }
-        let files = Files {
+        let mut files = Files {
             root: root.to_path_buf(),
             stripes: (0..STRIPES).map(|_| parking_lot::Mutex::new(())).collect(),
+            next_group: AtomicU64::new(1),
         };
         files.remove_temporaries()?;
+        let records = root.join("records");
+        let mut next = 1;
+        for e in std::fs::read_dir(&records).map_err(io(&records))? {
+            let e = e.map_err(io(&records))?;
+            if let Some(seq) = group_seq(&e.file_name().to_string_lossy()) {
+                next = next.max(seq + 1);
+            }
+        }
+        files.next_group = AtomicU64::new(next);
         Ok(files)
     }
 
@@ -159,18 +194,25 @@ impl Files {
     }
 
     fn stripe(&self, hash: &str) -> parking_lot::MutexGuard<'_, ()> {
-        let i = hash
-            .get(..2)
-            .and_then(|h| usize::from_str_radix(h, 16).ok())
-            .unwrap_or(0)
-            % STRIPES;
-        self.stripes[i].lock()
+        self.stripes[stripe_of(hash)].lock()
     }
 
     /// Holds the lock of `hash`'s stripe: no blob of it is stored or
     /// removed meanwhile.
     pub fn lock(&self, hash: &str) -> parking_lot::MutexGuard<'_, ()> {
         self.stripe(hash)
+    }
+
+    /// Holds the stripe locks of every hash (taken in stripe order, so two
+    /// callers never deadlock).
+    pub fn lock_all<'a>(
+        &self,
+        hashes: impl Iterator<Item = &'a str>,
+    ) -> Vec<parking_lot::MutexGuard<'_, ()>> {
+        let mut idx: Vec<usize> = hashes.map(stripe_of).collect();
+        idx.sort_unstable();
+        idx.dedup();
+        idx.into_iter().map(|i| self.stripes[i].lock()).collect()
     }
 
     fn blob_path(&self, hash: &str) -> PathBuf {
@@ -281,23 +323,164 @@ impl Files {
         }
     }
 
-    /// Every sidecar record, in file-name order: `(file name, record or why
-    /// it could not be read)`.
-    pub fn records(&self) -> Result<Vec<RecordEntry>, StoreError> {
+    /// Writes the sidecars of one group commit as one file, synced once,
+    /// and returns its sequence number (larger than every group's before).
+    pub fn put_group<'a>(
+        &self,
+        records: impl Iterator<Item = &'a Sidecar>,
+    ) -> Result<u64, StoreError> {
+        let mut bytes = Vec::new();
+        for r in records {
+            serde_json::to_writer(&mut bytes, r).expect("sidecars serialise");
+            bytes.push(b'\n');
+        }
+        let seq = self.next_group.fetch_add(1, Ordering::SeqCst);
+        let path = self.root.join("records").join(group_name(seq));
+        write_atomic(&path, &bytes, true)?;
+        Ok(seq)
+    }
+
+    /// The sequence number the next group will have: a tombstone written
+    /// now hides every group stored before it and none stored after.
+    pub fn next_group(&self) -> u64 {
+        self.next_group.load(Ordering::SeqCst)
+    }
+
+    fn tombstone_path(&self, id: &str) -> Result<PathBuf, StoreError> {
+        if !is_id(id) {
+            return Err(StoreError::Corrupt(format!("record id \"{id}\"")));
+        }
+        Ok(self.root.join("records").join(format!("{id}.deleted")))
+    }
+
+    /// Writes a motion's tombstone durably (module docs): its records in
+    /// groups before `group` no longer count.
+    pub fn put_tombstone(&self, id: &str, group: u64) -> Result<(), StoreError> {
+        write_atomic(&self.tombstone_path(id)?, group.to_string().as_bytes(), true)
+    }
+
+    /// A motion's tombstone, if any: the group sequence number it holds.
+    pub fn tombstone(&self, id: &str) -> Result<Option<u64>, StoreError> {
+        let path = self.tombstone_path(id)?;
+        match std::fs::read_to_string(&path) {
+            Ok(t) => Ok(Some(t.trim().parse().map_err(|_| {
+                StoreError::Corrupt(format!("tombstone of {id}: \"{}\"", t.trim()))
+            })?)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(StoreError::from_io(&path, e)),
+        }
+    }
+
+    /// Removes a motion's tombstone (durably).
+    pub fn remove_tombstone(&self, id: &str) -> Result<(), StoreError> {
+        let path = self.tombstone_path(id)?;
+        match std::fs::remove_file(&path) {
+            Ok(()) => sync_dir(path.parent().expect("records dir")),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            Err(e) => Err(StoreError::from_io(&path, e)),
+        }
+    }
+
+    /// Every motion tombstone: `(motion id, group)`.
+    pub fn tombstones(&self) -> Result<Vec<(String, u64)>, StoreError> {
         let dir = self.root.join("records");
         let mut out = Vec::new();
         for e in std::fs::read_dir(&dir).map_err(io(&dir))? {
             let e = e.map_err(io(&dir))?;
             let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with('.') || !name.ends_with(".json") {
+            let Some(id) = name.strip_suffix(".deleted") else {
+                continue;
+            };
+            if let Some(g) = self.tombstone(id)? {
+                out.push((id.to_string(), g));
+            }
+        }
+        out.sort();
+        Ok(out)
+    }
+
+    /// Every live sidecar record: `(file, record or why it could not be
+    /// read)`, single records in file-name order, then the groups' in group
+    /// order. A motion hidden by its tombstone is left out; a motion stored
+    /// by several groups (a group commit a crash interrupted and that ran
+    /// again) is listed once, from its latest group. A group line is named
+    /// `records/g-….jsonl:LINE (motion ID)`.
+    pub fn records(&self) -> Result<Vec<RecordEntry>, StoreError> {
+        let dir = self.root.join("records");
+        let tomb: std::collections::HashMap<String, u64> =
+            self.tombstones()?.into_iter().collect();
+        let hidden = |id: &str, group: u64| tomb.get(id).is_some_and(|&t| t > group);
+        let mut singles = Vec::new();
+        let mut groups = Vec::new();
+        for e in std::fs::read_dir(&dir).map_err(io(&dir))? {
+            let e = e.map_err(io(&dir))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') {
                 continue;
             }
-            let rec = std::fs::read(e.path())
+            if let Some(seq) = group_seq(&name) {
+                groups.push((seq, name));
+            } else if name.ends_with(".json") {
+                singles.push(name);
+            }
+        }
+        singles.sort();
+        groups.sort();
+        let mut out: Vec<RecordEntry> = Vec::new();
+        for name in singles {
+            let rec = std::fs::read(dir.join(&name))
                 .map_err(|e| e.to_string())
                 .and_then(|b| serde_json::from_slice::<Sidecar>(&b).map_err(|e| e.to_string()));
+            if let Ok(Sidecar::Motion { record, .. }) = &rec {
+                if hidden(&record.id, 0) {
+                    continue;
+                }
+            }
             out.push((format!("records/{name}"), rec));
         }
-        out.sort_by(|a, b| a.0.cmp(&b.0));
+        // Motion id → its entry in `out`, so a later group replaces it.
+        let mut at: std::collections::HashMap<String, usize> = out
+            .iter()
+            .enumerate()
+            .filter_map(|(i, (_, r))| match r {
+                Ok(Sidecar::Motion { record, .. }) => Some((record.id.clone(), i)),
+                _ => None,
+            })
+            .collect();
+        for (seq, name) in groups {
+            let text = match std::fs::read(dir.join(&name)) {
+                Ok(t) => t,
+                Err(e) => {
+                    out.push((format!("records/{name}"), Err(e.to_string())));
+                    continue;
+                }
+            };
+            for (i, line) in text.split(|&b| b == b'\n').enumerate() {
+                if line.iter().all(u8::is_ascii_whitespace) {
+                    continue;
+                }
+                let rec = serde_json::from_slice::<Sidecar>(line).map_err(|e| e.to_string());
+                let id = match &rec {
+                    Ok(Sidecar::Motion { record, .. }) => Some(record.id.clone()),
+                    _ => None,
+                };
+                let file = match &id {
+                    Some(id) => format!("records/{name}:{} (motion {id})", i + 1),
+                    None => format!("records/{name}:{}", i + 1),
+                };
+                match id {
+                    Some(id) if hidden(&id, seq) => {}
+                    Some(id) => match at.get(&id) {
+                        Some(&k) => out[k] = (file, rec),
+                        None => {
+                            at.insert(id, out.len());
+                            out.push((file, rec));
+                        }
+                    },
+                    None => out.push((file, rec)),
+                }
+            }
+        }
         Ok(out)
     }
 

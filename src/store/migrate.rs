@@ -32,6 +32,11 @@ pub fn run(store: &Store) -> Result<(), StoreError> {
                 }
             }
             1 => sidecars_and_refs(store)?,
+            // 0003: group files, tombstones, the `groups` and `docs` trees.
+            // Nothing to copy: a motion of format 2 keeps its `<id>.json`
+            // sidecar (group 0), and the engine writes the index documents
+            // from the feature matrices when it finds them missing.
+            2 => {}
             other => unreachable!("no migration from version {other}"),
         }
         v += 1;

@@ -42,7 +42,7 @@ pub use codec::{decode_features, encode_features, StoredFeatures};
 pub use files::{Files, RecordEntry, Sidecar};
 
 /// The store format this build writes. Older formats are migrated at open.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Errors of the storage layer. Their messages may name server paths: the
 /// HTTP layer logs them and answers without them.
@@ -172,6 +172,34 @@ pub struct SkeletonRecord {
     pub created_at: u64,
 }
 
+/// A motion for [`Store::insert_motions`].
+#[derive(Debug, Clone)]
+pub struct NewMotion {
+    /// Its catalogue record.
+    pub record: MotionRecord,
+    /// Its deduplication key.
+    pub content_key: String,
+    /// The blob of its ASF skeleton (AMC motions).
+    pub skeleton_blob: Option<String>,
+    /// The upload task storing it.
+    pub task: Option<String>,
+    /// Its feature matrix at the native rate.
+    pub features: StoredFeatures,
+    /// Its document in the engine's index (opaque to the store).
+    pub index_doc: Vec<u8>,
+}
+
+impl NewMotion {
+    fn sidecar(&self) -> Sidecar {
+        Sidecar::Motion {
+            record: Box::new(self.record.clone()),
+            content_key: self.content_key.clone(),
+            skeleton_blob: self.skeleton_blob.clone(),
+            task: self.task.clone(),
+        }
+    }
+}
+
 /// The sled trees (private to the store; migrations use them).
 #[derive(Debug, Clone)]
 pub(crate) struct Trees {
@@ -191,8 +219,40 @@ pub(crate) struct Trees {
     pub refs: sled::Tree,
     /// template id → template (JSON), owned by the engine.
     pub templates: sled::Tree,
+    /// motion id → the group that stored it (u64 BE) and the task (UTF-8
+    /// after the 8 bytes, may be empty); absent for motions of format 2.
+    pub groups: sled::Tree,
+    /// motion id → its document in the engine's index (the engine's bytes),
+    /// written in the transaction that stores the motion.
+    pub docs: sled::Tree,
     /// Tasks of format 1 (read by the 1 → 2 migration only).
     pub tasks: sled::Tree,
+}
+
+/// The trees one motion's catalogue entry spans, for one transaction.
+type CatalogueTrees<'a> = (
+    &'a sled::Tree,
+    &'a sled::Tree,
+    &'a sled::Tree,
+    &'a sled::Tree,
+    &'a sled::Tree,
+    &'a sled::Tree,
+    &'a sled::Tree,
+);
+
+impl Trees {
+    /// motions, features, hashes, keys, refs, groups, docs.
+    fn catalogue(&self) -> CatalogueTrees<'_> {
+        (
+            &self.motions,
+            &self.features,
+            &self.hashes,
+            &self.keys,
+            &self.refs,
+            &self.groups,
+            &self.docs,
+        )
+    }
 }
 
 /// The store.
@@ -326,6 +386,8 @@ impl Store {
             refs: db.open_tree("refs")?,
             templates: db.open_tree("templates")?,
             tasks: db.open_tree("tasks")?,
+            groups: db.open_tree("groups")?,
+            docs: db.open_tree("docs")?,
         };
         let store = Store {
             db,
@@ -415,8 +477,20 @@ impl Store {
         pin: impl FnOnce(&str),
     ) -> Result<String, StoreError> {
         let hash = sha256_hex(bytes);
-        self.files.put_blob_pinned(&hash, bytes, || pin(&hash))?;
+        self.put_blob_hashed(&hash, bytes, pin)?;
         Ok(hash)
+    }
+
+    /// [`Store::put_blob_pinned`] of bytes whose SHA-256 the caller has
+    /// computed already (`hash`, lower-case hex).
+    pub fn put_blob_hashed(
+        &self,
+        hash: &str,
+        bytes: &[u8],
+        pin: impl FnOnce(&str),
+    ) -> Result<(), StoreError> {
+        debug_assert_eq!(hash, sha256_hex(bytes));
+        self.files.put_blob_pinned(hash, bytes, || pin(hash))
     }
 
     /// Stores a raw file durably and returns its SHA-256.
@@ -454,34 +528,124 @@ impl Store {
             .map(|v| String::from_utf8_lossy(&v).into_owned()))
     }
 
-    /// Stores a motion: first its sidecar record (synced), then its record,
-    /// feature matrix, content key and blob reference in one transaction.
-    /// Returns false (and changes no tree) when the key is already taken
-    /// (an identical upload).
-    pub fn insert_motion(
-        &self,
-        rec: &MotionRecord,
-        content_key: &str,
-        skeleton_blob: Option<&str>,
-        task: Option<&str>,
-        features: &StoredFeatures,
-    ) -> Result<bool, StoreError> {
-        // Identical uploads (same content key, so the same id and sidecar)
-        // share the blob's lock: the sidecar always belongs to the winner.
-        let _g = self.files.lock(&rec.motion_blob);
-        if self.lookup_hash(content_key)?.is_some() {
-            return Ok(false);
+    /// Stores motions in one group commit: the sidecars of those not stored
+    /// yet go to one group file (synced once), then every record, feature
+    /// matrix, content key, blob reference, group and index document goes
+    /// in one transaction, then the database is flushed once. Returns per
+    /// motion whether it was stored; false for a content key already taken
+    /// (an identical upload, or the same file twice in `motions`), which
+    /// changes nothing.
+    pub fn insert_motions(&self, motions: &[NewMotion]) -> Result<Vec<bool>, StoreError> {
+        // Identical uploads share the blob's lock: a sidecar always belongs
+        // to the motion that is catalogued.
+        let _g = self
+            .files
+            .lock_all(motions.iter().map(|m| m.record.motion_blob.as_str()));
+        let mut fresh = vec![false; motions.len()];
+        let mut keys = std::collections::HashSet::new();
+        for (i, m) in motions.iter().enumerate() {
+            fresh[i] =
+                self.lookup_hash(&m.content_key)?.is_none() && keys.insert(&m.content_key);
         }
-        self.files.put_record(
-            &rec.id,
-            &Sidecar::Motion {
-                record: Box::new(rec.clone()),
-                content_key: content_key.to_string(),
-                skeleton_blob: skeleton_blob.map(str::to_string),
-                task: task.map(str::to_string),
-            },
-        )?;
-        self.commit_motion(rec, content_key, features)
+        let new: Vec<&NewMotion> = motions
+            .iter()
+            .zip(&fresh)
+            .filter(|(_, &f)| f)
+            .map(|(m, _)| m)
+            .collect();
+        if new.is_empty() {
+            return Ok(fresh);
+        }
+        let sidecars: Vec<Sidecar> = new.iter().map(|m| m.sidecar()).collect();
+        let group = self.files.put_group(sidecars.iter())?;
+        // A re-upload of a deleted motion: its tombstone is older than the
+        // group, so it no longer hides it (files docs); it can go.
+        let encoded: Vec<(Vec<u8>, Vec<u8>, Vec<u8>)> = new
+            .iter()
+            .map(|m| {
+                let mut g = group.to_be_bytes().to_vec();
+                g.extend_from_slice(m.task.as_deref().unwrap_or("").as_bytes());
+                (json(&m.record), encode_features(&m.features), g)
+            })
+            .collect();
+        let res = self
+            .trees
+            .catalogue()
+            .transaction(|(mt, ft, ht, kt, rt, gt, dt)| {
+                for (m, (rbytes, fbytes, gbytes)) in new.iter().zip(&encoded) {
+                    let id = m.record.id.as_bytes();
+                    if ht.get(&m.content_key)?.is_some() {
+                        return Err(ConflictableTransactionError::Abort(()));
+                    }
+                    mt.insert(id, rbytes.as_slice())?;
+                    ft.insert(id, fbytes.as_slice())?;
+                    ht.insert(m.content_key.as_bytes(), id)?;
+                    kt.insert(id, m.content_key.as_bytes())?;
+                    let n = count(rt.get(&m.record.motion_blob)?) + 1;
+                    rt.insert(m.record.motion_blob.as_bytes(), &n.to_be_bytes())?;
+                    gt.insert(id, gbytes.as_slice())?;
+                    dt.insert(id, m.index_doc.as_slice())?;
+                }
+                Ok(())
+            });
+        match res {
+            Ok(()) => {}
+            // Not reachable under the stripe locks; nothing was written.
+            Err(TransactionError::Abort(())) => return Ok(vec![false; motions.len()]),
+            Err(TransactionError::Storage(e)) => return Err(e.into()),
+        }
+        self.flush()?;
+        for m in &new {
+            if self.files.tombstone(&m.record.id)?.is_some() {
+                self.files.remove_tombstone(&m.record.id)?;
+            }
+        }
+        Ok(fresh)
+    }
+
+    /// The group that stored a motion and the task that uploaded it
+    /// (`(0, None)` for a motion stored by format 2).
+    pub fn motion_origin(&self, id: &str) -> Result<(u64, Option<String>), StoreError> {
+        Ok(match self.trees.groups.get(id)? {
+            Some(v) if v.len() >= 8 => {
+                let g = u64::from_be_bytes(v[..8].try_into().expect("8 bytes"));
+                let task = String::from_utf8_lossy(&v[8..]).into_owned();
+                (g, (!task.is_empty()).then_some(task))
+            }
+            _ => (0, None),
+        })
+    }
+
+    /// Every motion's index document: `(motion id, the engine's bytes)`.
+    pub fn index_docs(&self) -> Result<Vec<(String, Vec<u8>)>, StoreError> {
+        self.trees
+            .docs
+            .iter()
+            .map(|kv| {
+                let (k, v) = kv?;
+                Ok((String::from_utf8_lossy(&k).into_owned(), v.to_vec()))
+            })
+            .collect()
+    }
+
+    /// Writes one motion's index document (flushed with the next flush).
+    pub fn put_index_doc(&self, id: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        self.trees.docs.insert(id, bytes)?;
+        Ok(())
+    }
+
+    /// Replaces every index document (the engine's rebuild of its index
+    /// from the feature matrices), in one batch, flushed.
+    pub fn replace_index_docs(&self, docs: &[(String, Vec<u8>)]) -> Result<(), StoreError> {
+        let mut batch = sled::Batch::default();
+        for kv in self.trees.docs.iter() {
+            batch.remove(kv?.0);
+        }
+        for (id, bytes) in docs {
+            batch.insert(id.as_bytes(), bytes.as_slice());
+        }
+        self.trees.docs.apply_batch(batch)?;
+        self.flush()
     }
 
     fn commit_motion(
@@ -542,10 +706,11 @@ impl Store {
             .transpose()
     }
 
-    /// Deletes a motion: its sidecar is marked, then record, features,
-    /// content key and blob reference go in one transaction, then the
-    /// sidecar, then the blob unless a motion uses it or `pinned` claims it.
-    /// Returns false when absent.
+    /// Deletes a motion: its tombstone is written (synced), then record,
+    /// features, content key, blob reference, group and index document go
+    /// in one transaction, then a format-2 sidecar is removed, then the blob
+    /// unless a motion uses it or `pinned` claims it. Returns false when
+    /// absent.
     pub fn delete_motion(
         &self,
         id: &str,
@@ -554,19 +719,17 @@ impl Store {
         let Some(rec) = self.motion(id)? else {
             return Ok(false);
         };
-        let records = self.files.root().join("records");
-        let sidecar = records.join(format!("{id}.json"));
-        let marked = records.join(format!("{id}.json.deleting"));
-        if sidecar.is_file() {
-            std::fs::rename(&sidecar, &marked).map_err(|e| StoreError::from_io(&sidecar, e))?;
-        }
-        let t = &self.trees;
-        let removed = (&t.motions, &t.features, &t.hashes, &t.keys, &t.refs)
-            .transaction(|(m, f, h, k, r)| {
+        self.files.put_tombstone(id, self.files.next_group())?;
+        let removed = self
+            .trees
+            .catalogue()
+            .transaction(|(m, f, h, k, r, g, d)| {
                 if m.remove(id.as_bytes())?.is_none() {
                     return Ok(false);
                 }
                 f.remove(id.as_bytes())?;
+                g.remove(id.as_bytes())?;
+                d.remove(id.as_bytes())?;
                 if let Some(key) = k.remove(id.as_bytes())? {
                     h.remove(key)?;
                 }
@@ -580,18 +743,21 @@ impl Store {
             })
             .map_err(storage)?;
         self.flush()?;
-        match std::fs::remove_file(&marked) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(StoreError::from_io(&marked, e)),
-        }
+        self.files.remove_record(id)?;
         self.remove_blob_if_unused(&rec.motion_blob, pinned)?;
         Ok(removed)
     }
 
-    /// Completes or undoes deletes a crash interrupted: a marked sidecar
-    /// whose motion is still catalogued is restored, any other is removed.
+    /// Undoes deletes a crash interrupted before their transaction: a
+    /// tombstone newer than the group of a motion still catalogued is
+    /// removed, and so is a format-2 marker (`<id>.json.deleting`), which
+    /// is renamed back when its motion is still catalogued.
     fn finish_interrupted_deletes(&self) -> Result<(), StoreError> {
+        for (id, t) in self.files.tombstones()? {
+            if self.trees.motions.contains_key(&id)? && self.motion_origin(&id)?.0 < t {
+                self.files.remove_tombstone(&id)?;
+            }
+        }
         let records = self.files.root().join("records");
         let entries = std::fs::read_dir(&records).map_err(|e| StoreError::from_io(&records, e))?;
         for e in entries {
@@ -870,6 +1036,109 @@ mod tests {
         }
     }
 
+    trait InsertOne {
+        fn insert_motion(
+            &self,
+            rec: &MotionRecord,
+            key: &str,
+            skeleton_blob: Option<&str>,
+            task: Option<&str>,
+            features: &StoredFeatures,
+        ) -> Result<bool, StoreError>;
+    }
+
+    impl InsertOne for Store {
+        fn insert_motion(
+            &self,
+            rec: &MotionRecord,
+            key: &str,
+            skeleton_blob: Option<&str>,
+            task: Option<&str>,
+            features: &StoredFeatures,
+        ) -> Result<bool, StoreError> {
+            let m = NewMotion {
+                record: rec.clone(),
+                content_key: key.into(),
+                skeleton_blob: skeleton_blob.map(str::to_string),
+                task: task.map(str::to_string),
+                features: features.clone(),
+                index_doc: Vec::new(),
+            };
+            Ok(self.insert_motions(&[m])?[0])
+        }
+    }
+
+    #[test]
+    fn a_group_commit_stores_each_key_once_and_lists_every_record() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(dir.path()).unwrap();
+        let blob = s.put_blob(b"bytes").unwrap();
+        let m = |id: &str, key: &str| NewMotion {
+            record: rec(id, &blob),
+            content_key: key.into(),
+            skeleton_blob: None,
+            task: Some("t1".into()),
+            features: feats(),
+            index_doc: id.as_bytes().to_vec(),
+        };
+        let fresh = s
+            .insert_motions(&[m("m1", "k1"), m("m2", "k2"), m("m2", "k2")])
+            .unwrap();
+        assert_eq!(fresh, vec![true, true, false]);
+        assert_eq!(s.insert_motions(&[m("m1", "k1")]).unwrap(), vec![false]);
+        assert_eq!(s.blob_refs(&blob).unwrap(), 2);
+        assert_eq!(s.motion_origin("m2").unwrap(), (1, Some("t1".into())));
+        assert_eq!(s.index_docs().unwrap().len(), 2);
+        let ids = |s: &Store| -> Vec<String> {
+            s.files()
+                .records()
+                .unwrap()
+                .into_iter()
+                .filter_map(|(_, r)| match r {
+                    Ok(Sidecar::Motion { record, .. }) => Some(record.id),
+                    _ => None,
+                })
+                .collect()
+        };
+        assert_eq!(ids(&s), ["m1", "m2"]);
+        // Deleted: hidden by its tombstone; stored again: listed once, live.
+        assert!(s.delete_motion("m1", |_| false).unwrap());
+        assert_eq!(ids(&s), ["m2"]);
+        assert!(s.index_docs().unwrap().iter().all(|(id, _)| id != "m1"));
+        assert_eq!(s.insert_motions(&[m("m1", "k1")]).unwrap(), vec![true]);
+        let from_group_2 = |s: &Store| {
+            s.files().records().unwrap().iter().any(|(file, r)| {
+                file.starts_with("records/g-00000000000000000002.jsonl:")
+                    && matches!(r, Ok(Sidecar::Motion { record, .. }) if record.id == "m1")
+            })
+        };
+        assert_eq!(ids(&s), ["m1", "m2"]);
+        assert!(from_group_2(&s));
+        drop(s);
+        let s = Store::open(dir.path()).unwrap();
+        assert_eq!(ids(&s), ["m1", "m2"]);
+        assert!(from_group_2(&s));
+        assert!(s.motion("m1").unwrap().is_some());
+    }
+
+    #[test]
+    fn a_delete_interrupted_after_its_tombstone_is_undone_at_open() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(dir.path()).unwrap();
+            let blob = s.put_blob(b"bytes").unwrap();
+            s.insert_motion(&rec("m1", &blob), "k1", None, None, &feats())
+                .unwrap();
+            // A crash after the tombstone, before the transaction.
+            s.files().put_tombstone("m1", s.files().next_group()).unwrap();
+        }
+        let s = Store::open(dir.path()).unwrap();
+        assert!(s.motion("m1").unwrap().is_some());
+        assert_eq!(s.files().tombstone("m1").unwrap(), None);
+        let listed = s.files().records().unwrap();
+        assert_eq!(listed.len(), 1, "{listed:?}");
+    }
+
     #[test]
     fn a_blob_used_by_two_motions_stays_until_the_last_is_deleted() {
         let dir = tempfile::tempdir().unwrap();
@@ -915,8 +1184,18 @@ mod tests {
             s.flush().unwrap();
         }
         let records = dir.path().join("blobs/records");
-        // A crash after the sidecar was marked, before the transaction.
-        std::fs::rename(records.join("m1.json"), records.join("m1.json.deleting")).unwrap();
+        // Format 2: a crash after the sidecar was marked, before the transaction.
+        let rec1 = Sidecar::Motion {
+            record: Box::new(rec("m1", "b")),
+            content_key: "k1".into(),
+            skeleton_blob: None,
+            task: None,
+        };
+        std::fs::write(
+            records.join("m1.json.deleting"),
+            serde_json::to_vec(&rec1).unwrap(),
+        )
+        .unwrap();
         let s = Store::open(dir.path()).unwrap();
         assert!(records.join("m1.json").is_file());
         assert!(s.motion("m1").unwrap().is_some());
