@@ -20,6 +20,9 @@ pub enum BenchCommand {
     Index(super::bench_index::BenchIndexArgs),
     /// The server over HTTP on loopback: queries/s and latency with 1, 8, 64 clients vs /healthz.
     Http(super::bench_http::BenchHttpArgs),
+    /// A lab-scale corpus (`build`: the shared files augmented to --hours or --scale) and a running server's figures on it (`measure`).
+    #[command(subcommand)]
+    Corpus(super::bench_corpus::CorpusCommand),
 }
 
 /// Where the corpus is.
@@ -41,6 +44,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Templates(a) => super::templates::run_bench(a),
         BenchCommand::Index(a) => super::bench_index::bench_index(a),
         BenchCommand::Http(a) => super::bench_http::run(a),
+        BenchCommand::Corpus(c) => super::bench_corpus::run(c),
     }
 }
 

@@ -59,14 +59,14 @@ async fn request(s: &mut TcpStream, req: &[u8], buf: &mut Vec<u8>) -> anyhow::Re
     Ok(status)
 }
 
-struct Run {
-    requests: usize,
-    per_s: f64,
-    p50_ms: f64,
-    p99_ms: f64,
+pub(super) struct Run {
+    pub(super) requests: usize,
+    pub(super) per_s: f64,
+    pub(super) p50_ms: f64,
+    pub(super) p99_ms: f64,
 }
 
-async fn measure(
+pub(super) async fn measure(
     addr: std::net::SocketAddr,
     req: Vec<u8>,
     clients: usize,

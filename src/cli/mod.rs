@@ -12,6 +12,7 @@ macro_rules! outln {
 }
 
 mod bench;
+mod bench_corpus;
 mod bench_http;
 mod bench_index;
 mod bench_keyframes;
