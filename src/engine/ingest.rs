@@ -460,6 +460,10 @@ impl Engine {
                 }
             }
             engine.tasks.release();
+            if engine.tasks.active() == 0 {
+                // The backlog is gone: give its memory back to the system.
+                let _ = engine.blocking(release_free_memory).await;
+            }
         });
     }
 
@@ -863,6 +867,18 @@ impl From<crate::store::StoreError> for ItemError {
 impl From<Error> for ItemError {
     fn from(e: Error) -> Self {
         ItemError::Engine(e)
+    }
+}
+
+/// Returns the allocator's free pages to the system (glibc keeps the heap
+/// of a past backlog otherwise, so the resident size would stay at its
+/// peak). Elsewhere a no-op.
+fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only walks the allocator's own free lists; it
+    // takes the allocator's locks like any malloc call.
+    unsafe {
+        libc::malloc_trim(0);
     }
 }
 
