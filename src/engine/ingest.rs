@@ -21,12 +21,12 @@ use std::sync::Arc;
 use super::error::FileError;
 use super::tasks::{IngestSpec, ItemSpec};
 use super::{Engine, Error, TaskState, TaskView};
+use crate::features::FeatureMatrix;
 use crate::features::FeatureSet;
 use crate::mocap::load::{
     load_amc, load_motion, load_skeleton, standard_trajectories, Format, LoadOptions, Source,
 };
 use crate::mocap::{resolve_standard, JointMap, Motion, Skeleton};
-use crate::features::FeatureMatrix;
 use crate::store::{
     now_s, sha256_hex, MotionRecord, NewMotion, Sidecar, SkeletonRecord, StoredFeatures,
 };
@@ -742,7 +742,9 @@ impl Engine {
                 let id = if fresh {
                     rec.id.clone()
                 } else {
-                    self.store.lookup_hash(&key)?.unwrap_or_else(|| rec.id.clone())
+                    self.store
+                        .lookup_hash(&key)?
+                        .unwrap_or_else(|| rec.id.clone())
                 };
                 out[slot] = Some(Ok(StoredItem {
                     id,
@@ -751,7 +753,10 @@ impl Engine {
                 }));
             }
         }
-        Ok(out.into_iter().map(|o| o.expect("every slot set")).collect())
+        Ok(out
+            .into_iter()
+            .map(|o| o.expect("every slot set"))
+            .collect())
     }
 
     /// Queues the tasks a stop interrupted (called once at start-up).

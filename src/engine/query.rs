@@ -101,10 +101,7 @@ pub struct Snapshot {
 /// the catalogue, else rebuilt from the stored feature matrices (format 2
 /// stores, a crash between the two, damaged records), and the records
 /// rewritten. `rebuild` forces the second path (after `reindex`).
-pub(super) fn open_index(
-    store: &crate::store::Store,
-    rebuild: bool,
-) -> Result<IndexState, Error> {
+pub(super) fn open_index(store: &crate::store::Store, rebuild: bool) -> Result<IndexState, Error> {
     let t0 = std::time::Instant::now();
     let motions = store.motions()?;
     let names: HashMap<String, String> = motions
@@ -134,10 +131,7 @@ pub(super) fn open_index(
         let doc = index
             .add_motion(&m.id, &f.into_matrix())
             .map_err(|e| Error::Internal(e.to_string()))?;
-        docs.push((
-            m.id.clone(),
-            index.document_bytes(doc).expect("just added"),
-        ));
+        docs.push((m.id.clone(), index.document_bytes(doc).expect("just added")));
     }
     store.replace_index_docs(&docs)?;
     if store.meta(INDEX_KEY)?.is_some() {
@@ -419,7 +413,10 @@ impl Engine {
     /// Says the index changed: the publisher builds a new snapshot soon
     /// (at once when there is no publisher, outside a runtime).
     pub(super) fn changed(&self) {
-        if self.publisher_running.load(std::sync::atomic::Ordering::SeqCst) {
+        if self
+            .publisher_running
+            .load(std::sync::atomic::Ordering::SeqCst)
+        {
             self.publisher.notify_one();
         } else {
             self.publish();

@@ -157,8 +157,10 @@ async fn refuse(err: ApiError, mut multipart: Multipart) -> Response {
     .unwrap_or(false);
     let mut res = err.into_response();
     if !drained {
-        res.headers_mut()
-            .insert(header::CONNECTION, header::HeaderValue::from_static("close"));
+        res.headers_mut().insert(
+            header::CONNECTION,
+            header::HeaderValue::from_static("close"),
+        );
     }
     res
 }

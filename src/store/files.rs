@@ -85,7 +85,10 @@ fn group_name(seq: u64) -> String {
 
 /// The sequence number of a group file name.
 fn group_seq(name: &str) -> Option<u64> {
-    name.strip_prefix("g-")?.strip_suffix(".jsonl")?.parse().ok()
+    name.strip_prefix("g-")?
+        .strip_suffix(".jsonl")?
+        .parse()
+        .ok()
 }
 
 static NEXT_TMP: AtomicU64 = AtomicU64::new(0);
@@ -356,7 +359,11 @@ impl Files {
     /// Writes a motion's tombstone durably (module docs): its records in
     /// groups before `group` no longer count.
     pub fn put_tombstone(&self, id: &str, group: u64) -> Result<(), StoreError> {
-        write_atomic(&self.tombstone_path(id)?, group.to_string().as_bytes(), true)
+        write_atomic(
+            &self.tombstone_path(id)?,
+            group.to_string().as_bytes(),
+            true,
+        )
     }
 
     /// A motion's tombstone, if any: the group sequence number it holds.
@@ -407,8 +414,7 @@ impl Files {
     /// `records/g-….jsonl:LINE (motion ID)`.
     pub fn records(&self) -> Result<Vec<RecordEntry>, StoreError> {
         let dir = self.root.join("records");
-        let tomb: std::collections::HashMap<String, u64> =
-            self.tombstones()?.into_iter().collect();
+        let tomb: std::collections::HashMap<String, u64> = self.tombstones()?.into_iter().collect();
         let hidden = |id: &str, group: u64| tomb.get(id).is_some_and(|&t| t > group);
         let mut singles = Vec::new();
         let mut groups = Vec::new();

@@ -544,8 +544,7 @@ impl Store {
         let mut fresh = vec![false; motions.len()];
         let mut keys = std::collections::HashSet::new();
         for (i, m) in motions.iter().enumerate() {
-            fresh[i] =
-                self.lookup_hash(&m.content_key)?.is_none() && keys.insert(&m.content_key);
+            fresh[i] = self.lookup_hash(&m.content_key)?.is_none() && keys.insert(&m.content_key);
         }
         let new: Vec<&NewMotion> = motions
             .iter()
@@ -1130,7 +1129,9 @@ mod tests {
             s.insert_motion(&rec("m1", &blob), "k1", None, None, &feats())
                 .unwrap();
             // A crash after the tombstone, before the transaction.
-            s.files().put_tombstone("m1", s.files().next_group()).unwrap();
+            s.files()
+                .put_tombstone("m1", s.files().next_group())
+                .unwrap();
         }
         let s = Store::open(dir.path()).unwrap();
         assert!(s.motion("m1").unwrap().is_some());
