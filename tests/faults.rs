@@ -322,28 +322,21 @@ async fn a_cpu_panic_answers_500_and_the_server_serves_on() {
     assert_eq!(l["total"], 2);
 }
 
-/// A panic while the index's write lock is held (building the query
-/// snapshot, on the CPU pool for a keyframe retrieval, and inline for a
-/// query) answers 500 once; later queries, retrievals and uploads succeed:
-/// the lock is not poisoned.
+/// A panic while the index's writer lock is held (the publisher building
+/// the query snapshot after an upload, on the CPU pool) poisons nothing:
+/// the publisher tries again, the upload's task succeeds with its motion in
+/// queries, and later queries, retrievals, uploads and deletes go on.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_panic_while_the_index_lock_is_held_poisons_nothing() {
     let _g = serial().await;
     let app = TestApp::spawn();
     let id = app.store_amc("walk.amc", walk_amc(600, 40, "a")).await;
-    // learning reads no index: the snapshot is still to be built
     let t = app.learn(&id, 0, 39).await;
     let tid = t["id"].as_str().unwrap();
     let retrieve = format!("/v1/templates/{tid}/retrieve");
 
     faults::arm_once("index.write_locked");
-    let (s, e) = app.post(&retrieve, json!({"preselect": "keyframes"})).await;
-    assert_eq!(
-        (s, e["code"].as_str()),
-        (StatusCode::INTERNAL_SERVER_ERROR, Some("internal")),
-        "{}",
-        short(&e)
-    );
+    let id2 = app.store_amc("walk-b.amc", walk_amc(300, 40, "b")).await;
     assert!(!faults::is_armed("index.write_locked"), "the fault fired");
 
     let query =
@@ -351,34 +344,20 @@ async fn a_panic_while_the_index_lock_is_held_poisons_nothing() {
     for _ in 0..3 {
         let (s, q) = app.post("/v1/queries", query.clone()).await;
         assert_eq!(s, StatusCode::OK, "{}", short(&q));
-        assert!(q["n_hits"].as_u64().unwrap() > 0, "{}", short(&q));
+        let found: Vec<&str> = q["hits"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|h| h["motion_id"].as_str().unwrap())
+            .collect();
+        assert!(
+            found.contains(&id.as_str()) && found.contains(&id2.as_str()),
+            "{}",
+            short(&q)
+        );
         let (s, r) = app.post(&retrieve, json!({"preselect": "keyframes"})).await;
         assert_eq!(s, StatusCode::OK, "{}", short(&r));
     }
-    // A new motion changes the index (write lock) and drops the snapshot;
-    // the next query panics while rebuilding it, inline this time.
-    let id2 = app.store_amc("walk-b.amc", walk_amc(300, 40, "b")).await;
-    faults::arm_once("index.write_locked");
-    let (s, e) = app.post("/v1/queries", query.clone()).await;
-    assert_eq!(
-        (s, e["code"].as_str()),
-        (StatusCode::INTERNAL_SERVER_ERROR, Some("internal")),
-        "{}",
-        short(&e)
-    );
-    let (s, q) = app.post("/v1/queries", query).await;
-    assert_eq!(s, StatusCode::OK, "{}", short(&q));
-    let found: Vec<&str> = q["hits"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|h| h["motion_id"].as_str().unwrap())
-        .collect();
-    assert!(
-        found.contains(&id.as_str()) && found.contains(&id2.as_str()),
-        "{}",
-        short(&q)
-    );
     app.store_amc("walk-c.amc", walk_amc(200, 40, "c")).await;
     let (s, d) = app
         .send(

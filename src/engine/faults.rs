@@ -14,9 +14,8 @@
 //!   [`Engine::cpu_cancellable`](super::Engine::cpu_cancellable);
 //! * `blocking.panic`: at the start of every
 //!   [`Engine::blocking`](super::Engine::blocking) closure;
-//! * `index.write_locked`: while the index's write lock is held to build a
-//!   query snapshot (the first query, keyframe retrieval or
-//!   [`Engine::searcher`](super::Engine::searcher) call after a change);
+//! * `index.write_locked`: while the index's writer lock is held to build
+//!   a query snapshot (the publisher, after a change);
 //! * `ingest.*`: the ingest path (`ingest.accept`, `ingest.item`).
 //!
 //! Points are process-wide: tests that arm them in one test binary must not

@@ -535,7 +535,13 @@ impl Engine {
         let id = id.to_string();
         // The worker goes on with the next task meanwhile.
         tokio::spawn(async move {
-            engine.wait_published(generation).await;
+            // Bounded: a publisher that keeps failing (logged) delays the
+            // end of a task, never hides it.
+            let _ = tokio::time::timeout(
+                std::time::Duration::from_secs(60),
+                engine.wait_published(generation),
+            )
+            .await;
             let done = engine.tasks.update(&id, true, |t| {
                 t.state = if t.errors.is_empty() {
                     TaskState::Succeeded

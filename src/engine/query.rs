@@ -446,7 +446,9 @@ impl Engine {
                 let t0 = std::time::Instant::now();
                 let e = engine.clone();
                 if let Err(err) = engine.cpu(move || e.publish()).await {
-                    tracing::error!(error = %err, "building a snapshot failed");
+                    // Tried again after the pause: tasks wait for it.
+                    tracing::error!(error = %err, "building a snapshot failed; trying again");
+                    notify.notify_one();
                 }
                 drop(engine);
                 let pause = (t0.elapsed() * PUBLISH_PAUSE_FACTOR).min(MAX_PUBLISH_PAUSE);
