@@ -10,7 +10,7 @@
 //!
 //! Writers (upload, delete) change the index under a mutex that does not
 //! poison. After every committed change a snapshot ([`Snapshot`]) is built
-//! on the CPU pool and published atomically ([`Engine::publish`], an
+//! on the CPU pool and published atomically (`Engine::publish`, an
 //! `ArcSwap`): queries load the published one and never build one or wait
 //! on a writer.
 
@@ -83,7 +83,7 @@ impl IndexState {
 }
 
 /// What queries read: an immutable snapshot of the index, published
-/// atomically after every committed change ([`Engine::publish`]); a query
+/// atomically after every committed change (`Engine::publish`); a query
 /// sees one snapshot from start to end, never a mix of two.
 #[derive(Clone)]
 pub struct Snapshot {
@@ -93,7 +93,8 @@ pub struct Snapshot {
     pub names: Arc<HashMap<String, String>>,
     /// Motion id → index document.
     pub doc_of: Arc<HashMap<String, DocId>>,
-    /// The [`IndexState`] generation it shows.
+    /// The generation of the writer's index state it shows (it counts
+    /// committed changes).
     pub generation: u64,
 }
 
