@@ -59,6 +59,8 @@ pub struct Engine {
     /// Serialises catalogue + index changes (a delete racing a re-upload of
     /// the same motion must leave both agreeing).
     catalog: parking_lot::Mutex<()>,
+    /// The stored templates, decoded ([`templates`] module docs).
+    template_cache: templates::TemplateCache,
 }
 
 /// A count of running tasks with a guard that decrements it.
@@ -173,6 +175,7 @@ impl Engine {
                 .unwrap_or(usize::MAX)
                 .min(tokio::sync::Semaphore::MAX_PERMITS),
         ));
+        let template_cache = templates::TemplateCache::open(&store, config.limits.max_example_s);
         let engine = Arc::new(Engine {
             config,
             store,
@@ -190,6 +193,7 @@ impl Engine {
             running: Running::default(),
             stopping: AtomicBool::new(false),
             catalog: parking_lot::Mutex::new(()),
+            template_cache,
         });
         engine.start_publisher();
         engine.resume_tasks(resume);

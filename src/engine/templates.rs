@@ -10,13 +10,36 @@
 //! (`limits.max_dp_cells`: template columns × frames, summed over templates
 //! and motions; for learning, every pairwise alignment of every iteration).
 //! The matching and learning loops check a [`Cancel`] token.
+//!
+//! Templates are served from memory (`TemplateCache`): every stored
+//! template is decoded once (at open, or by the first request after a failed
+//! write) into its record, its [`MotionTemplate`] and its [`Matcher`], and
+//! published as an immutable snapshot. Requests take the current snapshot
+//! (an `Arc` clone under a read lock held for that clone only) and never
+//! decode JSON. Learning, editing and deleting write the store first and
+//! publish the new snapshot before they return, under one writer lock that
+//! also covers a (re)load, so a change is seen by every request that starts
+//! after it returned; a request that took its snapshot before keeps it to
+//! its end.
+//!
+//! Retrieval over the whole store reads the 30 Hz rows of indexed motions
+//! from the index snapshot ([`Engine::searcher`]), which holds them segment
+//! by segment: rebuilt from it once per snapshot and kept (up to
+//! `MAX_CACHED_ROWS`), they are the rows the store's feature matrices
+//! decimate to, bit for bit. Only motions the snapshot does not have yet
+//! (just stored) are read from the store.
+
+use std::borrow::Cow;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use super::{Engine, Error};
 use crate::cancel::Cancel;
 use crate::features::FeatureMatrix;
-use crate::store::{now_s, sha256_hex, StoreError};
+use crate::index::{DocId, DocInfo, Searcher};
+use crate::store::{now_s, sha256_hex, MotionRecord, StoreError};
 use crate::templates::annotate::{annotate_with_cancel, classify_with_cancel};
 use crate::templates::matching::{extract_hits, DistanceCurve, Scratch};
 use crate::templates::{
@@ -115,18 +138,341 @@ fn template_err(e: TemplateError) -> Error {
 /// Frames of an `n`-frame range at `fps` after decimation to the template
 /// rate ([`FeatureMatrix::decimate_to`]: every k-th frame, k = round(fps / 30) ≥ 1).
 fn frames_30(n: usize, fps: f64) -> u64 {
+    (n as u64).div_ceil(step_30(fps))
+}
+
+/// The decimation step k of [`frames_30`].
+fn step_30(fps: f64) -> u64 {
     let k = (fps / TEMPLATE_FPS).round();
-    let k = if k.is_finite() && k >= 1.0 {
+    if k.is_finite() && k >= 1.0 {
         k as u64
     } else {
         1
-    };
-    (n as u64).div_ceil(k)
+    }
 }
 
 /// Decimation to 30 Hz keeps up to 1.5 frames per 1/30 s (rates just
 /// below 45 Hz keep every frame).
 const MAX_FRAMES_PER_TEMPLATE_FRAME: f64 = 1.5;
+
+/// [`Engine::max_template_columns`] for `limits.max_example_s` = `max_example_s`.
+fn max_template_columns(max_example_s: f64) -> u64 {
+    let c = max_example_s * TEMPLATE_FPS * MAX_FRAMES_PER_TEMPLATE_FRAME;
+    // `as` saturates
+    c.ceil() as u64
+}
+
+/// `Err(LimitExceeded)` when `t` is larger than [`max_template_columns`]
+/// allows (checked before expanding).
+fn check_template_size(t: &MotionTemplate, what: &str, max_example_s: f64) -> Result<(), Error> {
+    let max = max_template_columns(max_example_s);
+    let s = max_example_s;
+    let too_big = |message: String| Error::LimitExceeded {
+        limit: "limits.max_example_s",
+        message,
+    };
+    if t.len() as u64 > max {
+        return Err(too_big(format!(
+            "{what} has {} columns, more than the {max} an example of {s} s can give",
+            t.len()
+        )));
+    }
+    let e = t.expanded_len();
+    if e > 2 * max {
+        return Err(too_big(format!(
+            "{what} expands by its weights to {e} columns, more than the {} an example of {s} s can give",
+            2 * max
+        )));
+    }
+    Ok(())
+}
+
+/// A stored template decoded once and prepared for matching (what every
+/// request decoded and built again before templates were kept in memory):
+/// its record, its real-valued MT (checked against
+/// [`Engine::max_template_columns`]) and the matcher of its quantisation.
+#[derive(Debug)]
+struct Prepared {
+    rec: TemplateRecord,
+    template: MotionTemplate,
+    matcher: Matcher,
+}
+
+/// Why a stored record cannot be matched: the error a request that uses it
+/// answers (kept as its parts, since [`Error`] is not `Clone`).
+#[derive(Debug, Clone)]
+enum Failure {
+    /// 422 with this code (`invalid_field`: the matrix is not a valid MT).
+    BadRequest { code: &'static str, message: String },
+    /// 422 `limit_exceeded` (larger than `limits.max_example_s` allows).
+    LimitExceeded {
+        limit: &'static str,
+        message: String,
+    },
+}
+
+impl Failure {
+    fn of(e: Error) -> Failure {
+        match e {
+            Error::BadRequest { code, message } => Failure::BadRequest { code, message },
+            Error::LimitExceeded { limit, message } => Failure::LimitExceeded { limit, message },
+            other => Failure::BadRequest {
+                code: "invalid_field",
+                message: other.to_string(),
+            },
+        }
+    }
+
+    fn error(&self) -> Error {
+        match self.clone() {
+            Failure::BadRequest { code, message } => Error::BadRequest { code, message },
+            Failure::LimitExceeded { limit, message } => Error::LimitExceeded { limit, message },
+        }
+    }
+}
+
+/// One stored template in a snapshot.
+#[derive(Debug, Clone)]
+enum Entry {
+    Ready(Arc<Prepared>),
+    /// The record decodes (and is listed) but cannot be matched.
+    Unusable(Arc<(TemplateRecord, Failure)>),
+}
+
+impl Entry {
+    /// Decodes and prepares a record as the store holds it (its JSON).
+    /// `Err`: the serde message of JSON that does not decode.
+    fn decode(bytes: &[u8], max_example_s: f64) -> Result<Entry, String> {
+        let rec: TemplateRecord = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+        Ok(Entry::prepare(rec, max_example_s))
+    }
+
+    fn prepare(rec: TemplateRecord, max_example_s: f64) -> Entry {
+        let t = match MotionTemplate::try_from(rec.template.clone())
+            .map_err(template_err)
+            .and_then(|t| {
+                check_template_size(&t, &format!("template {}", rec.id), max_example_s)?;
+                Ok(t)
+            }) {
+            Ok(t) => t,
+            Err(e) => return Entry::Unusable(Arc::new((rec, Failure::of(e)))),
+        };
+        let matcher = Matcher::new(&t.quantize(rec.delta));
+        Entry::Ready(Arc::new(Prepared {
+            rec,
+            template: t,
+            matcher,
+        }))
+    }
+
+    fn record(&self) -> &TemplateRecord {
+        match self {
+            Entry::Ready(p) => &p.rec,
+            Entry::Unusable(u) => &u.0,
+        }
+    }
+}
+
+/// Every stored template, decoded: an immutable snapshot (module docs).
+#[derive(Debug)]
+struct TemplateSnapshot {
+    /// By id (the store's order).
+    entries: BTreeMap<String, Entry>,
+    /// The serde messages of stored records that do not decode, in store
+    /// order (their ids are unknown: listing answers the first as the store
+    /// path did; a look-up by id that misses asks the store).
+    corrupt: Vec<String>,
+    /// When every entry is ready: all of them in id order, with their
+    /// matchers (what a request without `template_ids` matches).
+    all: Option<(Vec<Arc<Prepared>>, Vec<Matcher>)>,
+}
+
+impl TemplateSnapshot {
+    fn new(entries: BTreeMap<String, Entry>, corrupt: Vec<String>) -> TemplateSnapshot {
+        let all = entries
+            .values()
+            .map(|e| match e {
+                Entry::Ready(p) => Some(p.clone()),
+                Entry::Unusable(_) => None,
+            })
+            .collect::<Option<Vec<_>>>()
+            .filter(|_| corrupt.is_empty())
+            .map(|ps| {
+                let ms = ps.iter().map(|p| p.matcher.clone()).collect();
+                (ps, ms)
+            });
+        TemplateSnapshot {
+            entries,
+            corrupt,
+            all,
+        }
+    }
+
+    /// Reads and decodes every stored template.
+    fn load(store: &crate::store::Store, max_example_s: f64) -> Result<TemplateSnapshot, Error> {
+        let mut entries = BTreeMap::new();
+        let mut corrupt = Vec::new();
+        for bytes in store.templates()? {
+            match Entry::decode(&bytes, max_example_s) {
+                Ok(e) => {
+                    entries.insert(e.record().id.clone(), e);
+                }
+                Err(m) => corrupt.push(m),
+            }
+        }
+        Ok(TemplateSnapshot::new(entries, corrupt))
+    }
+}
+
+/// Most 30 Hz feature rows [`IndexedRows`] keeps (8 bytes each: 64 MiB,
+/// about 78 hours of motion); the rows of further motions are rebuilt from
+/// the index by each retrieval.
+const MAX_CACHED_ROWS: usize = 8 << 20;
+
+/// The 30 Hz feature rows of the motions of one index snapshot, by motion
+/// id, rebuilt from its segments once (at the first whole-store retrieval
+/// after the snapshot changed) rather than by every retrieval.
+#[derive(Debug)]
+struct IndexedRows {
+    /// The snapshot they come from (weak: an old snapshot is not kept
+    /// alive, while its address cannot be reused).
+    searcher: std::sync::Weak<Searcher>,
+    by_motion: HashMap<String, IndexedMotion>,
+}
+
+#[derive(Debug)]
+struct IndexedMotion {
+    doc: DocId,
+    info: DocInfo,
+    /// `None` beyond [`MAX_CACHED_ROWS`].
+    rows: Option<Vec<u64>>,
+}
+
+impl IndexedRows {
+    /// The rows of `searcher`'s motions, of the first ones (by document)
+    /// while they add up to at most `budget` rows.
+    fn of(searcher: &Arc<Searcher>, mut budget: usize) -> IndexedRows {
+        use rayon::prelude::*;
+        let docs: Vec<(DocId, &DocInfo, bool)> = searcher
+            .documents()
+            .iter()
+            .map(|(&d, info)| {
+                let n = info.n_frames_30 as usize;
+                let keep = n <= budget;
+                if keep {
+                    budget -= n;
+                }
+                (d, info, keep)
+            })
+            .collect();
+        let by_motion = docs
+            .into_par_iter()
+            .map(|(doc, info, keep)| {
+                let rows = (keep && info.n_frames_30 > 0)
+                    .then(|| searcher.frame_rows(doc, 0, info.n_frames_30 - 1));
+                let m = IndexedMotion {
+                    doc,
+                    info: info.clone(),
+                    rows,
+                };
+                (info.name.clone(), m)
+            })
+            .collect();
+        IndexedRows {
+            searcher: Arc::downgrade(searcher),
+            by_motion,
+        }
+    }
+
+    fn is_of(&self, searcher: &Arc<Searcher>) -> bool {
+        std::ptr::eq(self.searcher.as_ptr(), Arc::as_ptr(searcher))
+    }
+}
+
+/// The templates in memory: the published snapshot and the lock of those
+/// who change the stored templates or (re)load them (module docs); and the
+/// rows of the indexed motions for whole-store retrieval.
+#[derive(Debug)]
+pub(super) struct TemplateCache {
+    /// `None` before the first load and after a write whose effect on the
+    /// store is unknown (the next request loads it again).
+    current: parking_lot::RwLock<Option<Arc<TemplateSnapshot>>>,
+    writer: parking_lot::Mutex<()>,
+    /// Held only to take or replace the `Arc` (never while rows are built:
+    /// building runs on the rayon pool, whose threads may pick up another
+    /// retrieval meanwhile).
+    rows: parking_lot::Mutex<Option<Arc<IndexedRows>>>,
+}
+
+/// Proof that [`TemplateCache::writer`] is held.
+type Writing<'a> = parking_lot::MutexGuard<'a, ()>;
+
+impl TemplateCache {
+    /// The stored templates, decoded now (at open); on a store error the
+    /// first request that needs them loads them.
+    pub(super) fn open(store: &crate::store::Store, max_example_s: f64) -> TemplateCache {
+        let current = match TemplateSnapshot::load(store, max_example_s) {
+            Ok(s) => Some(Arc::new(s)),
+            Err(e) => {
+                tracing::warn!(error = %e, "templates not loaded at open; the first request that needs them loads them");
+                None
+            }
+        };
+        TemplateCache {
+            current: parking_lot::RwLock::new(current),
+            writer: parking_lot::Mutex::new(()),
+            rows: parking_lot::Mutex::new(None),
+        }
+    }
+
+    /// The rows of `searcher`'s motions, built now when those kept are of
+    /// another snapshot (two retrievals racing after a change may both
+    /// build them; the last one is kept).
+    fn rows_of(&self, searcher: &Arc<Searcher>) -> Arc<IndexedRows> {
+        if let Some(r) = self.rows.lock().as_ref().filter(|r| r.is_of(searcher)) {
+            return r.clone();
+        }
+        let r = Arc::new(IndexedRows::of(searcher, MAX_CACHED_ROWS));
+        *self.rows.lock() = Some(r.clone());
+        r
+    }
+
+    fn published(&self) -> Option<Arc<TemplateSnapshot>> {
+        self.current.read().clone()
+    }
+
+    fn publish(&self, _w: &Writing<'_>, s: Option<TemplateSnapshot>) {
+        *self.current.write() = s.map(Arc::new);
+    }
+}
+
+/// The templates a request matches, borrowed from a snapshot: their records
+/// and templates, and their matchers in the same order.
+struct Chosen<'a> {
+    preps: Vec<&'a Prepared>,
+    matchers: Cow<'a, [Matcher]>,
+}
+
+impl Chosen<'_> {
+    /// Σ over the templates of expanded columns × `frames`: the DP cells of
+    /// matching them all against `frames` frames.
+    fn cells(&self, frames: u64) -> u64 {
+        self.preps
+            .iter()
+            .map(|p| p.template.expanded_len())
+            .fold(0u64, u64::saturating_add)
+            .saturating_mul(frames)
+    }
+
+    /// The first template of class `label` (a matcher's label).
+    fn by_name(&self, label: &str) -> &TemplateRecord {
+        self.preps
+            .iter()
+            .find(|p| p.rec.name == label)
+            .map(|p| &p.rec)
+            .expect("a matcher's label")
+    }
+}
 
 impl Engine {
     /// Most columns of a template, and half the most columns of its
@@ -136,34 +482,80 @@ impl Engine {
     /// whole). Learnt templates stay within it; a template given as JSON
     /// beyond it is refused (422, `limits.max_example_s`).
     pub fn max_template_columns(&self) -> u64 {
-        let c = self.config.limits.max_example_s * TEMPLATE_FPS * MAX_FRAMES_PER_TEMPLATE_FRAME;
-        // `as` saturates
-        c.ceil() as u64
+        max_template_columns(self.config.limits.max_example_s)
     }
 
     /// `Err(LimitExceeded)` when `t` is larger than
     /// [`Engine::max_template_columns`] allows (checked before expanding).
     fn check_template_size(&self, t: &MotionTemplate, what: &str) -> Result<(), Error> {
-        let max = self.max_template_columns();
-        let s = self.config.limits.max_example_s;
-        let too_big = |message: String| Error::LimitExceeded {
-            limit: "limits.max_example_s",
-            message,
+        check_template_size(t, what, self.config.limits.max_example_s)
+    }
+
+    /// The current template snapshot; loaded here (under the writer lock)
+    /// only when none is published.
+    fn template_snapshot(&self) -> Result<Arc<TemplateSnapshot>, Error> {
+        if let Some(s) = self.template_cache.published() {
+            return Ok(s);
+        }
+        let w = self.template_cache.writer.lock();
+        self.template_snapshot_writing(&w)
+    }
+
+    /// [`Engine::template_snapshot`] for a holder of the writer lock.
+    fn template_snapshot_writing(&self, w: &Writing<'_>) -> Result<Arc<TemplateSnapshot>, Error> {
+        if let Some(s) = self.template_cache.published() {
+            return Ok(s);
+        }
+        let s = TemplateSnapshot::load(&self.store, self.config.limits.max_example_s)?;
+        self.template_cache.publish(w, Some(s));
+        Ok(self.template_cache.published().expect("just published"))
+    }
+
+    /// Publishes the store's change of template `id` (now `entry`, or
+    /// deleted when `None`). When the snapshot cannot simply be edited (none
+    /// is published, or it holds records whose ids are unknown) the
+    /// templates are read again; if that fails none is published, so the
+    /// next request reads them.
+    fn publish_template(&self, w: &Writing<'_>, id: &str, entry: Option<Entry>) {
+        let next = match self.template_cache.published() {
+            Some(s) if s.corrupt.is_empty() => {
+                let mut entries = s.entries.clone();
+                match entry {
+                    Some(e) => entries.insert(id.to_string(), e),
+                    None => entries.remove(id),
+                };
+                Some(TemplateSnapshot::new(entries, Vec::new()))
+            }
+            _ => TemplateSnapshot::load(&self.store, self.config.limits.max_example_s)
+                .map_err(|e| tracing::warn!(error = %e, "templates not reloaded after a change; the next request reads them"))
+                .ok(),
         };
-        if t.len() as u64 > max {
-            return Err(too_big(format!(
-                "{what} has {} columns, more than the {max} an example of {s} s can give",
-                t.len()
-            )));
+        self.template_cache.publish(w, next);
+    }
+
+    /// The error of a template `id` the snapshot does not have: not found,
+    /// or (when the store holds records that do not decode) the store path's
+    /// error for it.
+    fn missing_template(&self, snap: &TemplateSnapshot, id: &str) -> Error {
+        if !snap.corrupt.is_empty() {
+            if let Ok(Some(b)) = self.store.template(id) {
+                if let Err(e) = serde_json::from_slice::<TemplateRecord>(&b) {
+                    return Error::Store(StoreError::Corrupt(format!("template {id}: {e}")));
+                }
+            }
         }
-        let e = t.expanded_len();
-        if e > 2 * max {
-            return Err(too_big(format!(
-                "{what} expands by its weights to {e} columns, more than the {} an example of {s} s can give",
-                2 * max
-            )));
+        Error::NotFound {
+            what: "template",
+            id: id.to_string(),
         }
-        Ok(())
+    }
+
+    /// Template `id`'s record in `snap`.
+    fn template_in(&self, snap: &TemplateSnapshot, id: &str) -> Result<TemplateRecord, Error> {
+        match snap.entries.get(id) {
+            Some(e) => Ok(e.record().clone()),
+            None => Err(self.missing_template(snap, id)),
+        }
     }
 
     /// Checks an example range against the catalogue (no feature read):
@@ -211,9 +603,29 @@ impl Engine {
         Ok((clip.decimate_to(30.0), fm.fps()))
     }
 
+    /// Stores a template and publishes it before returning.
     fn put_template(&self, rec: &TemplateRecord) -> Result<(), Error> {
+        let w = self.template_cache.writer.lock();
+        self.put_template_writing(&w, rec)
+    }
+
+    /// [`Engine::put_template`] for a holder of the writer lock. The
+    /// published entry is decoded from the record as the store now holds it
+    /// (read back), so it is what a fresh start would read.
+    fn put_template_writing(&self, w: &Writing<'_>, rec: &TemplateRecord) -> Result<(), Error> {
         let json = serde_json::to_value(rec).expect("templates serialise");
-        self.store.put_template(&rec.id, &json)?;
+        if let Err(e) = self.store.put_template(&rec.id, &json) {
+            // the store may hold either version: read it again
+            self.template_cache.publish(w, None);
+            return Err(e.into());
+        }
+        match self.store.template(&rec.id) {
+            Ok(Some(b)) => match Entry::decode(&b, self.config.limits.max_example_s) {
+                Ok(e) => self.publish_template(w, &rec.id, Some(e)),
+                Err(_) => self.template_cache.publish(w, None),
+            },
+            _ => self.template_cache.publish(w, None),
+        }
         Ok(())
     }
 
@@ -288,26 +700,19 @@ impl Engine {
         Ok(rec)
     }
 
-    /// One template.
+    /// One template (from memory).
     pub fn template(&self, id: &str) -> Result<TemplateRecord, Error> {
-        let b = self.store.template(id)?.ok_or_else(|| Error::NotFound {
-            what: "template",
-            id: id.to_string(),
-        })?;
-        serde_json::from_slice(&b)
-            .map_err(|e| Error::Store(StoreError::Corrupt(format!("template {id}: {e}"))))
+        let snap = self.template_snapshot()?;
+        self.template_in(&snap, id)
     }
 
-    /// Every template, by id.
+    /// Every template, by id (from memory).
     pub fn templates(&self) -> Result<Vec<TemplateRecord>, Error> {
-        self.store
-            .templates()?
-            .into_iter()
-            .map(|v| {
-                serde_json::from_slice(&v)
-                    .map_err(|e| Error::Store(StoreError::Corrupt(format!("template: {e}"))))
-            })
-            .collect()
+        let snap = self.template_snapshot()?;
+        if let Some(e) = snap.corrupt.first() {
+            return Err(Error::Store(StoreError::Corrupt(format!("template: {e}"))));
+        }
+        Ok(snap.entries.values().map(|e| e.record().clone()).collect())
     }
 
     /// Replaces a template's name, δ or matrix (validated).
@@ -318,7 +723,11 @@ impl Engine {
         delta: Option<f64>,
         template: Option<TemplateJson>,
     ) -> Result<TemplateRecord, Error> {
-        let mut rec = self.template(id)?;
+        // read, edit and write under the writer lock: concurrent edits of
+        // one template do not lose each other's changes
+        let w = self.template_cache.writer.lock();
+        let snap = self.template_snapshot_writing(&w)?;
+        let mut rec = self.template_in(&snap, id)?;
         if let Some(t) = template {
             // The body limit bounds the JSON; the columns (and what they
             // expand to) are bounded here, before anything is matched.
@@ -339,65 +748,89 @@ impl Engine {
             rec.name = n;
         }
         rec.template.name = rec.name.clone();
-        self.put_template(&rec)?;
+        self.put_template_writing(&w, &rec)?;
         Ok(rec)
     }
 
-    /// Deletes a template.
+    /// Deletes a template; no request that starts after this returned
+    /// matches it.
     pub fn delete_template(&self, id: &str) -> Result<(), Error> {
-        if !self.store.delete_template(id)? {
-            return Err(Error::NotFound {
-                what: "template",
-                id: id.to_string(),
-            });
+        let w = self.template_cache.writer.lock();
+        match self.store.delete_template(id) {
+            Ok(true) => {
+                self.publish_template(&w, id, None);
+                Ok(())
+            }
+            Ok(false) => {
+                if self
+                    .template_cache
+                    .published()
+                    .is_some_and(|s| s.entries.contains_key(id))
+                {
+                    self.publish_template(&w, id, None);
+                }
+                Err(Error::NotFound {
+                    what: "template",
+                    id: id.to_string(),
+                })
+            }
+            Err(e) => {
+                self.template_cache.publish(&w, None);
+                Err(e.into())
+            }
         }
-        Ok(())
     }
 
-    /// The chosen (or all) templates, parsed and checked against
-    /// [`Engine::max_template_columns`] (nothing expanded yet).
-    fn checked_templates(
+    /// The chosen (or all) templates of `snap`, with the errors (and their
+    /// order) of reading, parsing and checking them against
+    /// [`Engine::max_template_columns`] from the store: a missing or
+    /// undecodable template first, then none to match, then one that cannot
+    /// be matched.
+    fn choose<'a>(
         &self,
+        snap: &'a TemplateSnapshot,
         ids: Option<&[String]>,
-    ) -> Result<Vec<(TemplateRecord, MotionTemplate)>, Error> {
-        let recs = match ids {
-            Some(ids) => ids
-                .iter()
-                .map(|i| self.template(i))
-                .collect::<Result<Vec<_>, _>>()?,
-            None => self.templates()?,
+    ) -> Result<Chosen<'a>, Error> {
+        let none = || invalid("no templates to match (learn one with POST /v1/templates)");
+        let Some(ids) = ids else {
+            if let Some((ps, ms)) = &snap.all {
+                if ps.is_empty() {
+                    return Err(none());
+                }
+                return Ok(Chosen {
+                    preps: ps.iter().map(|p| &**p).collect(),
+                    matchers: Cow::Borrowed(ms),
+                });
+            }
+            if let Some(e) = snap.corrupt.first() {
+                return Err(Error::Store(StoreError::Corrupt(format!("template: {e}"))));
+            }
+            let bad = snap.entries.values().find_map(|e| match e {
+                Entry::Unusable(u) => Some(u.1.error()),
+                Entry::Ready(_) => None,
+            });
+            return Err(bad.expect("an unusable template when not all are ready"));
         };
-        if recs.is_empty() {
-            return Err(invalid(
-                "no templates to match (learn one with POST /v1/templates)",
-            ));
+        let entries = ids
+            .iter()
+            .map(|i| {
+                snap.entries
+                    .get(i)
+                    .ok_or_else(|| self.missing_template(snap, i))
+            })
+            .collect::<Result<Vec<&Entry>, Error>>()?;
+        if entries.is_empty() {
+            return Err(none());
         }
-        recs.into_iter()
-            .map(|r| {
-                let t = MotionTemplate::try_from(r.template.clone()).map_err(template_err)?;
-                self.check_template_size(&t, &format!("template {}", r.id))?;
-                Ok((r, t))
+        let preps = entries
+            .into_iter()
+            .map(|e| match e {
+                Entry::Ready(p) => Ok(&**p),
+                Entry::Unusable(u) => Err(u.1.error()),
             })
-            .collect()
-    }
-
-    /// The matchers of checked templates (expanded by their weights).
-    fn matchers(ts: Vec<(TemplateRecord, MotionTemplate)>) -> Vec<(TemplateRecord, Matcher)> {
-        ts.into_iter()
-            .map(|(r, t)| {
-                let m = Matcher::new(&t.quantize(r.delta));
-                (r, m)
-            })
-            .collect()
-    }
-
-    /// Σ over `ts` of expanded columns × `frames`: the DP cells of matching
-    /// them all against `frames` frames.
-    fn cells_of(ts: &[(TemplateRecord, MotionTemplate)], frames: u64) -> u64 {
-        ts.iter()
-            .map(|(_, t)| t.expanded_len())
-            .fold(0u64, u64::saturating_add)
-            .saturating_mul(frames)
+            .collect::<Result<Vec<&Prepared>, Error>>()?;
+        let matchers = Cow::Owned(preps.iter().map(|p| p.matcher.clone()).collect());
+        Ok(Chosen { preps, matchers })
     }
 
     fn hit(
@@ -430,36 +863,29 @@ impl Engine {
         curve_step: usize,
         cancel: &Cancel,
     ) -> Result<AnnotationResult, Error> {
-        let ts = self.checked_templates(ids)?;
+        let snap = self.template_snapshot()?;
+        let ts = self.choose(&snap, ids)?;
         let (rows, _) = self.rows_30(&ExampleRef {
             motion_id: motion_id.to_string(),
             from_frame: None,
             to_frame: None,
         })?;
         self.check_dp_cells(
-            Engine::cells_of(&ts, rows.n_frames() as u64),
+            ts.cells(rows.n_frames() as u64),
             &format!(
                 "annotating {} frames with {} templates",
                 rows.n_frames(),
-                ts.len()
+                ts.preps.len()
             ),
         )?;
         cancel.check()?;
-        let ms = Engine::matchers(ts);
-        let matchers: Vec<Matcher> = ms.iter().map(|m| m.1.clone()).collect();
         let a = annotate_with_cancel(
-            &matchers,
+            &ts.matchers,
             rows.rows(),
             30.0,
             &HitParams::with_tau(tau),
             cancel,
         )?;
-        let by_name = |label: &str| {
-            ms.iter()
-                .find(|(r, _)| r.name == label)
-                .map(|(r, _)| r)
-                .expect("a matcher's label")
-        };
         let step = curve_step.max(1);
         let curves = a
             .curves
@@ -479,7 +905,7 @@ impl Engine {
             hs.iter()
                 .map(|h| {
                     Engine::hit(
-                        by_name(&h.label),
+                        ts.by_name(&h.label),
                         motion_id,
                         h.start_frame,
                         h.end_frame,
@@ -504,28 +930,23 @@ impl Engine {
         ids: Option<&[String]>,
         cancel: &Cancel,
     ) -> Result<Vec<ClassRank>, Error> {
-        let ts = self.checked_templates(ids)?;
+        let snap = self.template_snapshot()?;
+        let ts = self.choose(&snap, ids)?;
         let (rows, _) = self.rows_30(example)?;
         self.check_dp_cells(
-            Engine::cells_of(&ts, rows.n_frames() as u64),
+            ts.cells(rows.n_frames() as u64),
             &format!(
                 "classifying {} frames with {} templates",
                 rows.n_frames(),
-                ts.len()
+                ts.preps.len()
             ),
         )?;
         cancel.check()?;
-        let ms = Engine::matchers(ts);
-        let matchers: Vec<Matcher> = ms.iter().map(|m| m.1.clone()).collect();
-        let ranking = classify_with_cancel(&matchers, rows.rows(), cancel)?;
+        let ranking = classify_with_cancel(&ts.matchers, rows.rows(), cancel)?;
         Ok(ranking
             .into_iter()
             .map(|c| {
-                let rec = ms
-                    .iter()
-                    .find(|(r, _)| r.name == c.label)
-                    .map(|(r, _)| r)
-                    .expect("a matcher's label");
+                let rec = ts.by_name(&c.label);
                 ClassRank {
                     label: c.label,
                     template_id: rec.id.clone(),
@@ -548,22 +969,24 @@ impl Engine {
         limit: usize,
         cancel: &Cancel,
     ) -> Result<(Vec<TemplateHit>, u64, u64), Error> {
-        let ts = self.checked_templates(Some(&[id.to_string()]))?;
+        let snap = self.template_snapshot()?;
+        let ts = self.choose(&snap, Some(&[id.to_string()]))?;
         let motions = self.store.motions()?;
         let frames = motions
             .iter()
             .map(|m| frames_30(m.n_frames, m.fps))
             .fold(0u64, u64::saturating_add);
         self.check_dp_cells(
-            Engine::cells_of(&ts, frames),
+            ts.cells(frames),
             &format!(
                 "retrieval over {} motions ({frames} frames at 30 Hz)",
                 motions.len()
             ),
         )?;
         cancel.check()?;
-        let ms = Engine::matchers(ts);
-        let (rec, matcher) = &ms[0];
+        let (rec, matcher) = (&ts.preps[0].rec, &ts.preps[0].matcher);
+        let searcher = self.searcher();
+        let indexed = self.template_cache.rows_of(&searcher);
         let mut hits: Vec<TemplateHit> = Vec::new();
         let params = HitParams::with_tau(tau);
         use rayon::prelude::*;
@@ -573,13 +996,27 @@ impl Engine {
                 || (Scratch::default(), DistanceCurve::default()),
                 |(scratch, curve), m| {
                     cancel.check()?;
-                    let (rows, _) = self.rows_30(&ExampleRef {
-                        motion_id: m.id.clone(),
-                        from_frame: None,
-                        to_frame: None,
-                    })?;
-                    let cells = (rows.n_frames() * matcher.len()) as u64;
-                    matcher.curve_with_cancel(rows.rows(), scratch, curve, cancel)?;
+                    let rows: Cow<[u64]> = match indexed.by_motion.get(&m.id) {
+                        Some(im) if indexed_as(&im.info, m) => match &im.rows {
+                            Some(r) => Cow::Borrowed(r),
+                            None => {
+                                Cow::Owned(searcher.frame_rows(im.doc, 0, im.info.n_frames_30 - 1))
+                            }
+                        },
+                        // not in the snapshot yet (just stored): from the store
+                        _ => Cow::Owned(
+                            self.rows_30(&ExampleRef {
+                                motion_id: m.id.clone(),
+                                from_frame: None,
+                                to_frame: None,
+                            })?
+                            .0
+                            .rows()
+                            .to_vec(),
+                        ),
+                    };
+                    let cells = (rows.len() * matcher.len()) as u64;
+                    matcher.curve_with_cancel(&rows, scratch, curve, cancel)?;
                     let found: Vec<TemplateHit> = extract_hits(curve, &params)
                         .into_iter()
                         .map(|h| Engine::hit(rec, &m.id, h.start_frame, h.end_frame, h.cost))
@@ -623,8 +1060,13 @@ impl Engine {
         use crate::templates::keyframes::{
             keyframe_windows, retrieve_in_windows, window_cells, KeyframeParams,
         };
-        let mut ts = self.checked_templates(Some(&[id.to_string()]))?;
-        let (rec, t) = ts.remove(0);
+        let snap = self.template_snapshot()?;
+        let ts = self.choose(&snap, Some(&[id.to_string()]))?;
+        let (rec, t, matcher) = (
+            &ts.preps[0].rec,
+            &ts.preps[0].template,
+            &ts.preps[0].matcher,
+        );
         let searcher = self.searcher();
         let params = HitParams {
             max_hits: limit,
@@ -635,20 +1077,19 @@ impl Engine {
             ..KeyframeParams::default()
         };
         cancel.check()?;
-        let windows = keyframe_windows(&t, &searcher, &kp);
+        let windows = keyframe_windows(t, &searcher, &kp);
         self.check_dp_cells(
             window_cells(&windows, t.expanded_len() as usize),
             &format!("keyframe retrieval in {} candidate windows", windows.len()),
         )?;
-        let matcher = Matcher::new(&t.quantize(rec.delta));
-        let (found, stats) = retrieve_in_windows(&matcher, &searcher, &windows, &params, cancel)?;
+        let (found, stats) = retrieve_in_windows(matcher, &searcher, &windows, &params, cancel)?;
         let docs = searcher.documents();
         let hits = found
             .iter()
             .filter_map(|h| {
                 let d = docs.get(&h.doc)?;
                 Some(Engine::hit(
-                    &rec,
+                    rec,
                     &d.name,
                     h.hit.start_frame,
                     h.hit.end_frame,
@@ -658,6 +1099,17 @@ impl Engine {
             .collect();
         Ok((hits, stats.cells_computed, stats.cells_total))
     }
+}
+
+/// Whether index document `info` holds the 30 Hz rows of catalogued motion
+/// `m` (the same frames, decimated alike): then its rows are those of
+/// [`Engine::rows_30`] for the whole motion, bit for bit (the index keeps
+/// every feature bit: its sub-indices partition the standard set).
+fn indexed_as(info: &DocInfo, m: &MotionRecord) -> bool {
+    info.n_frames_30 > 0
+        && info.n_frames as usize == m.n_frames
+        && u64::from(info.step) == step_30(m.fps)
+        && u64::from(info.n_frames_30) == frames_30(m.n_frames, m.fps)
 }
 
 /// The DP cells of learning from examples of `lens` frames (30 Hz), with
@@ -704,6 +1156,62 @@ mod tests {
                 "{fps} Hz × {n}"
             );
         }
+    }
+
+    /// Kept rows are those of the snapshot asked for: a new snapshot (even
+    /// with the same documents, or allocated where a dropped one was) gets
+    /// its own; beyond the budget a motion has no kept rows.
+    #[test]
+    fn indexed_rows_follow_the_snapshot() {
+        let set = crate::features::FeatureSet::standard();
+        let index = |seed: u64| {
+            let mut ix = crate::index::MotionIndex::standard();
+            for (name, n) in [("a", 40), ("b", 25), ("c", 7)] {
+                let rows = (0..n)
+                    .map(|t| (t as u64 / 3).wrapping_mul(seed) & set.mask())
+                    .collect();
+                let fm =
+                    FeatureMatrix::from_rows(120.0, rows, set.mask(), set.mirror_permutation());
+                ix.add_motion(name, &fm).unwrap();
+            }
+            Arc::new(ix.searcher())
+        };
+        let cache = TemplateCache {
+            current: parking_lot::RwLock::new(None),
+            writer: parking_lot::Mutex::new(()),
+            rows: parking_lot::Mutex::new(None),
+        };
+        let rows = |r: &IndexedRows, s: &Searcher, name: &str| {
+            let m = &r.by_motion[name];
+            let want = s.frame_rows(m.doc, 0, m.info.n_frames_30 - 1);
+            assert_eq!(m.rows.as_ref(), Some(&want));
+            want
+        };
+        let s1 = index(0x9e37_79b9_7f4a_7c15);
+        let r1 = cache.rows_of(&s1);
+        assert!(
+            Arc::ptr_eq(&r1, &cache.rows_of(&s1)),
+            "kept for its snapshot"
+        );
+        let a1 = rows(&r1, &s1, "a");
+        assert_eq!(a1.len(), 10);
+        let s2 = index(0x2545_f491_4f6c_dd1d);
+        let r2 = cache.rows_of(&s2);
+        assert!(!Arc::ptr_eq(&r1, &r2));
+        assert_ne!(rows(&r2, &s2, "a"), a1);
+        drop((r1, r2, s1));
+        for _ in 0..20 {
+            let s = index(0x9e37_79b9_7f4a_7c15);
+            let r = cache.rows_of(&s);
+            assert!(r.is_of(&s) && !r.is_of(&s2));
+            assert_eq!(rows(&r, &s, "a"), a1);
+        }
+        let s = index(3);
+        // a: 10 rows at 30 Hz, b: 7, c: 2
+        let r = IndexedRows::of(&s, 10 + 2);
+        rows(&r, &s, "a");
+        assert!(r.by_motion["b"].rows.is_none(), "beyond the budget");
+        rows(&r, &s, "c");
     }
 
     #[test]
