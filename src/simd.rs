@@ -135,6 +135,51 @@ macro_rules! dispatch {
 }
 pub(crate) use dispatch;
 
+/// Like [`dispatch!`], with a kernel of its own for each level (for kernels
+/// written with `std::arch` intrinsics, which one generic source cannot
+/// express): `fn $name(args) -> R` runs `$portable(args)` (a safe fn of the
+/// baseline target), `$avx2(args)` or `$avx512(args)` as [`level`] says.
+///
+/// **Contract** (what makes the `unsafe` calls sound): `$avx2` is an
+/// `unsafe fn` defined with `target_fn!(Avx2, …)` (so it enables no feature
+/// beyond [`Level::Avx2`]'s list), `$avx512` one defined with
+/// `target_fn!(Avx512, …)` or `target_fn!(Avx2, …)` (every Avx2 feature is
+/// an Avx512 one); neither has any other precondition. Each runs only when
+/// [`level`], which never exceeds [`detected`], is at least its level.
+macro_rules! dispatch_kernels {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty {
+        portable: $portable:path, avx2: $avx2:path, avx512: $avx512:path $(,)?
+    }) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                match $crate::simd::level() {
+                    $crate::simd::Level::Avx512 => {
+                        #[cfg(test)]
+                        $crate::simd::note_ran($crate::simd::Level::Avx512);
+                        // SAFETY: `level()` never exceeds the detected level,
+                        // and `$avx512` enables only Avx512 (or Avx2)
+                        // features (the macro's contract).
+                        return unsafe { $avx512($($arg),*) };
+                    }
+                    $crate::simd::Level::Avx2 => {
+                        #[cfg(test)]
+                        $crate::simd::note_ran($crate::simd::Level::Avx2);
+                        // SAFETY: as above, for Avx2.
+                        return unsafe { $avx2($($arg),*) };
+                    }
+                    $crate::simd::Level::Portable => {}
+                }
+            }
+            #[cfg(test)]
+            $crate::simd::note_ran($crate::simd::Level::Portable);
+            $portable($($arg),*)
+        }
+    };
+}
+pub(crate) use dispatch_kernels;
+
 impl Level {
     /// Every level, lowest first.
     pub const ALL: [Level; 3] = [Level::Portable, Level::Avx2, Level::Avx512];

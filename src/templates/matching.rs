@@ -174,10 +174,13 @@ fn ceil_frac(f: f64, len: usize) -> usize {
 }
 
 /// A quantised MT prepared for matching: expanded by its weights (§7.4),
-/// its ones/care masks per column and the factors of c^Q.
+/// its ones/care masks per column and the factors of c^Q. The per-column
+/// arrays are padded with zero columns (no care bit, factor 0) to a
+/// multiple of [`LANES`], so that the vector kernel reads whole vectors.
 #[derive(Debug, Clone)]
 pub struct Matcher {
     name: String,
+    n: usize,
     ones: Vec<u64>,
     care: Vec<u64>,
     /// Per column: (a_i + 1) / (2 · max(1, #care bits)).
@@ -185,11 +188,36 @@ pub struct Matcher {
     /// `q[k]` = k / n for k = 0..=64 mismatches (128 entries so that an
     /// index masked with 127 needs no bounds check).
     q: [f64; 128],
+    /// 1 / n, rounded.
+    recip: f64,
+    /// Whether [`exact_quotient`] gives `q[k]` bit for bit for every k
+    /// (checked when built; the vector kernel relies on it).
+    quotient_exact: bool,
+}
+
+/// Template columns per vector of the AVX2 kernel (4 × f64).
+const LANES: usize = 4;
+
+/// Padding cells in front of each DP column: row i is at index `PAD + i`,
+/// indices 0 and 1 are +∞ (the rows −2 and −1 that the (1,1), (1,2) and
+/// (2,1) steps reach from rows 0 and 1).
+const PAD: usize = 2;
+
+/// k / n computed from r = 1/n with two fused multiply-adds (q0 = k·r, the
+/// exact remainder k − q0·n, then q0 + remainder·r). This is the correctly
+/// rounded quotient in general (Markstein), and [`Matcher::new`] checks it
+/// against `k / n` for every k the template can meet; the AVX2 kernel does
+/// the same operations on vectors, so no division runs per cell.
+#[inline]
+fn exact_quotient(k: f64, n: f64, r: f64) -> f64 {
+    let q0 = k * r;
+    let rem = (-q0).mul_add(n, k);
+    rem.mul_add(r, q0)
 }
 
 /// Reusable buffers of [`Matcher::curve_with`] (three DP columns of costs
-/// and starts, padded by one cell, and the document frame the next block of
-/// frames starts at).
+/// and starts, padded, and the document frame the next block of frames
+/// starts at).
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
     d: [Vec<f64>; 3],
@@ -207,22 +235,35 @@ impl Matcher {
     pub fn new(template: &QuantizedTemplate) -> Matcher {
         let e = template.expanded();
         let n = e.len();
-        let factor = e
+        let padded = n.div_ceil(LANES) * LANES;
+        let mut factor: Vec<f64> = e
             .care()
             .iter()
             .zip(e.weights())
             .map(|(&c, &a)| (a + 1.0) / (2.0 * (c.count_ones().max(1) as f64)))
             .collect();
+        factor.resize(padded, 0.0);
         let mut q = [0.0; 128];
         for (k, x) in q.iter_mut().enumerate().take(65) {
             *x = k as f64 / n as f64;
         }
+        let recip = 1.0 / n as f64;
+        let quotient_exact =
+            (0..=64).all(|k| exact_quotient(k as f64, n as f64, recip).to_bits() == q[k].to_bits());
+        let pad = |v: &[u64]| {
+            let mut v = v.to_vec();
+            v.resize(padded, 0);
+            v
+        };
         Matcher {
             name: e.name().to_string(),
-            ones: e.ones().to_vec(),
-            care: e.care().to_vec(),
+            n,
+            ones: pad(e.ones()),
+            care: pad(e.care()),
             factor,
             q,
+            recip,
+            quotient_exact,
         }
     }
 
@@ -233,12 +274,12 @@ impl Matcher {
 
     /// Length n of the expanded template (rows of the DP).
     pub fn len(&self) -> usize {
-        self.care.len()
+        self.n
     }
 
     /// `true` for an empty template.
     pub fn is_empty(&self) -> bool {
-        self.care.is_empty()
+        self.n == 0
     }
 
     /// c^Q(i, row) of eq. (1.9) with the §7.4 weighting (for tests and bounds).
@@ -260,7 +301,7 @@ impl Matcher {
 
     /// Per column: ones and care masks.
     pub(crate) fn masks(&self) -> (&[u64], &[u64]) {
-        (&self.ones, &self.care)
+        (&self.ones[..self.n], &self.care[..self.n])
     }
 
     /// Δ_C over one document's 30 Hz feature rows.
@@ -322,12 +363,12 @@ impl Matcher {
         if self.is_empty() || rows.is_empty() {
             return Ok(());
         }
-        let n = self.len();
+        let len = PAD + self.ones.len();
         for k in 0..3 {
             scratch.d[k].clear();
-            scratch.d[k].resize(n + 1, f64::INFINITY);
+            scratch.d[k].resize(len, f64::INFINITY);
             scratch.s[k].clear();
-            scratch.s[k].resize(n + 1, 0);
+            scratch.s[k].resize(len, 0);
         }
         scratch.j0 = 0;
         let (vals, starts) = (&mut out.values[..], &mut out.starts[..]);
@@ -348,20 +389,24 @@ impl Matcher {
     }
 }
 
-crate::simd::dispatch! {
-    /// [`dp_kernel`] built for the crate-wide SIMD level ([`crate::simd`]:
-    /// AVX-512 or AVX2 with FMA, POPCNT and BMI2 only when every one was
-    /// detected). Bit-identical at every level: no fast-math, and LLVM never
-    /// fuses the DP's `best + w * cost` into an FMA without it.
-    fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) -> ()
-        = dp_kernel
+crate::simd::dispatch_kernels! {
+    /// The DP of one block of frames for the crate-wide SIMD level
+    /// ([`crate::simd`]): [`dp_kernel`] on the baseline target, the
+    /// intrinsics of [`x86::dp_avx2`] with AVX2 (+FMA, POPCNT, BMI2) or
+    /// AVX-512 (both only when every feature was detected). Bit-identical
+    /// at every level (the tests compare them).
+    fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) -> () {
+        portable: dp_kernel,
+        avx2: x86::dp_avx2,
+        avx512: x86::dp_avx2,
+    }
 }
 
-/// The DP over columns j with three rolling columns (index i + 1 holds row
-/// i; index 0 is a +∞ pad for the (2,1) step from row 1).
-#[inline(always)]
+/// The DP over columns j with three rolling columns (index `PAD + i` holds
+/// row i; the pads are +∞).
 fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
     let n = m.len();
+    let len = PAD + n;
     let j0 = sc.j0;
     let [d0, d1, d2] = &mut sc.d;
     let [s0, s1, s2] = &mut sc.s;
@@ -374,28 +419,32 @@ fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], star
         column_costs(&m.ones[..n], &m.care[..n], &m.factor[..n], &m.q, f, cost);
         column_step(
             cost,
-            &p1[..n + 1],
-            &p2[..n + 1],
-            &sp1[..n + 1],
-            &sp2[..n + 1],
-            &mut cur[..n + 1],
-            &mut scur[..n + 1],
+            &p1[..len],
+            &p2[..len],
+            &sp1[..len],
+            &sp2[..len],
+            &mut cur[..len],
+            &mut scur[..len],
             j0 + j as u64,
         );
-        vals[j] = cur[n];
-        starts[j] = scur[n] as u32;
+        vals[j] = cur[len - 1];
+        starts[j] = scur[len - 1] as u32;
         std::mem::swap(&mut p2, &mut p1);
         std::mem::swap(&mut p1, &mut cur);
         std::mem::swap(&mut sp2, &mut sp1);
         std::mem::swap(&mut sp1, &mut scur);
     }
-    // Leave the two last columns at d[1], d[2] (previous, the one before)
-    // so that the next block of frames resumes the DP: each frame rotated
-    // (cur, p1, p2) = (d0, d1, d2) to (d2, d0, d1).
-    let k = rows.len() % 3;
+    finish_block(sc, rows.len());
+}
+
+/// Leaves the two last columns at d[1], d[2] (previous, the one before) so
+/// that the next block of frames resumes the DP: each frame rotated
+/// (cur, p1, p2) = (d0, d1, d2) to (d2, d0, d1).
+fn finish_block(sc: &mut Scratch, frames: usize) {
+    let k = frames % 3;
     sc.d.rotate_right(k);
     sc.s.rotate_right(k);
-    sc.j0 = j0 + rows.len() as u64;
+    sc.j0 += frames as u64;
 }
 
 /// c^Q(i, frame f) for every template column i.
@@ -416,8 +465,9 @@ fn column_costs(
     }
 }
 
-/// One DP column: `cur[i + 1]` from the two previous columns (index 0 of
-/// each is the +∞ pad). Branch-free so that it vectorises.
+/// One DP column: `cur[PAD + i]` from the two previous columns. Per cell:
+/// the (1,1) predecessor a, then (1,2) b if b < a, then (2,1) e if e <
+/// that, and D = best + w · c with w = 2 for e, else 1.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn column_step(
@@ -431,15 +481,16 @@ fn column_step(
     j: u64,
 ) {
     let n = cost.len();
-    let (p1, p2, sp1, sp2) = (&p1[..n + 1], &p2[..n + 1], &sp1[..n + 1], &sp2[..n + 1]);
-    let (cur, scur) = (&mut cur[..n + 1], &mut scur[..n + 1]);
-    cur[0] = f64::INFINITY;
-    cur[1] = cost[0];
-    scur[1] = j;
-    for i in 1..n {
-        let (a, sa) = (p1[i], sp1[i]);
-        let (b, sb) = (p2[i], sp2[i]);
-        let (e, se) = (p1[i - 1], sp1[i - 1]);
+    let len = PAD + n;
+    let (p1, p2, sp1, sp2) = (&p1[..len], &p2[..len], &sp1[..len], &sp2[..len]);
+    let (cur, scur) = (&mut cur[..len], &mut scur[..len]);
+    cur[PAD] = cost[0];
+    scur[PAD] = j;
+    for (i, &c) in cost.iter().enumerate().skip(1) {
+        let x = PAD + i;
+        let (a, sa) = (p1[x - 1], sp1[x - 1]);
+        let (b, sb) = (p2[x - 1], sp2[x - 1]);
+        let (e, se) = (p1[x - 2], sp1[x - 2]);
         let take_b = b < a;
         let best = if take_b { b } else { a };
         let s = if take_b { sb } else { sa };
@@ -447,8 +498,142 @@ fn column_step(
         let best = if take_e { e } else { best };
         let s = if take_e { se } else { s };
         let w = if take_e { 2.0 } else { 1.0 };
-        cur[i + 1] = best + w * cost[i];
-        scur[i + 1] = s;
+        cur[x] = best + w * c;
+        scur[x] = s;
+    }
+}
+
+/// The AVX2 kernel: four template rows per vector, the costs computed in
+/// the vectors (popcount by nibble lookup, the mismatch count converted
+/// exactly to f64, k / n by [`exact_quotient`]), then the same selects,
+/// multiply and add per cell as [`column_step`].
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{finish_block, Matcher, Scratch, LANES, PAD};
+    use std::arch::x86_64::*;
+
+    /// 2^52 as f64 bits: OR-ing an integer k < 2^52 into its mantissa gives
+    /// 2^52 + k exactly.
+    const MAGIC: i64 = 0x4330_0000_0000_0000;
+
+    /// [`super::dp_kernel`] with AVX2 intrinsics (it falls back to it when
+    /// [`super::exact_quotient`] is not exact for this template length).
+    ///
+    /// # Safety
+    /// Only when [`crate::simd::Level::Avx2`] (or a higher level) was
+    /// detected: the kernel enables that level's features and no other.
+    pub(super) unsafe fn dp_avx2(
+        m: &Matcher,
+        rows: &[u64],
+        sc: &mut Scratch,
+        vals: &mut [f64],
+        starts: &mut [u32],
+    ) {
+        // `target_fn!` builds its items in statement position, so the
+        // functions compiled with the level's features live in this block.
+        crate::simd::target_fn!(
+            Avx2,
+            /// Set bits of each 64-bit lane (0..=64, in the lane's low
+            /// bits): nibble lookup with `vpshufb`, byte sums with `vpsadbw`.
+            #[inline]
+            unsafe fn popcount_epi64(x: __m256i) -> __m256i {
+                let lut = _mm256_setr_epi8(
+                    0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4, 0, 1, 1, 2, 1, 2, 2, 3, 1, 2,
+                    2, 3, 2, 3, 3, 4,
+                );
+                let low = _mm256_set1_epi8(0x0f);
+                let lo = _mm256_and_si256(x, low);
+                let hi = _mm256_and_si256(_mm256_srli_epi16::<4>(x), low);
+                let bytes =
+                    _mm256_add_epi8(_mm256_shuffle_epi8(lut, lo), _mm256_shuffle_epi8(lut, hi));
+                _mm256_sad_epu8(bytes, _mm256_setzero_si256())
+            }
+        );
+        crate::simd::target_fn!(
+            Avx2,
+            unsafe fn kernel(
+                m: &Matcher,
+                rows: &[u64],
+                sc: &mut Scratch,
+                vals: &mut [f64],
+                starts: &mut [u32],
+            ) {
+                let n = m.len();
+                let padded = m.ones.len();
+                let len = PAD + padded;
+                // The bounds every pointer access below stays within.
+                assert!(n >= 1 && padded % LANES == 0 && padded >= n);
+                assert!(m.care.len() == padded && m.factor.len() == padded);
+                assert!(vals.len() == rows.len() && starts.len() == rows.len());
+                for k in 0..3 {
+                    assert!(sc.d[k].len() == len && sc.s[k].len() == len);
+                }
+                let (ones, care, fac) = (m.ones.as_ptr(), m.care.as_ptr(), m.factor.as_ptr());
+                let [d0, d1, d2] = &mut sc.d;
+                let [s0, s1, s2] = &mut sc.s;
+                let (mut cur, mut p1, mut p2) = (d0.as_mut_ptr(), d1.as_mut_ptr(), d2.as_mut_ptr());
+                let (mut scur, mut sp1, mut sp2) =
+                    (s0.as_mut_ptr(), s1.as_mut_ptr(), s2.as_mut_ptr());
+                let recip = _mm256_set1_pd(m.recip);
+                let nf = _mm256_set1_pd(n as f64);
+                let magic = _mm256_set1_epi64x(MAGIC);
+                let magic_f = _mm256_castsi256_pd(magic);
+                let one = _mm256_set1_pd(1.0);
+                let two = _mm256_set1_pd(2.0);
+                let j0 = sc.j0;
+                for (j, &f) in rows.iter().enumerate() {
+                    let fv = _mm256_set1_epi64x(f as i64);
+                    let jv = _mm256_castsi256_pd(_mm256_set1_epi64x((j0 + j as u64) as i64));
+                    let mut i = 0;
+                    while i < padded {
+                        // c(i..i + 4, f)
+                        let o = _mm256_loadu_si256(ones.add(i).cast());
+                        let c = _mm256_loadu_si256(care.add(i).cast());
+                        let k = popcount_epi64(_mm256_and_si256(_mm256_xor_si256(o, fv), c));
+                        let kf =
+                            _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(k, magic)), magic_f);
+                        let q0 = _mm256_mul_pd(kf, recip);
+                        let rem = _mm256_fnmadd_pd(q0, nf, kf);
+                        let q = _mm256_fmadd_pd(rem, recip, q0);
+                        let cost = _mm256_mul_pd(q, _mm256_loadu_pd(fac.add(i)));
+                        // Rows i..i + 4 at x = PAD + i; (1,1) and (1,2) from
+                        // x − 1 of the two previous columns, (2,1) from x − 2.
+                        let x = PAD + i;
+                        let a = _mm256_loadu_pd(p1.add(x - 1));
+                        let sa = _mm256_loadu_pd(sp1.add(x - 1).cast());
+                        let b = _mm256_loadu_pd(p2.add(x - 1));
+                        let sb = _mm256_loadu_pd(sp2.add(x - 1).cast());
+                        let e = _mm256_loadu_pd(p1.add(x - 2));
+                        let se = _mm256_loadu_pd(sp1.add(x - 2).cast());
+                        let take_b = _mm256_cmp_pd::<_CMP_LT_OQ>(b, a);
+                        let best = _mm256_blendv_pd(a, b, take_b);
+                        let s = _mm256_blendv_pd(sa, sb, take_b);
+                        let take_e = _mm256_cmp_pd::<_CMP_LT_OQ>(e, best);
+                        let best = _mm256_blendv_pd(best, e, take_e);
+                        let mut s = _mm256_blendv_pd(s, se, take_e);
+                        let w = _mm256_blendv_pd(one, two, take_e);
+                        let mut d = _mm256_add_pd(best, _mm256_mul_pd(w, cost));
+                        if i == 0 {
+                            // Row 0: D(0, j) = c(0, j), a path starts at j.
+                            d = _mm256_blend_pd::<1>(d, cost);
+                            s = _mm256_blend_pd::<1>(s, jv);
+                        }
+                        _mm256_storeu_pd(cur.add(x), d);
+                        _mm256_storeu_pd(scur.add(x).cast(), s);
+                        i += LANES;
+                    }
+                    vals[j] = *cur.add(PAD + n - 1);
+                    starts[j] = *scur.add(PAD + n - 1) as u32;
+                    (cur, p1, p2) = (p2, cur, p1);
+                    (scur, sp1, sp2) = (sp2, scur, sp1);
+                }
+                finish_block(sc, rows.len());
+            }
+        );
+        if !m.quotient_exact {
+            return super::dp_kernel(m, rows, sc, vals, starts);
+        }
+        kernel(m, rows, sc, vals, starts)
     }
 }
 
