@@ -7,7 +7,7 @@
 #
 # Per run: the in-process pipeline (`relmo bench features`, per core, and 2×
 # for the 2 cores), a fresh `relmo serve` on its own data dir, `relmo ingest`
-# of the corpus at its default settings (batch 32, 2 jobs; the corpus'
+# of the corpus at its default settings (batch 32, 8 jobs; the corpus'
 # labels.csv for labels and skeletons; --no-labels: none, skeletons found
 # beside the files, so batches are full), ingest wall time and frames/s, the
 # rate of the first vs the last 10 % of the batches (completion times of the
@@ -136,7 +136,7 @@ run_once() { # run number → $WORK/runN/figures.tsv
     local wall frames
     wall=$(elapsed "$t0" "$t1")
     frames=$(sed -n 's/.*"frames": *\([0-9]*\).*/\1/p' "$dir/ingest.json" | head -1)
-    put "ingest wall time" "$wall" "s" "relmo ingest at its defaults (batch 32, 2 jobs)$(((LABELS)) && echo ', --labels' || echo ', no labels'), $(sed -n 's/.*"stored": *\([0-9]*\).*/\1/p' "$dir/ingest.json" | head -1) motions stored, $(sed -n 's/.*"failed": *\([0-9]*\).*/\1/p' "$dir/ingest.json" | head -1) failed"
+    put "ingest wall time" "$wall" "s" "relmo ingest at its defaults (batch 32, 8 jobs)$(((LABELS)) && echo ', --labels' || echo ', no labels'), $(sed -n 's/.*"stored": *\([0-9]*\).*/\1/p' "$dir/ingest.json" | head -1) motions stored, $(sed -n 's/.*"failed": *\([0-9]*\).*/\1/p' "$dir/ingest.json" | head -1) failed"
     put "ingest frames" "$frames" "frames" ""
     put "ingest end-to-end" "$(awk -v f="$frames" -v w="$wall" 'BEGIN { printf "%.0f", f / w }')" "frames/s" "client to stored, on loopback"
     put "end-to-end / in-process (2 cores)" "$(awk -v f="$frames" -v w="$wall" -v p="$pipe" 'BEGIN { printf "%.3f", f / w / (2 * p) }')" "" ""
