@@ -376,6 +376,7 @@ pub fn plan(dir: &Path, opts: &IngestOptions) -> Result<Plan, IngestError> {
         _ => None,
     };
     let mut plan = Plan::default();
+    let mut pending = Vec::new();
     for p in all
         .iter()
         .filter(|p| matches!(ext_lower(p).as_str(), "amc" | "bvh"))
@@ -416,26 +417,38 @@ pub fn plan(dir: &Path, opts: &IngestOptions) -> Result<Plan, IngestError> {
                 }
             }
         };
-        let bytes = match std::fs::read(p) {
-            Ok(b) => b,
-            Err(e) => {
-                plan.failures.push(Failure {
-                    file: rel,
-                    line: None,
-                    code: "unreadable_file".into(),
-                    message: e.to_string(),
-                });
-                continue;
-            }
-        };
-        plan.files.push(PlannedFile {
+        pending.push(PlannedFile {
             path: p.clone(),
             rel,
             skeleton,
             label,
             fps: if is_amc { row.fps.or(opts.fps) } else { None },
-            hash: sha256_hex(&bytes),
+            hash: String::new(),
         });
+    }
+    // Reading and hashing is most of planning a large folder: on every
+    // core, in the folder's order.
+    use rayon::prelude::*;
+    let hashed: Vec<Result<PlannedFile, Failure>> = pending
+        .into_par_iter()
+        .map(|mut f| match std::fs::read(&f.path) {
+            Ok(bytes) => {
+                f.hash = sha256_hex(&bytes);
+                Ok(f)
+            }
+            Err(e) => Err(Failure {
+                file: f.rel,
+                line: None,
+                code: "unreadable_file".into(),
+                message: e.to_string(),
+            }),
+        })
+        .collect();
+    for h in hashed {
+        match h {
+            Ok(f) => plan.files.push(f),
+            Err(failure) => plan.failures.push(failure),
+        }
     }
     Ok(plan)
 }
