@@ -216,17 +216,4 @@ proptest! {
         let p = HitParams::with_tau(0.3);
         prop_assert_eq!(extract_hits(&fast, &p), extract_hits(&slow, &p));
     }
-
-    #[test]
-    fn prefiltered_retrieval_equals_full_retrieval((q, rows) in template_strategy(), tau in 0.0f64..0.6, block in 1usize..12) {
-        use relmo::templates::annotate::{retrieve, retrieve_prefiltered};
-        use relmo::templates::prefilter::PrefilterParams;
-        let m = Matcher::new(&q);
-        let docs: Vec<&[u64]> = vec![&rows, &rows[rows.len() / 2..]];
-        let p = HitParams::with_tau(tau);
-        let full = retrieve(&m, &docs, &p);
-        let (fast, stats) = retrieve_prefiltered(&m, &docs, &p, &PrefilterParams { block });
-        prop_assert_eq!(full, fast);
-        prop_assert!(stats.cells_computed <= stats.cells_total);
-    }
 }

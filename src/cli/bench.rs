@@ -14,7 +14,7 @@ pub enum BenchCommand {
     Parse(CorpusArgs),
     /// The 39 features on trajectories, and the whole parse → FK → features path (frames/s per core).
     Features(CorpusArgs),
-    /// Motion templates: subsequence-DTW cells/s per core, prefilter fraction and recall.
+    /// Motion templates: subsequence-DTW cells/s per core, full-DP retrieval time, keyframe fraction and recall.
     Templates(super::templates::BenchTemplatesArgs),
     /// The inverted-list index on an augmented corpus: build time, size, query latency vs a linear scan.
     Index(super::bench_index::BenchIndexArgs),

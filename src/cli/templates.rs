@@ -29,11 +29,10 @@ use super::MotionInput;
 use crate::features::{FeatureMatrix, FeatureSet};
 use crate::mocap::io::load_files;
 use crate::mocap::load::{standard_trajectories, LoadOptions};
-use crate::templates::annotate::{annotate, classify, retrieve, retrieve_prefiltered};
+use crate::templates::annotate::{annotate, classify, retrieve};
 use crate::templates::eval::{
     evaluate_classification_with, evaluate_retrieval_with, Clip, EvalOptions,
 };
-use crate::templates::prefilter::PrefilterParams;
 use crate::templates::{
     learn_template, HitParams, LearnOptions, Matcher, MotionTemplate, DEFAULT_DELTA, TEMPLATE_FPS,
 };
@@ -137,9 +136,6 @@ pub struct RetrieveArgs {
     /// Quantisation threshold δ.
     #[arg(long, default_value_t = DEFAULT_DELTA)]
     pub delta: f64,
-    /// Run the DP only where the lower bound allows a hit (same hits, fewer cells).
-    #[arg(long)]
-    pub prefilter: bool,
 }
 
 /// `relmo eval …`.
@@ -184,9 +180,6 @@ pub struct BenchTemplatesArgs {
     /// Hit threshold τ.
     #[arg(long, default_value_t = 0.1)]
     pub tau: f64,
-    /// Prefilter block size (frames).
-    #[arg(long, default_value_t = 8)]
-    pub block: usize,
 }
 
 /// The 30 Hz feature matrix of a loaded motion.
@@ -431,18 +424,7 @@ pub fn run_retrieve(a: &RetrieveArgs) -> anyhow::Result<()> {
         .collect::<anyhow::Result<_>>()?;
     let docs: Vec<&[u64]> = feats.iter().map(|f| f.rows()).collect();
     let params = HitParams::with_tau(a.tau);
-    let hits = if a.prefilter {
-        let (h, stats) = retrieve_prefiltered(&m, &docs, &params, &PrefilterParams::default());
-        eprintln!(
-            "prefilter: {} of {} DP cells ({:.1} %)",
-            stats.cells_computed,
-            stats.cells_total,
-            100.0 * stats.fraction()
-        );
-        h
-    } else {
-        retrieve(&m, &docs, &params)
-    };
+    let hits = retrieve(&m, &docs, &params);
     let out: Vec<serde_json::Value> = hits
         .iter()
         .map(|h| {
@@ -618,8 +600,8 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs `relmo bench templates`: DP throughput on one core, and the
-/// preselection's fraction of DP cells and recall against the full DP.
+/// Runs `relmo bench templates`: DP throughput on one core, the full
+/// retrieval's time, and the keyframe pre-selection against the full DP.
 pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
     let clips = load_labelled_hdm05(&a.data.join("labels.csv"))?;
     let mut classes: Vec<String> = clips.iter().map(|c| c.label.clone()).collect();
@@ -675,32 +657,21 @@ pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
         "subsequence DTW (Δ_C only): {cells} cells in {best:.3} s: {:.2e} cells/s per core",
         cells as f64 / best
     )?;
-    // Full retrieval vs preselected retrieval, one core.
+    // Full retrieval, one core.
     let params = HitParams::with_tau(a.tau);
-    let pre = PrefilterParams { block: a.block };
-    let (mut t_full, mut t_pre) = (0.0, 0.0);
-    let (mut total, mut computed) = (0u64, 0u64);
-    let (mut hits_full, mut hits_same) = (0usize, 0usize);
+    let mut t_full = 0.0;
+    let mut hits_full = 0usize;
     let mut lines = Vec::new();
     pool.install(|| {
         for m in &ms {
             let t0 = Instant::now();
             let full = retrieve(m, &docs, &params);
             t_full += t0.elapsed().as_secs_f64();
-            let t1 = Instant::now();
-            let (fast, stats) = retrieve_prefiltered(m, &docs, &params, &pre);
-            t_pre += t1.elapsed().as_secs_f64();
-            total += stats.cells_total;
-            computed += stats.cells_computed;
-            let kept = full.iter().filter(|h| fast.contains(h)).count();
             hits_full += full.len();
-            hits_same += kept;
             lines.push(format!(
-                "  {:<30} K = {:>3}: {:>4} hits, prefilter computes {:>5.1} % of the cells, keeps {kept}/{} hits",
+                "  {:<30} K = {:>3}: {:>4} hits",
                 m.name(),
                 m.len(),
-                full.len(),
-                100.0 * stats.fraction(),
                 full.len()
             ));
         }
@@ -711,35 +682,25 @@ pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
     // The same material as one long stream (a recording session).
     let stream: Vec<u64> = docs.iter().flat_map(|d| d.iter().copied()).collect();
     let one: Vec<&[u64]> = vec![&stream];
-    let (mut s_full, mut s_pre, mut s_total, mut s_comp, mut s_hits, mut s_kept) =
-        (0.0, 0.0, 0u64, 0u64, 0usize, 0usize);
+    let (mut s_full, mut s_hits) = (0.0, 0usize);
     pool.install(|| {
         for m in &ms {
             let t0 = Instant::now();
             let full = retrieve(m, &one, &params);
             s_full += t0.elapsed().as_secs_f64();
-            let t1 = Instant::now();
-            let (fast, stats) = retrieve_prefiltered(m, &one, &params, &pre);
-            s_pre += t1.elapsed().as_secs_f64();
-            s_total += stats.cells_total;
-            s_comp += stats.cells_computed;
             s_hits += full.len();
-            s_kept += full.iter().filter(|h| fast.contains(h)).count();
         }
     });
     writeln!(
         out,
-        "one long stream ({} frames), τ = {}, one core: full DP {s_full:.3} s; prefilter {s_pre:.3} s, {:.1} % of the DP cells, recall {s_kept}/{s_hits}",
+        "one long stream ({} frames), τ = {}, one core: full DP {s_full:.3} s, {s_hits} hits",
         stream.len(),
-        a.tau,
-        100.0 * s_comp as f64 / s_total.max(1) as f64
+        a.tau
     )?;
     writeln!(
         out,
-        "retrieval at τ = {} over all classes, one core: full DP {t_full:.3} s; with the lower-bound prefilter (block {}) {t_pre:.3} s, {:.1} % of the DP cells, recall of the full DP's hits {hits_same}/{hits_full}",
-        a.tau,
-        a.block,
-        100.0 * computed as f64 / total.max(1) as f64
+        "retrieval at τ = {} over all classes, one core: full DP {t_full:.3} s, {hits_full} hits",
+        a.tau
     )?;
     super::bench_keyframes::run(&clips, &classes, a.copies, a.tau, &mut out)?;
     Ok(())

@@ -7,17 +7,21 @@
 //! * [`classify`]: the ranking of all classes for one clip by the minimum
 //!   of Δ over the clip, lowest first (the protocol of correction 15).
 //! * [`retrieve`]: all hits of one MT across many documents, sorted by
-//!   cost; [`retrieve_prefiltered`] gives the same hits while running the
-//!   DP only where the lower bound of [`super::prefilter`] allows a hit.
+//!   cost.
 //!
 //! Documents are independent (the toolbox separates them by NaN columns, so
 //! no path crosses a boundary); work is spread over documents (or classes)
 //! with rayon.
+//!
+//! Retrieval runs the DP over every frame. An exact per-block lower bound on
+//! Δ_C, running the DP only on windows whose bound allowed a hit, was
+//! measured and dropped: computing the bound and the windows cost more than
+//! the vectorised full DP it tried to avoid. The keyframe pre-selection of
+//! [`super::keyframes`] computes fewer cells, at the price of recall.
 
 use rayon::prelude::*;
 
 use super::matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher, Scratch};
-use super::prefilter::{candidate_windows, PrefilterParams, PrefilterStats};
 use crate::cancel::{Cancel, Cancelled};
 
 /// One labelled interval of an [`Annotation`].
@@ -219,65 +223,4 @@ pub fn retrieve_with_cancel(
     sort_hits(&mut hits);
     hits.truncate(params.max_hits);
     Ok(hits)
-}
-
-/// [`retrieve`] with lower-bound preselection: per document, the DP runs only
-/// on windows where the bound of [`super::prefilter`] is ≤ τ; every other
-/// end frame provably has Δ_C > τ, so the hits are exactly those of
-/// [`retrieve`]. Returns the hits and how many DP cells were computed.
-pub fn retrieve_prefiltered(
-    matcher: &Matcher,
-    docs: &[&[u64]],
-    params: &HitParams,
-    pre: &PrefilterParams,
-) -> (Vec<RetrievalHit>, PrefilterStats) {
-    let n = matcher.len();
-    let results: Vec<(Vec<RetrievalHit>, PrefilterStats)> = docs
-        .par_iter()
-        .enumerate()
-        .map_init(
-            || (Scratch::default(), DistanceCurve::default()),
-            |(scratch, part), (doc, rows)| {
-                let m = rows.len();
-                let windows = candidate_windows(matcher, rows, params.tau, pre);
-                let mut curve = DistanceCurve {
-                    values: vec![f64::INFINITY; m],
-                    starts: vec![0; m],
-                };
-                let mut cells = 0u64;
-                for w in &windows {
-                    matcher.curve_with(&rows[w.dp_start..w.end], scratch, part);
-                    cells += ((w.end - w.dp_start) * n) as u64;
-                    for j in w.first_end..w.end {
-                        let k = j - w.dp_start;
-                        curve.values[j] = part.values[k];
-                        curve.starts[j] = part.starts[k] + w.dp_start as u32;
-                    }
-                }
-                let hits = extract_hits(&curve, params)
-                    .into_iter()
-                    .map(|hit| RetrievalHit { doc, hit })
-                    .collect();
-                (
-                    hits,
-                    PrefilterStats {
-                        cells_total: (m * n) as u64,
-                        cells_computed: cells,
-                        windows: windows.len(),
-                    },
-                )
-            },
-        )
-        .collect();
-    let mut stats = PrefilterStats::default();
-    let mut hits = Vec::new();
-    for (h, s) in results {
-        hits.extend(h);
-        stats.cells_total += s.cells_total;
-        stats.cells_computed += s.cells_computed;
-        stats.windows += s.windows;
-    }
-    sort_hits(&mut hits);
-    hits.truncate(params.max_hits);
-    (hits, stats)
 }

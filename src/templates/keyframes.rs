@@ -37,21 +37,42 @@
 //!    a window; hits are extracted as in §7.5 with the caller's τ (the
 //!    toolbox uses τ = 0.15 in this mode).
 //!
-//! Unlike the lower bound of [`super::prefilter`], this is a heuristic: it
-//! may miss hits whose performance lacks a keyframe. `relmo bench templates`
-//! reports the fraction of DP cells it computes and the recall it keeps.
+//! This is a heuristic: it may miss hits whose performance lacks a
+//! keyframe. `relmo bench templates` reports the fraction of DP cells it
+//! computes and the recall it keeps.
 //!
 //! Principal items: [`choose_keyframes`], [`candidate_windows`],
-//! [`retrieve_keyframes`], [`KeyframeParams`].
+//! [`retrieve_keyframes`], [`KeyframeParams`], [`CandidateStats`].
 
 use rayon::prelude::*;
 
 use super::matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher, Scratch};
-use super::prefilter::PrefilterStats;
 use super::template::{MotionTemplate, QuantizedTemplate};
 use crate::cancel::{Cancel, Cancelled};
 use crate::index::{DocId, Searcher};
 use crate::segment::BitProjection;
+
+/// Work done by a retrieval restricted to candidate windows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CandidateStats {
+    /// DP cells of the full retrieval (template length × frames).
+    pub cells_total: u64,
+    /// DP cells actually computed.
+    pub cells_computed: u64,
+    /// DP windows run.
+    pub windows: usize,
+}
+
+impl CandidateStats {
+    /// cells_computed / cells_total (0 for an empty database).
+    pub fn fraction(&self) -> f64 {
+        if self.cells_total == 0 {
+            0.0
+        } else {
+            self.cells_computed as f64 / self.cells_total as f64
+        }
+    }
+}
 
 /// Parameters of the keyframe pre-selection; the defaults are §7.6's.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -392,7 +413,7 @@ pub fn retrieve_keyframes(
     searcher: &Searcher,
     params: &HitParams,
     kp: &KeyframeParams,
-) -> (Vec<IndexedHit>, PrefilterStats) {
+) -> (Vec<IndexedHit>, CandidateStats) {
     let windows = keyframe_windows(template, searcher, kp);
     match retrieve_in_windows(matcher, searcher, &windows, params, &Cancel::never()) {
         Ok(r) => r,
@@ -429,7 +450,7 @@ pub fn retrieve_in_windows(
     windows: &[KeyframeWindow],
     params: &HitParams,
     cancel: &Cancel,
-) -> Result<(Vec<IndexedHit>, PrefilterStats), Cancelled> {
+) -> Result<(Vec<IndexedHit>, CandidateStats), Cancelled> {
     let n = matcher.len();
     // windows grouped by document, in document order
     let mut groups: Vec<&[KeyframeWindow]> = Vec::new();
@@ -469,7 +490,7 @@ pub fn retrieve_in_windows(
             },
         )
         .collect::<Result<_, Cancelled>>()?;
-    let mut stats = PrefilterStats {
+    let mut stats = CandidateStats {
         cells_total: searcher
             .documents()
             .values()

@@ -176,7 +176,7 @@ fn ceil_frac(f: f64, len: usize) -> usize {
 /// A quantised MT prepared for matching: expanded by its weights (§7.4),
 /// its ones/care masks per column and the factors of c^Q. The per-column
 /// arrays are padded with zero columns (no care bit, factor 0) to a
-/// multiple of [`LANES`], so that the vector kernel reads whole vectors.
+/// multiple of `LANES`, so that the vector kernel reads whole vectors.
 #[derive(Debug, Clone)]
 pub struct Matcher {
     name: String,
@@ -282,26 +282,11 @@ impl Matcher {
         self.n == 0
     }
 
-    /// c^Q(i, row) of eq. (1.9) with the §7.4 weighting (for tests and bounds).
+    /// c^Q(i, row) of eq. (1.9) with the §7.4 weighting (for tests).
     #[inline]
     pub fn cost(&self, i: usize, row: u64) -> f64 {
         let k = ((self.ones[i] ^ row) & self.care[i]).count_ones() as usize;
         self.q[k] * self.factor[i]
-    }
-
-    /// The factor (a_i + 1) / (2 · max(1, #care bits)) of column `i`.
-    pub(crate) fn factor(&self, i: usize) -> f64 {
-        self.factor[i]
-    }
-
-    /// `k / n`, the first factor of c^Q for `k` mismatches.
-    pub(crate) fn q(&self, k: usize) -> f64 {
-        self.q[k.min(64)]
-    }
-
-    /// Per column: ones and care masks.
-    pub(crate) fn masks(&self) -> (&[u64], &[u64]) {
-        (&self.ones[..self.n], &self.care[..self.n])
     }
 
     /// Δ_C over one document's 30 Hz feature rows.

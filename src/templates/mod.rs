@@ -15,9 +15,9 @@
 //!   document; [`DistanceCurve`] is Δ_C; [`extract_hits`] the §7.5 hits.
 //! * Module [`annotate`](mod@annotate): [`annotate`](fn@annotate::annotate) (one motion, many
 //!   MTs), [`classify`](fn@annotate::classify) (the best class and the ranking)
-//!   and [`retrieve`](fn@annotate::retrieve) (one MT, many motions), with an
-//!   optional lower-bound preselection ([`prefilter`]) or keyframe
-//!   pre-selection through the inverted-list index ([`keyframes`], §7.6).
+//!   and [`retrieve`](fn@annotate::retrieve) (one MT, many motions), over
+//!   every frame or with keyframe pre-selection through the inverted-list
+//!   index ([`keyframes`], §7.6).
 //! * Module [`eval`]: leave-one-actor-out classification and retrieval
 //!   figures and a 1-nearest-neighbour DTW baseline.
 //!
@@ -54,7 +54,6 @@ pub mod eval;
 pub mod keyframes;
 pub mod learn;
 pub mod matching;
-pub mod prefilter;
 pub mod template;
 
 pub use annotate::{
