@@ -213,12 +213,19 @@ impl MotionIndex {
         &self.parts
     }
 
-    /// An immutable snapshot for queries.
+    /// An immutable snapshot for queries. The sub-indices' searchers and
+    /// the document table are built in parallel (rayon; each is built the
+    /// same way whatever the thread, and collected in sub-index order).
     pub fn searcher(&self) -> Searcher {
+        use rayon::prelude::*;
+        let (parts, docs) = rayon::join(
+            || self.parts.par_iter().map(SubIndexSearcher::new).collect(),
+            || self.docs.clone(),
+        );
         Searcher {
             layout: self.layout(),
-            parts: self.parts.iter().map(SubIndexSearcher::new).collect(),
-            docs: self.docs.clone(),
+            parts,
+            docs,
         }
     }
 }
