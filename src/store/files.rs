@@ -104,6 +104,16 @@ fn sync_dir(dir: &Path) -> Result<(), StoreError> {
         .map_err(io(dir))
 }
 
+/// Removes a file and syncs its directory (a file already gone is not an
+/// error).
+fn remove_durably(path: &Path) -> Result<(), StoreError> {
+    match std::fs::remove_file(path) {
+        Ok(()) => sync_dir(path.parent().expect("a file in a directory")),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(StoreError::from_io(path, e)),
+    }
+}
+
 /// Writes `bytes` to `path` atomically and durably (temporary file, sync,
 /// rename, directory sync). On failure the temporary file is removed.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8], durable: bool) -> Result<(), StoreError> {
@@ -318,12 +328,7 @@ impl Files {
 
     /// Removes a sidecar record (durably).
     pub fn remove_record(&self, id: &str) -> Result<(), StoreError> {
-        let path = self.record_path(id)?;
-        match std::fs::remove_file(&path) {
-            Ok(()) => sync_dir(path.parent().expect("records dir")),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-            Err(e) => Err(StoreError::from_io(&path, e)),
-        }
+        remove_durably(&self.record_path(id)?)
     }
 
     /// Writes the sidecars of one group commit as one file, synced once,
@@ -380,12 +385,7 @@ impl Files {
 
     /// Removes a motion's tombstone (durably).
     pub fn remove_tombstone(&self, id: &str) -> Result<(), StoreError> {
-        let path = self.tombstone_path(id)?;
-        match std::fs::remove_file(&path) {
-            Ok(()) => sync_dir(path.parent().expect("records dir")),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-            Err(e) => Err(StoreError::from_io(&path, e)),
-        }
+        remove_durably(&self.tombstone_path(id)?)
     }
 
     /// Every motion tombstone: `(motion id, group)`.
