@@ -12,25 +12,7 @@ use axum::http::StatusCode;
 use common::app::App;
 use serde_json::Value;
 
-fn stick(
-    n: usize,
-    frames: usize,
-    label: &str,
-) -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
-    vec![
-        (
-            "motion",
-            Some("stick.amc"),
-            common::stick_variant(n, frames),
-        ),
-        (
-            "skeleton",
-            Some("stick.asf"),
-            std::fs::read(common::fixture("stick.asf")).unwrap(),
-        ),
-        ("label", None, label.as_bytes().to_vec()),
-    ]
-}
+use common::stick_variant_upload as stick;
 
 /// The catalogue without what a rebuild may recompute: records by id.
 fn catalogue(motions: &[Value]) -> Vec<Value> {

@@ -35,19 +35,7 @@ fn stick(
     fps: Option<f64>,
     label: &str,
 ) -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
-    let mut parts = vec![
-        (
-            "motion",
-            Some("stick.amc"),
-            common::stick_variant(n, frames),
-        ),
-        (
-            "skeleton",
-            Some("stick.asf"),
-            std::fs::read(common::fixture("stick.asf")).unwrap(),
-        ),
-        ("label", None, label.as_bytes().to_vec()),
-    ];
+    let mut parts = common::stick_variant_upload(n, frames, label);
     if let Some(f) = fps {
         parts.push(("fps", None, f.to_string().into_bytes()));
     }

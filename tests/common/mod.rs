@@ -207,6 +207,24 @@ pub fn stick_upload() -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
     ]
 }
 
+/// The upload form fields of a stick variant ([`stick_variant`]: `n` makes
+/// its bytes its own, `frames` frames) with its skeleton and `label`.
+pub fn stick_variant_upload(
+    n: usize,
+    frames: usize,
+    label: &str,
+) -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
+    vec![
+        ("motion", Some("stick.amc"), stick_variant(n, frames)),
+        (
+            "skeleton",
+            Some("stick.asf"),
+            std::fs::read(fixture("stick.asf")).unwrap(),
+        ),
+        ("label", None, label.as_bytes().to_vec()),
+    ]
+}
+
 /// A `multipart/form-data` body of `(field, file name, bytes)` parts, and
 /// its content type.
 pub fn multipart(parts: &[(&str, Option<&str>, Vec<u8>)]) -> (String, Vec<u8>) {
