@@ -841,3 +841,62 @@ proptest! {
         prop_assert_eq!(got, want);
     }
 }
+
+/// One change of an index: documents added (their 30 Hz rows: runs of
+/// random 39-bit rows) and documents removed (indices into those present).
+fn change_strategy() -> impl Strategy<Value = (Vec<Vec<u64>>, Vec<usize>)> {
+    let doc = prop::collection::vec((any::<u64>(), 1usize..6), 0..40).prop_map(|runs| {
+        runs.into_iter()
+            .flat_map(|(r, n)| std::iter::repeat_n(r & ((1u64 << 39) - 1), n))
+            .collect::<Vec<u64>>()
+    });
+    (
+        prop::collection::vec(
+            prop_oneof![doc, rows_strategy().prop_map(|d| d[0].clone())],
+            0..4,
+        ),
+        prop::collection::vec(0usize..64, 0..3),
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, .. ProptestConfig::default() })]
+
+    /// A snapshot updated by the delta of each change (documents added,
+    /// removed, both) is the snapshot built anew from the changed index,
+    /// array for array; after a compaction the update refuses or is equal.
+    #[test]
+    fn updated_snapshots_equal_snapshots_built_anew(
+        changes in prop::collection::vec(change_strategy(), 1..6),
+        compact_at in prop::option::of(0usize..6),
+    ) {
+        let mut index = MotionIndex::standard();
+        let mut snapshot = index.searcher();
+        let mut present: Vec<DocId> = Vec::new();
+        for (step, (adds, removes)) in changes.iter().enumerate() {
+            for rows in adds {
+                let doc = index
+                    .add_rows_30hz("d", 120.0, rows.len() as u32 * 4, 4, rows)
+                    .unwrap();
+                present.push(doc);
+            }
+            for &r in removes {
+                if !present.is_empty() {
+                    let doc = present.remove(r % present.len());
+                    prop_assert!(index.remove(doc));
+                }
+            }
+            let compacted = compact_at == Some(step);
+            if compacted {
+                index.compact();
+            }
+            let fresh = index.searcher();
+            let delta = index.delta_since(&snapshot).unwrap();
+            match snapshot.updated(&delta) {
+                Some(updated) => prop_assert_eq!(&updated, &fresh),
+                None => prop_assert!(compacted, "an update without compaction was refused"),
+            }
+            snapshot = fresh;
+        }
+    }
+}

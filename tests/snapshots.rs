@@ -1,7 +1,8 @@
 //! Published snapshots (issue 16, item 3): queries during an ingest see one
 //! whole snapshot each, older or newer, never a mix and never a partial
 //! one; a task that says it succeeded has its motions in queries; the
-//! index comes back from its document records after a restart.
+//! index comes back from its document records after a restart, equal to
+//! the snapshot the publisher updated change by change.
 
 mod common;
 
@@ -49,6 +50,19 @@ async fn found(app: &App, example: &str) -> HashSet<String> {
             h["motion_id"].as_str().unwrap().to_string()
         })
         .collect()
+}
+
+/// The hits of a query by a stored motion, in their order.
+async fn answer(app: &App, example: &str, mode: &str) -> Value {
+    let (s, r) = app
+        .post_json(
+            "/v1/queries",
+            json!({"example": {"motion_id": example, "to_frame": 40}, "mode": mode, "limit": 1000}),
+        )
+        .await;
+    assert_eq!(s, 200, "{r}");
+    assert!(r["n_hits"].as_u64().unwrap() > 1, "{r}");
+    r["hits"].clone()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -107,10 +121,29 @@ async fn queries_during_an_ingest_see_whole_snapshots_that_only_grow() {
     assert_eq!(s, 204);
     assert!(!found(&app, &example).await.contains(&stored[3]));
 
+    // The snapshot the publisher kept updating (deltas: added, removed)
+    // answers as the one built anew from the records at open.
+    let updated = app.engine.searcher();
+    assert_eq!(updated.documents().len(), 40);
+    let mut answers = Vec::new();
+    for ex in [&stored[0], &stored[17], &stored[40]] {
+        for mode in ["exact", "fuzzy", "adaptive"] {
+            answers.push(answer(&app, ex, mode).await);
+        }
+    }
+
     // Restarted: the index comes back from its records, whole.
     let app = Arc::try_unwrap(app).ok().expect("the only handle");
     app.close().await;
     let app = App::open(App::config(dir.path(), |_| {}));
+    assert_eq!(app.engine.searcher().documents(), updated.documents());
+    let mut k = 0;
+    for ex in [&stored[0], &stored[17], &stored[40]] {
+        for mode in ["exact", "fuzzy", "adaptive"] {
+            assert_eq!(answer(&app, ex, mode).await, answers[k], "{mode} by {ex}");
+            k += 1;
+        }
+    }
     let back = found(&app, &example).await;
     assert_eq!(back.len(), 40);
     assert!(!back.contains(&stored[3]));

@@ -205,6 +205,8 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
         snapshot_bytes as f64 / 1e6
     );
 
+    snapshot_updates(&index, &searcher, &matrices[0], a.repeat.max(1))?;
+
     // the same feature sequences for the linear scan
     let seqs: Vec<Vec<(u32, Vec<u32>)>> = index
         .parts()
@@ -510,4 +512,51 @@ fn frames_of(acc: Option<Vec<Hit>>) -> HitSet {
         .iter()
         .map(|h| (h.doc, h.start_frame, h.end_frame))
         .collect()
+}
+
+/// The published snapshot's update ([`Searcher::updated`]) against a build
+/// anew ([`MotionIndex::searcher`]), on a copy of the index: one document
+/// added, one removed. Times the fastest of `repeat` runs, with the slowest.
+fn snapshot_updates(
+    index: &MotionIndex,
+    searcher: &Searcher,
+    extra: &FeatureMatrix,
+    repeat: usize,
+) -> anyhow::Result<()> {
+    let time = |f: &dyn Fn() -> Searcher| {
+        let mut t: Vec<f64> = (0..repeat)
+            .map(|_| {
+                let t = Instant::now();
+                std::hint::black_box(f());
+                t.elapsed().as_secs_f64()
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        (t[0], t[t.len() - 1])
+    };
+    let mut changed = index.clone();
+    changed.add_motion("extra", extra)?;
+    let delta = changed.delta_since(searcher).context("same layout")?;
+    let (anew, anew_max) = time(&|| changed.searcher());
+    let (add, add_max) = time(&|| searcher.updated(&delta).expect("an append applies"));
+    anyhow::ensure!(
+        searcher.updated(&delta).as_ref() == Some(&changed.searcher()),
+        "the updated snapshot differs from the one built anew"
+    );
+    let mut removed = index.clone();
+    let first = *index.documents().keys().next().context("documents")?;
+    removed.remove(first);
+    let delta = removed.delta_since(searcher).context("same layout")?;
+    let (del, del_max) = time(&|| searcher.updated(&delta).expect("a removal applies"));
+    println!(
+        "snapshot: built anew {:.1} ms (slowest {:.1}); updated, 1 document added ({} frames at 120 Hz) {:.1} ms (slowest {:.1}), 1 removed {:.1} ms (slowest {:.1}); fastest of {repeat}",
+        anew * 1e3,
+        anew_max * 1e3,
+        extra.n_frames(),
+        add * 1e3,
+        add_max * 1e3,
+        del * 1e3,
+        del_max * 1e3,
+    );
+    Ok(())
 }

@@ -48,6 +48,8 @@ pub struct Engine {
     publisher: Arc<tokio::sync::Notify>,
     /// Whether the publisher runs (else changes publish at once).
     publisher_running: AtomicBool,
+    /// Held by [`Engine::publish`]: one snapshot is built at a time.
+    publishing: parking_lot::Mutex<()>,
     /// Permits of the `ingest.workers` task workers.
     workers: Arc<tokio::sync::Semaphore>,
     /// MiB of request bodies being read and parsed (`ingest.max_inflight_mb`).
@@ -188,6 +190,7 @@ impl Engine {
             published_gen,
             publisher: Arc::new(tokio::sync::Notify::new()),
             publisher_running: AtomicBool::new(false),
+            publishing: parking_lot::Mutex::new(()),
             workers,
             inflight,
             running: Running::default(),
@@ -551,7 +554,11 @@ impl Engine {
                 Err(e) => report.skipped.push((id, ingest::public_message(&e))),
             }
         }
-        *self.write_index() = query::open_index(&self.store, true)?;
+        {
+            let rebuilt = query::open_index(&self.store, true)?;
+            let mut st = self.write_index();
+            *st = rebuilt.succeeding(&st);
+        }
         self.changed();
         self.store.flush()?;
         Ok(report)

@@ -54,7 +54,13 @@ pub(super) struct IndexState {
     names: HashMap<String, String>,
     /// Changes so far; a snapshot is up to date when it has this number.
     generation: u64,
+    /// Which index this is: a new one (opened, rebuilt) gets a new epoch,
+    /// and a snapshot of another epoch is built anew rather than updated.
+    pub(super) epoch: u64,
 }
+
+/// The epochs handed out ([`IndexState::epoch`]).
+static EPOCHS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl IndexState {
     fn from_index(index: MotionIndex, names: HashMap<String, String>) -> IndexState {
@@ -68,16 +74,25 @@ impl IndexState {
             doc_of,
             names,
             generation: 1,
+            epoch: EPOCHS.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         }
     }
 
-    /// The query snapshot of this state.
+    /// Continues the generations of `before` (an index state this one
+    /// replaces), so that those waiting for a snapshot wait for this one.
+    pub(super) fn succeeding(mut self, before: &IndexState) -> IndexState {
+        self.generation = before.generation + 1;
+        self
+    }
+
+    /// The query snapshot of this state, built anew.
     pub(super) fn snapshot(&self) -> Snapshot {
         Snapshot {
             searcher: Arc::new(self.index.searcher()),
             names: Arc::new(self.names.clone()),
             doc_of: Arc::new(self.doc_of.clone()),
             generation: self.generation,
+            epoch: self.epoch,
         }
     }
 }
@@ -96,6 +111,9 @@ pub struct Snapshot {
     /// The generation of the writer's index state it shows (it counts
     /// committed changes).
     pub generation: u64,
+    /// The epoch of that index state ([`IndexState::epoch`]): snapshots
+    /// of one epoch give a document id to one document only.
+    pub epoch: u64,
 }
 
 /// The index of a store: from its document records when they agree with
@@ -389,23 +407,75 @@ impl Engine {
     }
 
     /// Builds and publishes the snapshot of the current index state unless
-    /// the published one is up to date (CPU work). Writers wait meanwhile;
-    /// queries never do: they go on with the snapshot published before.
+    /// the published one is up to date (CPU work). Under the writer lock it
+    /// only takes what changed since the published snapshot
+    /// ([`MotionIndex::delta_since`]: the documents removed, the documents
+    /// added with their segments) and the name tables; the new snapshot is
+    /// then built from the published one outside the lock
+    /// ([`Searcher::updated`]), so writers wait for neither. A new index
+    /// (opened, rebuilt: another epoch), or a change the update cannot
+    /// apply, is built anew from a copy of the index taken under the lock.
+    /// Queries never wait: they go on with the snapshot published before.
     pub(super) fn publish(&self) {
         let t0 = std::time::Instant::now();
-        let st = self.write_index();
-        if self.published.load().generation == st.generation {
-            return;
+        // one publisher at a time, so that snapshots are published in
+        // generation order
+        let _publishing = self.publishing.lock();
+        let old = self.published.load_full();
+        enum Work {
+            Update(crate::index::IndexDelta),
+            Build(Box<MotionIndex>),
         }
-        faults::hit("index.write_locked");
-        let snap = st.snapshot();
-        drop(st);
-        let (generation, docs) = (snap.generation, snap.searcher.documents().len());
-        self.published.store(Arc::new(snap));
+        let take = |update: bool| {
+            let st = self.write_index();
+            if old.generation == st.generation {
+                return None;
+            }
+            faults::hit("index.write_locked");
+            let delta = (update && old.epoch == st.epoch)
+                .then(|| st.index.delta_since(&old.searcher))
+                .flatten();
+            let work = match delta {
+                Some(d) => Work::Update(d),
+                None => Work::Build(Box::new(st.index.clone())),
+            };
+            let names = Arc::new(st.names.clone());
+            let doc_of = Arc::new(st.doc_of.clone());
+            Some((work, names, doc_of, st.generation, st.epoch))
+        };
+        let Some((mut work, mut names, mut doc_of, mut generation, mut epoch)) = take(true) else {
+            return;
+        };
+        let locked_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let (searcher, how) = loop {
+            match work {
+                Work::Update(delta) => match old.searcher.updated(&delta) {
+                    Some(s) => {
+                        let how = format!("+{} -{}", delta.n_added(), delta.n_removed());
+                        break (s, how);
+                    }
+                    None => match take(false) {
+                        Some(t) => (work, names, doc_of, generation, epoch) = t,
+                        None => return,
+                    },
+                },
+                Work::Build(index) => break (index.searcher(), "built anew".to_string()),
+            }
+        };
+        let docs = searcher.documents().len();
+        self.published.store(Arc::new(Snapshot {
+            searcher: Arc::new(searcher),
+            names,
+            doc_of,
+            generation,
+            epoch,
+        }));
         self.published_gen.send_replace(generation);
         tracing::debug!(
             generation,
             motions = docs,
+            change = %how,
+            locked_ms,
             ms = t0.elapsed().as_secs_f64() * 1e3,
             "snapshot published"
         );

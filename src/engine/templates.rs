@@ -24,10 +24,11 @@
 //!
 //! Retrieval over the whole store reads the 30 Hz rows of indexed motions
 //! from the index snapshot ([`Engine::searcher`]), which holds them segment
-//! by segment: rebuilt from it once per snapshot and kept (up to
-//! `MAX_CACHED_ROWS`), they are the rows the store's feature matrices
-//! decimate to, bit for bit. Only motions the snapshot does not have yet
-//! (just stored) are read from the store.
+//! by segment: rebuilt from it and kept per motion (up to
+//! `MAX_CACHED_ROWS`; after a change only the added motions' rows are
+//! built, the others are taken from the rows kept before), they are the
+//! rows the store's feature matrices decimate to, bit for bit. Only motions
+//! the snapshot does not have yet (just stored) are read from the store.
 
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
@@ -330,13 +331,17 @@ impl TemplateSnapshot {
 const MAX_CACHED_ROWS: usize = 8 << 20;
 
 /// The 30 Hz feature rows of the motions of one index snapshot, by motion
-/// id, rebuilt from its segments once (at the first whole-store retrieval
-/// after the snapshot changed) rather than by every retrieval.
+/// id, built from its segments at the first whole-store retrieval after
+/// the snapshot changed (the added motions only) rather than by every
+/// retrieval.
 #[derive(Debug)]
 struct IndexedRows {
     /// The snapshot they come from (weak: an old snapshot is not kept
     /// alive, while its address cannot be reused).
     searcher: std::sync::Weak<Searcher>,
+    /// Its index epoch: rows are taken over only within one epoch, where a
+    /// document id names one document.
+    epoch: u64,
     by_motion: HashMap<String, IndexedMotion>,
 }
 
@@ -345,13 +350,22 @@ struct IndexedMotion {
     doc: DocId,
     info: DocInfo,
     /// `None` beyond [`MAX_CACHED_ROWS`].
-    rows: Option<Vec<u64>>,
+    rows: Option<Arc<Vec<u64>>>,
 }
 
 impl IndexedRows {
     /// The rows of `searcher`'s motions, of the first ones (by document)
-    /// while they add up to at most `budget` rows.
-    fn of(searcher: &Arc<Searcher>, mut budget: usize) -> IndexedRows {
+    /// while they add up to at most `budget` rows. The rows of a document
+    /// that `before` (the rows of an earlier snapshot) holds with the same
+    /// information are taken from it, so after a change only the added
+    /// documents' rows are built.
+    fn of(
+        searcher: &Arc<Searcher>,
+        epoch: u64,
+        mut budget: usize,
+        before: Option<&IndexedRows>,
+    ) -> IndexedRows {
+        let before = before.filter(|b| b.epoch == epoch);
         use rayon::prelude::*;
         let docs: Vec<(DocId, &DocInfo, bool)> = searcher
             .documents()
@@ -368,8 +382,15 @@ impl IndexedRows {
         let by_motion = docs
             .into_par_iter()
             .map(|(doc, info, keep)| {
-                let rows = (keep && info.n_frames_30 > 0)
-                    .then(|| searcher.frame_rows(doc, 0, info.n_frames_30 - 1));
+                let kept = before
+                    .and_then(|b| b.by_motion.get(&info.name))
+                    .filter(|m| m.doc == doc && m.info == *info)
+                    .and_then(|m| m.rows.clone());
+                let rows = (keep && info.n_frames_30 > 0).then(|| {
+                    kept.unwrap_or_else(|| {
+                        Arc::new(searcher.frame_rows(doc, 0, info.n_frames_30 - 1))
+                    })
+                });
                 let m = IndexedMotion {
                     doc,
                     info: info.clone(),
@@ -380,6 +401,7 @@ impl IndexedRows {
             .collect();
         IndexedRows {
             searcher: Arc::downgrade(searcher),
+            epoch,
             by_motion,
         }
     }
@@ -428,11 +450,17 @@ impl TemplateCache {
     /// The rows of `searcher`'s motions, built now when those kept are of
     /// another snapshot (two retrievals racing after a change may both
     /// build them; the last one is kept).
-    fn rows_of(&self, searcher: &Arc<Searcher>) -> Arc<IndexedRows> {
-        if let Some(r) = self.rows.lock().as_ref().filter(|r| r.is_of(searcher)) {
+    fn rows_of(&self, searcher: &Arc<Searcher>, epoch: u64) -> Arc<IndexedRows> {
+        let before = self.rows.lock().clone();
+        if let Some(r) = before.as_ref().filter(|r| r.is_of(searcher)) {
             return r.clone();
         }
-        let r = Arc::new(IndexedRows::of(searcher, MAX_CACHED_ROWS));
+        let r = Arc::new(IndexedRows::of(
+            searcher,
+            epoch,
+            MAX_CACHED_ROWS,
+            before.as_deref(),
+        ));
         *self.rows.lock() = Some(r.clone());
         r
     }
@@ -985,8 +1013,9 @@ impl Engine {
         )?;
         cancel.check()?;
         let (rec, matcher) = (&ts.preps[0].rec, &ts.preps[0].matcher);
-        let searcher = self.searcher();
-        let indexed = self.template_cache.rows_of(&searcher);
+        let snapshot = self.snapshot();
+        let searcher = snapshot.searcher.clone();
+        let indexed = self.template_cache.rows_of(&searcher, snapshot.epoch);
         let mut hits: Vec<TemplateHit> = Vec::new();
         let params = HitParams::with_tau(tau);
         use rayon::prelude::*;
@@ -998,7 +1027,7 @@ impl Engine {
                     cancel.check()?;
                     let rows: Cow<[u64]> = match indexed.by_motion.get(&m.id) {
                         Some(im) if indexed_as(&im.info, m) => match &im.rows {
-                            Some(r) => Cow::Borrowed(r),
+                            Some(r) => Cow::Borrowed(r.as_slice()),
                             None => {
                                 Cow::Owned(searcher.frame_rows(im.doc, 0, im.info.n_frames_30 - 1))
                             }
@@ -1184,34 +1213,54 @@ mod tests {
         let rows = |r: &IndexedRows, s: &Searcher, name: &str| {
             let m = &r.by_motion[name];
             let want = s.frame_rows(m.doc, 0, m.info.n_frames_30 - 1);
-            assert_eq!(m.rows.as_ref(), Some(&want));
+            assert_eq!(m.rows.as_deref(), Some(&want));
             want
         };
         let s1 = index(0x9e37_79b9_7f4a_7c15);
-        let r1 = cache.rows_of(&s1);
+        let r1 = cache.rows_of(&s1, 1);
         assert!(
-            Arc::ptr_eq(&r1, &cache.rows_of(&s1)),
+            Arc::ptr_eq(&r1, &cache.rows_of(&s1, 1)),
             "kept for its snapshot"
         );
         let a1 = rows(&r1, &s1, "a");
         assert_eq!(a1.len(), 10);
         let s2 = index(0x2545_f491_4f6c_dd1d);
-        let r2 = cache.rows_of(&s2);
+        // another epoch: the same documents' rows are not taken over
+        let r2 = cache.rows_of(&s2, 2);
         assert!(!Arc::ptr_eq(&r1, &r2));
         assert_ne!(rows(&r2, &s2, "a"), a1);
         drop((r1, r2, s1));
         for _ in 0..20 {
             let s = index(0x9e37_79b9_7f4a_7c15);
-            let r = cache.rows_of(&s);
+            let r = cache.rows_of(&s, 3);
             assert!(r.is_of(&s) && !r.is_of(&s2));
             assert_eq!(rows(&r, &s, "a"), a1);
         }
         let s = index(3);
         // a: 10 rows at 30 Hz, b: 7, c: 2
-        let r = IndexedRows::of(&s, 10 + 2);
+        let r = IndexedRows::of(&s, 4, 10 + 2, None);
         rows(&r, &s, "a");
         assert!(r.by_motion["b"].rows.is_none(), "beyond the budget");
         rows(&r, &s, "c");
+
+        // Within an epoch, a later snapshot takes over the rows of the
+        // documents it shares with an earlier one and builds the added ones.
+        let mut ix = crate::index::MotionIndex::standard();
+        let fm = |n: u64, seed: u64| {
+            let rows = (0..n)
+                .map(|t| (t / 3).wrapping_mul(seed) & set.mask())
+                .collect();
+            FeatureMatrix::from_rows(120.0, rows, set.mask(), set.mirror_permutation())
+        };
+        ix.add_motion("a", &fm(40, 7)).unwrap();
+        let before = Arc::new(ix.searcher());
+        ix.add_motion("d", &fm(16, 11)).unwrap();
+        let after = Arc::new(ix.searcher());
+        let (ra, rb) = (cache.rows_of(&before, 9), cache.rows_of(&after, 9));
+        let shared = |r: &IndexedRows| r.by_motion["a"].rows.clone().unwrap();
+        assert!(Arc::ptr_eq(&shared(&ra), &shared(&rb)), "taken over");
+        rows(&rb, &after, "a");
+        rows(&rb, &after, "d");
     }
 
     #[test]

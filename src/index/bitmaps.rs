@@ -38,13 +38,27 @@ dispatch! {
 
 /// The bit columns (module docs). Ids ≥ the id space are zero in every
 /// column, so a window running off the end never matches.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub(crate) struct BitColumns {
     n_words: usize,
     valid: Vec<u64>,
     /// Column b at `b * (n_words + 1) ..`, `n_words` words and one zero
     /// word of padding (so is `valid`), for shifted reads one word ahead.
     columns: Vec<u64>,
+}
+
+/// Sets id `id` in `valid` and in the columns (`stride` words apart) of
+/// the bits of its code `c`.
+#[inline]
+fn set_code(valid: &mut [u64], columns: &mut [u64], stride: usize, id: usize, c: u32) {
+    let (w, bit) = (id / 64, 1u64 << (id % 64));
+    valid[w] |= bit;
+    let mut rest = c;
+    while rest != 0 {
+        let b = rest.trailing_zeros() as usize;
+        columns[b * stride + w] |= bit;
+        rest &= rest - 1;
+    }
 }
 
 impl BitColumns {
@@ -59,13 +73,51 @@ impl BitColumns {
             if c == gap {
                 continue;
             }
-            let (w, bit) = (id / 64, 1u64 << (id % 64));
-            valid[w] |= bit;
-            let mut rest = c;
-            while rest != 0 {
-                let b = rest.trailing_zeros() as usize;
-                columns[b * stride + w] |= bit;
-                rest &= rest - 1;
+            set_code(&mut valid, &mut columns, stride, id, c);
+        }
+        BitColumns {
+            n_words,
+            valid,
+            columns,
+        }
+    }
+
+    /// The columns after the ids in `changed` took the codes they have in
+    /// `codes` (which may cover a larger id space than `self`): equal to
+    /// [`BitColumns::new`] of `codes`, when every id whose code differs
+    /// from the one `self` was built from lies in `changed`. The unchanged
+    /// words are copied; linear in the words and the changed ids.
+    pub(crate) fn updated(
+        &self,
+        codes: &[u32],
+        n_bits: u32,
+        gap: u32,
+        changed: &[std::ops::Range<u32>],
+    ) -> BitColumns {
+        let n_words = codes.len().div_ceil(64);
+        // the words kept (all of them: the id space only grows)
+        let kept = self.n_words.min(n_words);
+        let (old_stride, stride) = (self.n_words + 1, n_words + 1);
+        let mut valid = vec![0u64; stride];
+        valid[..kept].copy_from_slice(&self.valid[..kept]);
+        let mut columns = vec![0u64; stride * n_bits as usize];
+        if kept > 0 && self.columns.len() >= old_stride * n_bits as usize {
+            for b in 0..n_bits as usize {
+                columns[b * stride..b * stride + kept]
+                    .copy_from_slice(&self.columns[b * old_stride..b * old_stride + kept]);
+            }
+        }
+        for r in changed {
+            let ids = r.start as usize..r.end as usize;
+            for (id, &c) in ids.clone().zip(&codes[ids]) {
+                let (w, bit) = (id / 64, 1u64 << (id % 64));
+                valid[w] &= !bit;
+                for b in 0..n_bits as usize {
+                    columns[b * stride + w] &= !bit;
+                }
+                if c != gap {
+                    set_code(&mut valid, &mut columns, stride, id, c);
+                }
             }
         }
         BitColumns {

@@ -65,7 +65,7 @@ pub use codec::{FORMAT_VERSION, OLDEST_SUPPORTED_VERSION};
 pub use error::{IndexError, QueryError};
 pub use lists::{DocSegments, InvertedIndex};
 pub use motion_index::{
-    combine_and, DocInfo, Hit, MotionIndex, Searcher, SegmentRange, MAX_SUB_INDICES,
+    combine_and, DocInfo, Hit, IndexDelta, MotionIndex, Searcher, SegmentRange, MAX_SUB_INDICES,
 };
 pub use query::{
     BodyPart, CodeSet, DtwRerank, FeatureMask, FuzzyQuery, Mode, PartialVector, Query, QueryPart,

@@ -9,7 +9,7 @@ use crate::features::{FeatureMatrix, SubIndex};
 use crate::segment::BitProjection;
 
 use super::error::{IndexError, QueryError};
-use super::lists::InvertedIndex;
+use super::lists::{DocSegments, InvertedIndex};
 use super::query::{Mode, Query, QueryPart};
 use super::rank::dtw_score;
 use super::searcher::{Plan, SegmentHit, SubIndexSearcher};
@@ -213,6 +213,62 @@ impl MotionIndex {
         &self.parts
     }
 
+    /// What changed since `searcher` was built from this index (an earlier
+    /// state of it): the documents it has that this index no longer has (or
+    /// has with other information), and the documents this index has that
+    /// it does not, with their segment tables. Linear in the number of
+    /// documents, plus the added documents' segments; `None` when the
+    /// layouts differ.
+    pub fn delta_since(&self, searcher: &Searcher) -> Option<IndexDelta> {
+        if searcher.layout != self.layout() {
+            return None;
+        }
+        let mut removed = Vec::new();
+        let mut added = Vec::new();
+        let (mut old, mut new) = (searcher.docs.iter().peekable(), self.docs.iter().peekable());
+        loop {
+            match (old.peek(), new.peek()) {
+                (None, None) => break,
+                (Some((d, _)), None) => {
+                    removed.push(**d);
+                    old.next();
+                }
+                (None, Some(_)) => added.push(new.next().expect("peeked")),
+                (Some((a, ia)), Some((b, ib))) => {
+                    if a < b {
+                        removed.push(**a);
+                        old.next();
+                    } else if b < a {
+                        added.push(new.next().expect("peeked"));
+                    } else {
+                        if ia != ib {
+                            removed.push(**a);
+                            added.push((*b, *ib));
+                        }
+                        old.next();
+                        new.next();
+                    }
+                }
+            }
+        }
+        let added = added
+            .into_iter()
+            .map(|(&d, info)| {
+                let segs = self
+                    .parts
+                    .iter()
+                    .map(|p| p.document(d).cloned())
+                    .collect::<Option<Vec<_>>>()?;
+                Some((d, info.clone(), segs))
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(IndexDelta {
+            removed,
+            added,
+            id_spaces: self.parts.iter().map(|p| p.id_space()).collect(),
+        })
+    }
+
     /// An immutable snapshot for queries. The sub-indices' searchers and
     /// the document table are built in parallel (rayon; each is built the
     /// same way whatever the thread, and collected in sub-index order).
@@ -230,8 +286,32 @@ impl MotionIndex {
     }
 }
 
+/// What changed in a [`MotionIndex`] since a [`Searcher`] was built from
+/// it ([`MotionIndex::delta_since`]): the documents taken out, and the
+/// documents put in with their segment tables. It owns what it needs, so a
+/// writer can take it under its lock and [`Searcher::updated`] can run
+/// after the lock is released.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IndexDelta {
+    removed: Vec<DocId>,
+    added: Vec<(DocId, DocInfo, Vec<DocSegments>)>,
+    id_spaces: Vec<u32>,
+}
+
+impl IndexDelta {
+    /// Documents taken out.
+    pub fn n_removed(&self) -> usize {
+        self.removed.len()
+    }
+
+    /// Documents put in.
+    pub fn n_added(&self) -> usize {
+        self.added.len()
+    }
+}
+
 /// A query snapshot of a [`MotionIndex`].
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Searcher {
     layout: Vec<BitProjection>,
     parts: Vec<SubIndexSearcher>,
@@ -239,6 +319,48 @@ pub struct Searcher {
 }
 
 impl Searcher {
+    /// This snapshot with `delta` applied: equal to [`MotionIndex::searcher`]
+    /// of the changed index, built from this one by
+    /// [`SubIndexSearcher::updated`] (the sub-indices in parallel). `None`
+    /// when the delta does not apply to it (another layout; the index was
+    /// compacted or rebuilt since): build the snapshot anew.
+    pub fn updated(&self, delta: &IndexDelta) -> Option<Searcher> {
+        use rayon::prelude::*;
+        if delta.id_spaces.len() != self.parts.len()
+            || delta.added.iter().any(|a| a.2.len() != self.parts.len())
+        {
+            return None;
+        }
+        let (parts, docs) = rayon::join(
+            || {
+                self.parts
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        let added: Vec<(DocId, &DocSegments)> =
+                            delta.added.iter().map(|a| (a.0, &a.2[i])).collect();
+                        p.updated(&delta.removed, &added, delta.id_spaces[i])
+                    })
+                    .collect::<Option<Vec<_>>>()
+            },
+            || {
+                let mut docs = self.docs.clone();
+                for d in &delta.removed {
+                    docs.remove(d);
+                }
+                for (d, info, _) in &delta.added {
+                    docs.insert(*d, info.clone());
+                }
+                docs
+            },
+        );
+        Some(Searcher {
+            layout: self.layout.clone(),
+            parts: parts?,
+            docs,
+        })
+    }
+
     /// The sub-index projections.
     pub fn layout(&self) -> &[BitProjection] {
         &self.layout

@@ -81,7 +81,7 @@ pub enum Plan {
 }
 
 /// An immutable, query-ready snapshot of one [`InvertedIndex`](super::InvertedIndex).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct SubIndexSearcher {
     n_bits: u32,
     codes: Vec<u32>,
@@ -104,6 +104,49 @@ pub struct SubIndexSearcher {
 #[inline]
 fn pair_key(a: u32, b: u32) -> u64 {
     (a as u64) << 32 | b as u64
+}
+
+/// Sorted lists given as (keys, offsets, postings) — list i is
+/// `postings[offsets[i]..offsets[i + 1]]` — merged with `added` (sorted
+/// (key, id) pairs whose ids are larger than every id of the lists): each
+/// list keeps its ids that pass `keep` (all without it) followed by its
+/// added ids; lists left empty are dropped.
+fn merge_lists<K: Ord + Copy>(
+    (keys, offsets, postings): (&[K], &[u32], &[u32]),
+    added: &[(K, u32)],
+    keep: Option<&dyn Fn(u32) -> bool>,
+) -> (Vec<K>, Vec<u32>, Vec<u32>) {
+    let mut out_keys = Vec::with_capacity(keys.len());
+    let mut out_offsets = Vec::with_capacity(offsets.len() + 1);
+    let mut out = Vec::with_capacity(postings.len() + added.len());
+    out_offsets.push(0u32);
+    let (mut i, mut j) = (0usize, 0usize);
+    loop {
+        let key = match (keys.get(i), added.get(j)) {
+            (Some(&a), Some(&(b, _))) => a.min(b),
+            (Some(&a), None) => a,
+            (None, Some(&(b, _))) => b,
+            (None, None) => break,
+        };
+        let at = out.len();
+        if keys.get(i) == Some(&key) {
+            let list = &postings[offsets[i] as usize..offsets[i + 1] as usize];
+            match keep {
+                Some(keep) => out.extend(list.iter().copied().filter(|&id| keep(id))),
+                None => out.extend_from_slice(list),
+            }
+            i += 1;
+        }
+        while j < added.len() && added[j].0 == key {
+            out.push(added[j].1);
+            j += 1;
+        }
+        if out.len() > at {
+            out_keys.push(key);
+            out_offsets.push(out.len() as u32);
+        }
+    }
+    (out_keys, out_offsets, out)
 }
 
 /// Relative cost of one pass of the bitmap plans over one word (64 ids),
@@ -196,6 +239,136 @@ impl SubIndexSearcher {
             spans,
             by_doc,
         }
+    }
+
+    /// This snapshot after the documents `removed` were taken out of its
+    /// index and the documents `added` (their segment tables) were put in,
+    /// for an index whose id space is now `id_space`: equal to
+    /// [`SubIndexSearcher::new`] of the changed index, but built by copying
+    /// the unchanged arrays — each list and pair list keeps its order, the
+    /// added ids are larger than all of them and go at its end — so the cost
+    /// is linear in the snapshot's size (a few memory passes, no sorting of
+    /// the old lists) plus O(s log s) in the s added segments.
+    ///
+    /// `None` when the change cannot be applied this way: an added
+    /// document's ids lie inside this snapshot's id space (the index was
+    /// compacted or rebuilt since), overlap another's or exceed `id_space`;
+    /// a removed document this snapshot does not have; a document given
+    /// twice. The caller then builds the snapshot anew.
+    pub fn updated(
+        &self,
+        removed: &[DocId],
+        added: &[(DocId, &super::DocSegments)],
+        id_space: u32,
+    ) -> Option<SubIndexSearcher> {
+        let (old_n, n) = (self.codes.len(), id_space as usize);
+        if n < old_n {
+            return None;
+        }
+        let mut removed: Vec<DocId> = removed.to_vec();
+        removed.sort_unstable();
+        if removed.windows(2).any(|w| w[0] == w[1]) {
+            return None;
+        }
+        // one allocation and one copy each (a clone would be grown again)
+        let extended = |v: &[u32], fill: u32| {
+            let mut out = Vec::with_capacity(n);
+            out.extend_from_slice(v);
+            out.resize(n, fill);
+            out
+        };
+        let mut codes = extended(&self.codes, GAP);
+        let mut starts = extended(&self.starts, 0);
+        let mut lens = extended(&self.lens, 0);
+        let mut changed: Vec<std::ops::Range<u32>> = Vec::new();
+        for &doc in &removed {
+            let sp = *self.span(doc)?;
+            let r = sp.base as usize..(sp.base + sp.n_segments) as usize;
+            codes[r.clone()].fill(GAP);
+            starts[r.clone()].fill(0);
+            lens[r].fill(0);
+            changed.push(sp.base..sp.base + sp.n_segments);
+        }
+        let mut added: Vec<&(DocId, &super::DocSegments)> = added.iter().collect();
+        added.sort_unstable_by_key(|(_, e)| e.base);
+        let mut next_free = old_n;
+        let mut new_ids: Vec<(u32, u32)> = Vec::new();
+        let mut new_pairs: Vec<(u64, u32)> = Vec::new();
+        let mut spans: Vec<DocSpan> = self
+            .spans
+            .iter()
+            .filter(|sp| removed.binary_search(&sp.doc).is_err())
+            .copied()
+            .collect();
+        for (doc, e) in added {
+            let (base, len) = (e.base as usize, e.segments.len());
+            if base < next_free || base + len > n {
+                return None;
+            }
+            next_free = base + len;
+            for (i, sg) in e.segments.iter().enumerate() {
+                let id = base + i;
+                codes[id] = sg.code;
+                starts[id] = sg.start;
+                lens[id] = sg.len;
+                new_ids.push((sg.code, id as u32));
+                if i > 0 {
+                    new_pairs.push((pair_key(codes[id - 1], sg.code), id as u32 - 1));
+                }
+            }
+            changed.push(e.base..e.base + len as u32);
+            spans.push(DocSpan {
+                doc: *doc,
+                base: e.base,
+                n_segments: len as u32,
+            });
+        }
+        let mut by_doc: Vec<u32> = (0..spans.len() as u32).collect();
+        by_doc.sort_unstable_by_key(|&i| spans[i as usize].doc);
+        if by_doc
+            .windows(2)
+            .any(|w| spans[w[0] as usize].doc == spans[w[1] as usize].doc)
+        {
+            return None;
+        }
+        // ids are unique, so sorting by (code, id) is deterministic
+        new_ids.sort_unstable();
+        new_pairs.sort_unstable();
+
+        // lists and pair lists: the old ones (without removed ids) merged
+        // by key with the added ids; emptied lists are dropped, as the
+        // index drops them
+        let alive = |id: u32| codes[id as usize] != GAP;
+        let filter = !removed.is_empty();
+        let (list_codes, list_offsets, postings) = merge_lists(
+            (&self.list_codes, &self.list_offsets, &self.postings),
+            &new_ids,
+            filter.then_some(&alive),
+        );
+        let (pair_keys, mut pair_offsets, pair_postings) = merge_lists(
+            (&self.pair_keys, &self.pair_offsets, &self.pair_postings),
+            &new_pairs,
+            filter.then_some(&alive),
+        );
+        if pair_keys.is_empty() {
+            pair_offsets.truncate(1);
+        }
+        Some(SubIndexSearcher {
+            n_bits: self.n_bits,
+            columns: self.columns.updated(&codes, self.n_bits, GAP, &changed),
+            codes,
+            starts,
+            lens,
+            list_codes,
+            list_lens: list_offsets.windows(2).map(|w| w[1] - w[0]).collect(),
+            list_offsets,
+            postings,
+            pair_keys,
+            pair_offsets,
+            pair_postings,
+            spans,
+            by_doc,
+        })
     }
 
     /// Bytes the snapshot holds (segment table, lists, pair lists, bit
