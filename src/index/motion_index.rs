@@ -286,6 +286,15 @@ impl MotionIndex {
     }
 }
 
+/// A query part's hits on its sub-index before fixed-length hits are made
+/// ([`Searcher::part_hits`]).
+enum PartHits {
+    /// The first segments of the windows (exact, fuzzy, k-mismatch).
+    Windows(Vec<u32>),
+    /// Adaptive hits.
+    Adaptive(Vec<SegmentHit>),
+}
+
 /// What changed in a [`MotionIndex`] since a [`Searcher`] was built from
 /// it ([`MotionIndex::delta_since`]): the documents taken out, and the
 /// documents put in with their segment tables. It owns what it needs, so a
@@ -393,6 +402,21 @@ impl Searcher {
         plan: Plan,
         allowed: Option<&[u64]>,
     ) -> Result<Vec<SegmentHit>, QueryError> {
+        Ok(match self.part_hits(part, mode, plan, allowed)? {
+            (s, PartHits::Windows(ids)) => s.window_hits(&part.query, &ids),
+            (_, PartHits::Adaptive(hits)) => hits,
+        })
+    }
+
+    /// [`Self::search_part_within`] before fixed-length hits are made: the
+    /// sub-index and the first segments of its windows, or its adaptive hits.
+    fn part_hits(
+        &self,
+        part: &QueryPart,
+        mode: Mode,
+        plan: Plan,
+        allowed: Option<&[u64]>,
+    ) -> Result<(&SubIndexSearcher, PartHits), QueryError> {
         let s = self
             .parts
             .get(part.sub_index)
@@ -412,7 +436,9 @@ impl Searcher {
                 s.exact_ids(&codes, plan, allowed)
             }
             Mode::Fuzzy => s.fuzzy_ids(q.positions(), plan, allowed),
-            Mode::Adaptive => return Ok(s.adaptive_within(q, plan, allowed)),
+            Mode::Adaptive => {
+                return Ok((s, PartHits::Adaptive(s.adaptive_within(q, plan, allowed))))
+            }
             Mode::Mismatch { k } => {
                 if k >= q.len() {
                     return Err(QueryError::TooManyMismatches {
@@ -424,7 +450,7 @@ impl Searcher {
                 s.mismatch_ids(q.positions(), k, plan, allowed)
             }
         };
-        Ok(s.window_hits(q, &ids))
+        Ok((s, PartHits::Windows(ids)))
     }
 
     /// The unranked hits of a query under a plan: the parts most selective
@@ -493,15 +519,32 @@ impl Searcher {
     /// given native frame ranges. A query of one part without re-ranking
     /// ranks that part's segment hits as they come (a third of a [`Hit`]'s
     /// bytes) and makes hits of the best only: for a broad mask that is
-    /// tens of thousands of hits never built.
+    /// tens of thousands of hits never built. Its fixed-length windows are
+    /// not even made into segment hits: they are scored into (key, id)
+    /// pairs and only the best become hits
+    /// ([`SubIndexSearcher::best_window_hits`]).
     pub fn search_top(&self, q: &Query, limit: usize) -> Result<(Vec<Hit>, usize), QueryError> {
         if let ([part], None) = (&q.parts[..], &q.rerank) {
             q.validate(&self.layout)?;
-            let mut seg = self.search_part_within(part, q.mode, Plan::Auto, None)?;
-            let total = seg.len();
-            keep_best(&mut seg, limit, |h| {
-                rank_key(h.score, h.doc, h.start_frame, h.end_frame)
-            });
+            let by_rank = |mut seg: Vec<SegmentHit>| {
+                keep_best(&mut seg, limit, |h| {
+                    rank_key(h.score, h.doc, h.start_frame, h.end_frame)
+                });
+                seg
+            };
+            let (seg, total) = match self.part_hits(part, q.mode, Plan::Auto, None)? {
+                // only the best windows are made into hits
+                (s, PartHits::Windows(ids)) if s.docs_in_id_order() => {
+                    (s.best_window_hits(&part.query, &ids, limit), ids.len())
+                }
+                (s, PartHits::Windows(ids)) => {
+                    (by_rank(s.window_hits(&part.query, &ids)), ids.len())
+                }
+                (_, PartHits::Adaptive(seg)) => {
+                    let total = seg.len();
+                    (by_rank(seg), total)
+                }
+            };
             let hits = seg
                 .iter()
                 .map(|h| self.with_native_range(self.to_hit(h, part.sub_index)))

@@ -98,12 +98,19 @@ pub struct SubIndexSearcher {
     spans: Vec<DocSpan>,
     /// Indices into `spans`, by document id.
     by_doc: Vec<u32>,
+    /// Whether `by_doc` is the identity ([`Self::docs_in_id_order`]).
+    docs_in_id_order: bool,
 }
 
 /// The key of a code pair (a, b) in the pair lists.
 #[inline]
 fn pair_key(a: u32, b: u32) -> u64 {
     (a as u64) << 32 | b as u64
+}
+
+/// Whether the permutation `by_doc` is the identity.
+fn in_id_order(by_doc: &[u32]) -> bool {
+    by_doc.iter().enumerate().all(|(i, &j)| i as u32 == j)
 }
 
 /// Sorted lists given as (keys, offsets, postings) — list i is
@@ -236,6 +243,7 @@ impl SubIndexSearcher {
             pair_keys,
             pair_offsets,
             pair_postings,
+            docs_in_id_order: in_id_order(&by_doc),
             spans,
             by_doc,
         }
@@ -366,6 +374,7 @@ impl SubIndexSearcher {
             pair_keys,
             pair_offsets,
             pair_postings,
+            docs_in_id_order: in_id_order(&by_doc),
             spans,
             by_doc,
         })
@@ -647,6 +656,56 @@ impl SubIndexSearcher {
                 self.hit_in(&self.spans[i], k, k + last, score)
             })
             .collect()
+    }
+
+    /// The best `limit` of [`Self::window_hits`]`(q, firsts)`, best first:
+    /// by score (descending), then segment id — which is the order by
+    /// (document, start frame) when documents lie in id order
+    /// ([`Self::docs_in_id_order`]; the caller checks). Only those `limit`
+    /// windows are made into hits: the others are scored into 12-byte keys
+    /// and selected in linear time, so a broad query's answer costs little
+    /// more than its hit set.
+    pub fn best_window_hits(
+        &self,
+        q: &FuzzyQuery,
+        firsts: &[u32],
+        limit: usize,
+    ) -> Vec<SegmentHit> {
+        let (d, last) = (q.durations(), q.len().saturating_sub(1) as u32);
+        // the rank key of a score in (0, 1]: smaller is better
+        let key = |score: f64| u64::MAX - score.max(0.0).to_bits();
+        let mut keyed: Vec<(u64, u32)> = if d.is_empty() && firsts.is_sorted() {
+            // every score is 1: the first ids are the best
+            firsts.iter().take(limit).map(|&k| (key(1.0), k)).collect()
+        } else {
+            let scorer = LengthScorer::new(d);
+            firsts
+                .iter()
+                .map(|&k| {
+                    let f = k as usize;
+                    (
+                        key(scorer.score(self.lens[f..f + d.len()].iter().copied())),
+                        k,
+                    )
+                })
+                .collect()
+        };
+        if limit < keyed.len() {
+            keyed.select_nth_unstable(limit);
+            keyed.truncate(limit);
+        }
+        keyed.sort_unstable();
+        keyed
+            .iter()
+            .map(|&(kk, k)| self.hit(k, k + last, f64::from_bits(u64::MAX - kk)))
+            .collect()
+    }
+
+    /// Whether the documents' segment ids ascend with their document ids
+    /// (true of every index built by adding documents, whose ids and bases
+    /// both grow, and of a compacted one).
+    pub fn docs_in_id_order(&self) -> bool {
+        self.docs_in_id_order
     }
 
     fn sync_score(&self, q: &FuzzyQuery, first: u32) -> f64 {
