@@ -1242,6 +1242,65 @@ fn build(a: &BuildArgs) -> anyhow::Result<()> {
 // ---------------------------------------------------------------------------
 // measure
 
+/// The DP work of annotating the long motion (`amc`, `asf`) with the
+/// stored templates `ids` and of classifying its native frames
+/// 1200..=1439, in this process on one core: each template as the server
+/// stores it (GET, quantised at its δ), its Δ curve over the motion's 30 Hz
+/// feature rows. Returns the fastest of `repeat` runs of each (seconds)
+/// and the annotation's cells.
+fn dp_work(
+    http: &reqwest::blocking::Client,
+    base: &str,
+    ids: &[&str],
+    amc: &[u8],
+    asf: &[u8],
+    repeat: usize,
+) -> anyhow::Result<(f64, u64, f64)> {
+    use crate::templates::matching::Scratch;
+    use crate::templates::{Matcher, MotionTemplate};
+    let mut matchers = Vec::new();
+    for id in ids {
+        let v: Value = http
+            .get(format!("{base}/v1/templates/{id}"))
+            .send()
+            .and_then(|r| r.json())
+            .with_context(|| format!("GET template {id}"))?;
+        let t = MotionTemplate::from_json_str(&v["template"].to_string())
+            .with_context(|| format!("template {id}"))?;
+        let delta = v["delta"].as_f64().context("the template's delta")?;
+        matchers.push(Matcher::new(&t.quantize(delta)));
+    }
+    use crate::mocap::load::{load_motion, standard_trajectories, Source};
+    let src = |name, bytes| Source { name, bytes };
+    let motion = load_motion(
+        src("long.amc", amc),
+        Some(src("long.asf", asf)),
+        &LoadOptions::default(),
+    )?;
+    let st = standard_trajectories(&motion.value, None)?;
+    let rows = crate::features::FeatureSet::standard()
+        .compute(&st)
+        .decimate_to(30.0);
+    let rows = rows.rows();
+    // native 1200..=1439 at 120 Hz: 30 Hz frames 300..=359
+    let clip = &rows[300.min(rows.len())..360.min(rows.len())];
+    let time = |rows: &[u64]| {
+        let (mut scratch, mut curve) = (Scratch::default(), Default::default());
+        (0..repeat)
+            .map(|_| {
+                let t = Instant::now();
+                for mt in &matchers {
+                    mt.curve_with(rows, &mut scratch, &mut curve);
+                    std::hint::black_box(&curve);
+                }
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let cells: u64 = matchers.iter().map(|m| (m.len() * rows.len()) as u64).sum();
+    Ok((time(rows), cells, time(clip)))
+}
+
 /// A JSON POST with its wall time.
 fn post(
     http: &reqwest::blocking::Client,
@@ -1555,7 +1614,7 @@ fn measure(a: &MeasureArgs) -> anyhow::Result<()> {
         }],
         skeleton: Some(crate::client::UploadFile {
             name: asf_name,
-            bytes: asf,
+            bytes: asf.clone(),
         }),
         label: Some("annotate-long".into()),
         fps: None,
@@ -1594,6 +1653,64 @@ fn measure(a: &MeasureArgs) -> anyhow::Result<()> {
         ms.push(t);
     }
     let min = ms.iter().copied().fold(f64::INFINITY, f64::min);
+    // the same annotation without its curves (hits only)
+    let mut hits_ms = Vec::new();
+    for _ in 0..a.repeat.max(1) {
+        let body =
+            json!({"motion_id": long_id, "template_ids": ids, "curve_step": 1_000_000_000u64});
+        let (status, v, t) = post(&http, &format!("{base}/v1/annotations"), &body)?;
+        if status != 200 {
+            bail!("annotation: status {status}: {v}");
+        }
+        hits_ms.push(t);
+    }
+    // a 2-second range of the long motion classified
+    let mut classify_ms = Vec::new();
+    for _ in 0..a.repeat.max(1) {
+        let body = json!({"motion_id": long_id, "from_frame": 1200, "to_frame": 1439, "template_ids": ids});
+        let (status, v, t) = post(&http, &format!("{base}/v1/classifications"), &body)?;
+        if status != 200 {
+            bail!("classification: status {status}: {v}");
+        }
+        classify_ms.push(t);
+    }
+    // their DP work, in this process in this run: the templates as the
+    // server stores them against the same 30 Hz rows, one core
+    let (dp_s, cells, clip_dp_s) = dp_work(&http, &base, &ids, &amc, &asf, a.repeat.max(1))?;
+    emit(
+        "annotation DP work",
+        format!("{:.1}", dp_s * 1e3),
+        "ms",
+        &format!(
+            "{cells} cells of subsequence DTW, in-process, one core, fastest of {} ({:.2e} cells/s); a 2-s clip vs the same templates {:.3} ms",
+            a.repeat.max(1),
+            cells as f64 / dp_s,
+            clip_dp_s * 1e3
+        ),
+    )?;
+    let hits_med = median(&mut hits_ms);
+    let classify_med = median(&mut classify_ms);
+    emit(
+        "annotate long motion, hits only",
+        format!("{hits_med:.1}"),
+        "ms",
+        &format!(
+            "curve_step 1e9: {:.2}× the DP work; with every curve value (below) {:.2}×",
+            hits_med / (dp_s * 1e3),
+            median(&mut ms.clone()) / (dp_s * 1e3)
+        ),
+    )?;
+    emit(
+        "classify a 2-s range",
+        format!("{classify_med:.2}"),
+        "ms",
+        &format!(
+            "vs {} templates, median of {}; {:.1}× its DP work",
+            ids.len(),
+            a.repeat.max(1),
+            classify_med / (clip_dp_s * 1e3)
+        ),
+    )?;
     emit(
         "annotate long motion",
         format!("{:.0}", median(&mut ms)),
