@@ -104,6 +104,39 @@ fn sync_dir(dir: &Path) -> Result<(), StoreError> {
         .map_err(io(dir))
 }
 
+/// Creates a directory and its missing ancestors durably: after each is
+/// created, the directory holding its entry is synced, so that a file
+/// synced inside it later cannot lose its path in a crash (POSIX makes a
+/// new directory entry durable only through its parent's sync; some file
+/// systems order it anyway, others do not). Existing directories cost one
+/// `stat`.
+pub(crate) fn create_dir_durably(dir: &Path) -> Result<(), StoreError> {
+    if dir.is_dir() {
+        return Ok(());
+    }
+    let mut missing = Vec::new();
+    let mut d = dir;
+    while !d.is_dir() {
+        missing.push(d);
+        match d.parent() {
+            Some(p) if !p.as_os_str().is_empty() => d = p,
+            _ => break,
+        }
+    }
+    for m in missing.iter().rev() {
+        match std::fs::create_dir(m) {
+            Ok(()) => {}
+            // created meanwhile by another writer, which syncs it too
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+            Err(e) => return Err(StoreError::from_io(m, e)),
+        }
+        if let Some(parent) = m.parent().filter(|p| !p.as_os_str().is_empty()) {
+            sync_dir(parent)?;
+        }
+    }
+    Ok(())
+}
+
 /// Removes a file and syncs its directory (a file already gone is not an
 /// error).
 fn remove_durably(path: &Path) -> Result<(), StoreError> {
@@ -164,7 +197,7 @@ impl Files {
     /// directories, and removes the temporary files an interrupted write left.
     pub fn open(root: &Path) -> Result<Files, StoreError> {
         for d in [root.to_path_buf(), root.join("records"), root.join("tasks")] {
-            std::fs::create_dir_all(&d).map_err(io(&d))?;
+            create_dir_durably(&d)?;
         }
         let mut files = Files {
             root: root.to_path_buf(),
@@ -247,8 +280,7 @@ impl Files {
         let _g = self.stripe(hash);
         let path = self.blob_path(hash);
         if !path.is_file() {
-            let dir = path.parent().expect("blob paths have a parent");
-            std::fs::create_dir_all(dir).map_err(io(dir))?;
+            create_dir_durably(path.parent().expect("blob paths have a parent"))?;
             write_atomic(&path, bytes, true)?;
         }
         pin();
@@ -528,6 +560,22 @@ impl Files {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn directories_created_at_once_from_many_threads() {
+        let dir = tempfile::tempdir().unwrap();
+        let deep = dir.path().join("a").join("b").join("c");
+        std::thread::scope(|s| {
+            for _ in 0..8 {
+                s.spawn(|| create_dir_durably(&deep).unwrap());
+            }
+        });
+        assert!(deep.is_dir());
+        create_dir_durably(&deep).unwrap();
+        // a file where a directory should be is an error, not a panic
+        std::fs::write(dir.path().join("f"), b"x").unwrap();
+        assert!(create_dir_durably(&dir.path().join("f").join("g")).is_err());
+    }
 
     #[test]
     fn the_same_blob_stored_at_once_from_many_threads() {

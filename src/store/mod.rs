@@ -340,7 +340,7 @@ impl Store {
         opts: OpenOptions,
         live: bool,
     ) -> Result<Store, StoreError> {
-        std::fs::create_dir_all(dir).map_err(|e| StoreError::from_io(dir, e))?;
+        files::create_dir_durably(dir)?;
         let min_free = opts.min_free_mb.saturating_mul(1 << 20);
         let free = free_bytes(dir)?;
         if free < min_free {
