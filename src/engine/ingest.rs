@@ -10,11 +10,17 @@
 //!    concurrent deletes) and the task file with its [`IngestSpec`] (synced),
 //! 4. answers 202.
 //!
-//! A fixed number of workers (`ingest.workers`) then run the tasks in order:
-//! each item is read back from its blob (checked against its hash), parsed,
-//! run through kinematics and features on the CPU pool and stored in one
-//! transaction with its sidecar record. After a crash, tasks still enqueued
-//! or processing run again at start-up ([`Engine::resume_tasks`]).
+//! Step 2 parses every file anyway, so it also runs kinematics and features
+//! and keeps each item's record and feature matrix in memory for its task
+//! ([`Computed`], within [`MAX_COMPUTED_FRAMES`]).
+//!
+//! A fixed number of workers (`ingest.workers`) then run the tasks in order,
+//! in batches stored in one group commit each: an item computed at accept
+//! is stored as it is; any other (beyond the budget, or a task resumed after
+//! a restart) is read back from its blob (checked against its hash), parsed
+//! and computed on the CPU pool, which gives the same record and bits.
+//! After a crash, tasks still enqueued or processing run again at start-up
+//! ([`Engine::resume_tasks`]).
 
 use std::sync::Arc;
 
@@ -68,6 +74,49 @@ struct Item {
     key: String,
     joint_map: Option<JointMap>,
 }
+
+impl Item {
+    /// Kinematics and the 39 features of the parsed motion.
+    fn compute(self) -> Result<Computed, crate::mocap::Error> {
+        let st = standard_trajectories(&self.motion, self.joint_map.as_ref())?;
+        drop(self.motion);
+        Ok(Computed {
+            rec: self.rec,
+            key: self.key,
+            features: FeatureSet::standard().compute(&st),
+        })
+    }
+}
+
+/// An item's record and features computed while its upload was checked
+/// (the file is parsed there anyway), handed to the task that stores it so
+/// that the task need not read the blob back and parse it again. Only the
+/// process that accepted the upload has them: a task resumed after a
+/// restart computes its items from their blobs, which gives the same
+/// record and bits (the same bytes through the same code).
+pub(super) struct Computed {
+    rec: MotionRecord,
+    key: String,
+    features: FeatureMatrix,
+}
+
+/// The items computed at accept of one task, by item index (`None`: not
+/// kept, the task computes it from its blob), and the frames they hold.
+#[derive(Default)]
+pub(super) struct ComputedTask {
+    items: Vec<Option<Computed>>,
+    skeleton_blob: Option<String>,
+    frames: usize,
+}
+
+/// Most frames whose computed features wait in memory for their tasks
+/// (8 bytes each: 128 MiB). Our choice: far more than the in-flight body
+/// budget's files hold (≈ 800 bytes per frame of AMC text), so during a bulk
+/// ingest every queued item's features are kept, while a queue of many
+/// large uploads cannot grow the server's memory without bound (items
+/// beyond it are computed by their task from their blobs, as after a
+/// restart).
+const MAX_COMPUTED_FRAMES: usize = 16 << 20;
 
 /// The options every file of an upload shares, parsed once.
 struct Shared<'a> {
@@ -276,8 +325,13 @@ impl Engine {
 
     /// Checks an upload: the request's fields, then every file, parsed
     /// one after the other (a parsed motion is dropped before the next one).
-    /// Returns the skeleton record and every file's SHA-256 (its blob name).
-    fn check_upload(&self, up: &Upload) -> Result<(Option<SkeletonRecord>, Vec<String>), Error> {
+    /// Returns the skeleton record, every file's SHA-256 (its blob name) and,
+    /// while [`MAX_COMPUTED_FRAMES`] allows, every file's record and
+    /// features ([`Computed`]).
+    fn check_upload(
+        &self,
+        up: &Upload,
+    ) -> Result<(Option<SkeletonRecord>, Vec<String>, ComputedTask), Error> {
         if up.motions.is_empty() {
             return Err(bad(
                 "missing_motion",
@@ -309,17 +363,70 @@ impl Engine {
         )?;
         let mut hashes = Vec::with_capacity(up.motions.len());
         let mut errors: Vec<FileError> = Vec::new();
+        let mut computed = ComputedTask {
+            skeleton_blob: sh.skeleton.as_ref().map(|s| s.1.blob.clone()),
+            ..ComputedTask::default()
+        };
         for f in &up.motions {
             let hash = sha256_hex(&f.bytes);
-            if let Err(e) = self.parse_item(&sh, &f.name, &f.bytes, &hash) {
-                errors.push(e);
+            match self.parse_item(&sh, &f.name, &f.bytes, &hash) {
+                Ok(item) if errors.is_empty() => {
+                    computed.items.push(self.compute_at_accept(item));
+                }
+                Ok(_) => {}
+                Err(e) => errors.push(e),
             }
             hashes.push(hash);
         }
         if !errors.is_empty() {
+            self.release_computed(&computed);
             return Err(Error::Uploads(errors));
         }
-        Ok((sh.skeleton.map(|(_, rec)| rec), hashes))
+        computed.frames = computed
+            .items
+            .iter()
+            .flatten()
+            .map(|c| c.features.n_frames())
+            .sum();
+        Ok((sh.skeleton.map(|(_, rec)| rec), hashes, computed))
+    }
+
+    /// An accepted item's record and features, when the memory budget
+    /// ([`MAX_COMPUTED_FRAMES`]) has room for them (taken from it here).
+    fn compute_at_accept(&self, item: Item) -> Option<Computed> {
+        use std::sync::atomic::Ordering;
+        let n = item.rec.n_frames;
+        let took = self
+            .computed_frames
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |f| {
+                (f + n <= MAX_COMPUTED_FRAMES).then_some(f + n)
+            })
+            .is_ok();
+        if !took {
+            return None;
+        }
+        match item.compute() {
+            Ok(c) => Some(c),
+            // the task reports it, from the blob, as it always would
+            Err(_) => {
+                self.computed_frames.fetch_sub(n, Ordering::SeqCst);
+                None
+            }
+        }
+    }
+
+    /// Gives the frames of computed items back to the budget.
+    fn release_computed(&self, c: &ComputedTask) {
+        let n: usize = c.items.iter().flatten().map(|c| c.rec.n_frames).sum();
+        self.computed_frames
+            .fetch_sub(n, std::sync::atomic::Ordering::SeqCst);
+    }
+
+    /// Drops what was computed at accept for a task (it ended, or failed).
+    pub(super) fn forget_computed(&self, task: &str) {
+        if let Some(c) = self.computed.lock().remove(task) {
+            self.release_computed(&c);
+        }
     }
 
     /// Accepts an upload: checks it, makes its bytes and its task durable,
@@ -358,12 +465,14 @@ impl Engine {
     /// Steps 2 and 3 of an upload (module docs), on the CPU pool.
     fn accept(&self, up: Upload) -> Result<TaskView, Error> {
         super::faults::hit("ingest.accept");
-        let (skeleton, hashes) = self.check_upload(&up)?;
+        let (skeleton, hashes, computed) = self.check_upload(&up)?;
         let total: u64 = up.motions.iter().map(|f| f.bytes.len() as u64).sum::<u64>()
             + up.skeleton.as_ref().map_or(0, |f| f.bytes.len() as u64);
         // Blob + sidecar + task file + the database's share, roughly.
-        self.store
-            .ensure_space(total.saturating_mul(2) + (1 << 20))?;
+        if let Err(e) = self.store.ensure_space(total.saturating_mul(2) + (1 << 20)) {
+            self.release_computed(&computed);
+            return Err(e.into());
+        }
         let mut pinned: Vec<String> = Vec::new();
         let stored = (|| -> Result<IngestSpec, Error> {
             let skeleton = match (skeleton, &up.skeleton) {
@@ -397,6 +506,12 @@ impl Engine {
             })
         })()
         .and_then(|spec| self.tasks.create("ingest", spec));
+        match &stored {
+            Ok(task) => {
+                self.computed.lock().insert(task.id.clone(), computed);
+            }
+            Err(_) => self.release_computed(&computed),
+        }
         if stored.is_err() {
             // Nothing was acknowledged: the blobs may go again (a concurrent
             // upload of the same bytes holds its own pin).
@@ -455,6 +570,7 @@ impl Engine {
                             );
                         });
                         engine.unpin_rest(&id);
+                        engine.forget_computed(&id);
                         break;
                     }
                 }
@@ -530,6 +646,7 @@ impl Engine {
             }
             first = end;
         }
+        self.forget_computed(id);
         let generation = self.index_generation();
         let engine = self.clone();
         let id = id.to_string();
@@ -571,6 +688,35 @@ impl Engine {
     ) -> Result<Batch, Error> {
         use rayon::prelude::*;
         super::faults::hit("ingest.item");
+        // what was computed at accept, taken (its frames go back to the budget)
+        let taken: Option<(Vec<Option<Computed>>, Option<String>)> =
+            self.computed.lock().get_mut(task).map(|c| {
+                let items = c
+                    .items
+                    .get_mut(range.clone())
+                    .map(|r| r.iter_mut().map(Option::take).collect())
+                    .unwrap_or_default();
+                (items, c.skeleton_blob.clone())
+            });
+        if let Some((computed, skeleton_blob)) = taken {
+            if computed.len() == range.len() && computed.iter().all(Option::is_some) {
+                let computed: Vec<Computed> = computed.into_iter().flatten().collect();
+                let n: usize = computed.iter().map(|c| c.rec.n_frames).sum();
+                self.computed_frames
+                    .fetch_sub(n, std::sync::atomic::Ordering::SeqCst);
+                return Ok(Batch {
+                    items: computed
+                        .into_par_iter()
+                        .map(|c| self.prepared_from(task, c))
+                        .collect(),
+                    skeleton_blob,
+                });
+            }
+            // some were not kept: the whole batch from the blobs
+            let n: usize = computed.iter().flatten().map(|c| c.rec.n_frames).sum();
+            self.computed_frames
+                .fetch_sub(n, std::sync::atomic::Ordering::SeqCst);
+        }
         let skel_bytes = match &spec.skeleton {
             Some((blob, _)) => Some(self.store.get_blob(blob)?),
             None => None,
@@ -611,6 +757,19 @@ impl Engine {
         })
     }
 
+    /// An item computed at accept, ready for the commit: as
+    /// [`Engine::prepare_item`] makes it from the blob.
+    fn prepared_from(&self, task: &str, c: Computed) -> Result<Prepared, ItemError> {
+        if let Some(p) = self.already_stored(task, &c.key, c.rec.n_frames)? {
+            return Ok(p);
+        }
+        Ok(Prepared::New {
+            rec: Box::new(c.rec),
+            key: c.key,
+            features: c.features,
+        })
+    }
+
     /// Parses one item and computes its features, unless it is stored
     /// already.
     fn prepare_item(
@@ -637,29 +796,34 @@ impl Engine {
             .parse_item(sh, &it.file_name, &bytes, &it.blob)
             .map_err(ItemError::File)?;
         drop(bytes);
-        let frames = item.rec.n_frames;
-        if let Some(existing) = self.store.lookup_hash(&item.key)? {
-            let ours = self.stored_by(&existing, task)?;
-            return Ok(Prepared::Existing {
-                id: existing,
-                ours,
-                frames,
-            });
+        if let Some(p) = self.already_stored(task, &item.key, item.rec.n_frames)? {
+            return Ok(p);
         }
-        let Item {
-            rec,
-            motion,
-            key,
-            joint_map,
-        } = item;
-        let st = standard_trajectories(&motion, joint_map.as_ref())
+        let c = item
+            .compute()
             .map_err(|e| ItemError::File(FileError::from_mocap(&it.file_name, &e)))?;
-        drop(motion);
-        let features = FeatureSet::standard().compute(&st);
         Ok(Prepared::New {
-            rec: Box::new(rec),
-            key,
-            features,
+            rec: Box::new(c.rec),
+            key: c.key,
+            features: c.features,
+        })
+    }
+
+    /// The item of content key `key` when it is stored already (by this
+    /// task before a crash, or by another upload).
+    fn already_stored(
+        &self,
+        task: &str,
+        key: &str,
+        frames: usize,
+    ) -> Result<Option<Prepared>, ItemError> {
+        Ok(match self.store.lookup_hash(key)? {
+            Some(id) => Some(Prepared::Existing {
+                ours: self.stored_by(&id, task)?,
+                id,
+                frames,
+            }),
+            None => None,
         })
     }
 

@@ -63,6 +63,10 @@ pub struct Engine {
     catalog: parking_lot::Mutex<()>,
     /// The stored templates, decoded ([`templates`] module docs).
     template_cache: templates::TemplateCache,
+    /// Items computed while their uploads were checked, by task
+    /// ([`ingest::ComputedTask`]), and the frames they hold.
+    computed: parking_lot::Mutex<std::collections::HashMap<String, ingest::ComputedTask>>,
+    computed_frames: std::sync::atomic::AtomicUsize,
 }
 
 /// A count of running tasks with a guard that decrements it.
@@ -197,6 +201,8 @@ impl Engine {
             stopping: AtomicBool::new(false),
             catalog: parking_lot::Mutex::new(()),
             template_cache,
+            computed: parking_lot::Mutex::new(std::collections::HashMap::new()),
+            computed_frames: std::sync::atomic::AtomicUsize::new(0),
         });
         engine.start_publisher();
         engine.resume_tasks(resume);

@@ -111,8 +111,9 @@ pub struct Snapshot {
     /// The generation of the writer's index state it shows (it counts
     /// committed changes).
     pub generation: u64,
-    /// The epoch of that index state ([`IndexState::epoch`]): snapshots
-    /// of one epoch give a document id to one document only.
+    /// The epoch of that index state (a new index, opened or rebuilt, has a
+    /// new one): snapshots of one epoch give a document id to one document
+    /// only.
     pub epoch: u64,
 }
 
