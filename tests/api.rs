@@ -392,6 +392,18 @@ async fn writes_need_the_api_key_when_one_is_configured() {
         )
         .await;
     assert_eq!(s, StatusCode::OK, "{q}");
+    // and so are their pictures
+    for uri in ["/v1/queries.png", "/v1/queries.svg"] {
+        let (s, q) = app
+            .send(
+                Request::post(uri)
+                    .header("content-type", "application/json")
+                    .body(Body::from(r#"{"progression": ["F15=1"]}"#))
+                    .unwrap(),
+            )
+            .await;
+        assert_eq!(s, StatusCode::OK, "{uri}: {q}");
+    }
     // learning a template writes: refused without the key
     let (s, e) = app
         .send(

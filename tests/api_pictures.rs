@@ -1,7 +1,8 @@
 //! Pictures over HTTP, in-process through `relmo::http::app`: content types,
 //! PNGs that decode with the asked width, SVGs that parse and name what they
 //! show, JSON errors for unknown ids and bad parameters, and content
-//! negotiation on `POST /v1/annotations` and `POST /v1/queries`.
+//! negotiation on `POST /v1/annotations` and `POST /v1/queries`, and their
+//! picture operations (`POST /v1/annotations.png`, …).
 
 mod common;
 
@@ -404,4 +405,56 @@ async fn queries_answer_a_hits_timeline_when_asked() {
     app.post("/v1/queries?format=bmp", None, body)
         .await
         .assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field");
+}
+
+/// The picture operations of the spec (`POST /v1/annotations.png|.svg`,
+/// `POST /v1/queries.png|.svg`): the same picture as the negotiated answer,
+/// with the body of the JSON route, and JSON errors.
+#[tokio::test]
+async fn annotation_and_query_pictures_have_operations_of_their_own() {
+    let app = TestApp::spawn();
+    let id = app.stick().await;
+    app.template(&id).await;
+    let ann = serde_json::json!({"motion_id": id, "tau": 0.1});
+    let query = serde_json::json!({"example": {"motion_id": id}, "mode": "fuzzy"});
+    for (route, body) in [("/v1/annotations", &ann), ("/v1/queries", &query)] {
+        let png = app
+            .post(&format!("{route}.png?width=700"), None, body.clone())
+            .await;
+        assert_eq!(png.status, StatusCode::OK, "{route}.png");
+        assert_eq!(png.content_type, "image/png");
+        assert_eq!(png.png_size().0, 700);
+        let negotiated = app
+            .post(&format!("{route}?format=png&width=700"), None, body.clone())
+            .await;
+        assert_eq!(
+            png.body, negotiated.body,
+            "{route}.png = {route}?format=png"
+        );
+        let svg = app.post(&format!("{route}.svg"), None, body.clone()).await;
+        assert_eq!(svg.status, StatusCode::OK, "{route}.svg");
+        assert_eq!(svg.content_type, "image/svg+xml");
+        assert!(!svg.svg_texts().is_empty());
+        // Errors stay JSON.
+        app.post(&format!("{route}.png?width=5"), None, body.clone())
+            .await
+            .assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field");
+        app.post(&format!("{route}.svg?format=png"), None, body.clone())
+            .await
+            .assert_error(StatusCode::BAD_REQUEST, "invalid_query");
+    }
+    app.post(
+        "/v1/annotations.svg",
+        None,
+        serde_json::json!({"motion_id": "m-nope"}),
+    )
+    .await
+    .assert_error(StatusCode::NOT_FOUND, "not_found");
+    app.post(
+        "/v1/queries.png",
+        None,
+        serde_json::json!({"mode": "fuzzy"}),
+    )
+    .await
+    .assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field");
 }

@@ -56,7 +56,7 @@ pub type AppState = Arc<Engine>;
         (name = "tasks", description = "Long-running work started by uploads"),
         (name = "queries", description = "Query by example or by feature progression (inverted-list index)"),
         (name = "templates", description = "Class motion templates: learn, edit, annotate, classify, retrieve"),
-        (name = "pictures", description = "PNG and SVG pictures of features and templates (annotations and queries answer pictures with ?format=png|svg or Accept)"),
+        (name = "pictures", description = "PNG and SVG pictures of a motion's features, a template, an annotation and a query's hits: one operation per picture and format, answering the image's bytes"),
         (name = "meta", description = "The feature set, health and metrics")
     )
 )]
@@ -76,10 +76,14 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(templates::retrieve))
         .routes(routes!(templates::annotate))
         .routes(routes!(templates::classify))
-        .routes(routes!(pictures::features_png))
-        .routes(routes!(pictures::features_svg))
-        .routes(routes!(pictures::template_png))
-        .routes(routes!(pictures::template_svg))
+        .routes(routes!(pictures::render_feature_matrix_png))
+        .routes(routes!(pictures::render_feature_matrix_svg))
+        .routes(routes!(pictures::render_template_png))
+        .routes(routes!(pictures::render_template_svg))
+        .routes(routes!(pictures::render_annotation_png))
+        .routes(routes!(pictures::render_annotation_svg))
+        .routes(routes!(pictures::render_query_hits_png))
+        .routes(routes!(pictures::render_query_hits_svg))
         .routes(routes!(tasks::get_task))
         .routes(routes!(tasks::list_tasks))
         .routes(routes!(meta::feature_set))
@@ -119,7 +123,13 @@ fn is_write(method: &Method, path: &str) -> bool {
         Method::POST => {
             let reads = matches!(
                 path,
-                "/v1/queries" | "/v1/annotations" | "/v1/classifications"
+                "/v1/queries"
+                    | "/v1/queries.png"
+                    | "/v1/queries.svg"
+                    | "/v1/annotations"
+                    | "/v1/annotations.png"
+                    | "/v1/annotations.svg"
+                    | "/v1/classifications"
             ) || (path.starts_with("/v1/templates/") && path.ends_with("/retrieve"));
             !reads
         }

@@ -4,9 +4,17 @@
 //! * `GET /v1/motions/{id}/features.png|.svg` (`rate`, a frame or time
 //!   range, `width`);
 //! * `GET /v1/templates/{id}/image.png|.svg` (`width`);
-//! * `POST /v1/annotations` and `POST /v1/queries` answer a picture instead
-//!   of JSON when asked with `?format=png|svg` or an `Accept` header that
-//!   prefers `image/png` or `image/svg+xml` ([`negotiate`]).
+//! * `POST /v1/annotations.png|.svg` and `POST /v1/queries.png|.svg` (the
+//!   body of `POST /v1/annotations` or `POST /v1/queries`, `width`): the
+//!   curves or hits of the JSON answer as a picture.
+//!
+//! Each picture has operations of its own, one per format, whose 200 is
+//! `type: string, format: binary` ([`PictureBytes`]), so that a generated
+//! client returns the bytes. (For curl, `POST /v1/annotations` and `POST
+//! /v1/queries` also answer a picture when asked with `?format=png|svg` or an
+//! `Accept` header that prefers `image/png` or `image/svg+xml`
+//! ([`negotiate`]); the spec leaves that out, since one operation with two
+//! response shapes is what generators cannot handle.)
 //!
 //! Rendering runs on the engine's CPU pool; errors keep the JSON error shape.
 
@@ -17,7 +25,9 @@ use serde::Deserialize;
 use utoipa::IntoParams;
 
 use super::error::{ApiError, ApiResult, CommonErrors};
-use super::extract::{Path, Query};
+use super::extract::{Json, Path, Query};
+use super::queries::QueryBody;
+use super::templates::AnnotateBody;
 use super::AppState;
 use crate::engine::query::QueryResult;
 use crate::engine::Error;
@@ -59,9 +69,47 @@ fn picture_response(format: Format, bytes: Vec<u8>) -> Response {
         .into_response()
 }
 
-/// `?format=` and `?width=` of the POST routes that can answer a picture.
-#[derive(Debug, Default, Deserialize, IntoParams)]
-#[into_params(parameter_in = Query)]
+/// Declares a picture operation twice: `$png` at `$path.png` answering
+/// `image/png`, and `$svg` at `$path.svg` answering `image/svg+xml`, both
+/// [`PictureBytes`] in the spec, each `$render(…, format).await`.
+macro_rules! png_and_svg {
+    (
+        $method:ident $path:literal, $png:ident, $svg:ident,
+        summary = $summary:literal, description = $description:literal,
+        params($($params:tt)*), $(request_body = $body:ty,)?
+        ok = $ok:literal,
+        ($($arg:ident: $ty:ty),*) => $render:ident($($call:expr),*)
+    ) => {
+        png_and_svg!(@one $png, Format::Png, "image/png", "PNG", $method $path ".png",
+            $summary, $description, ($($params)*), ($($body)?), $ok, ($($arg: $ty),*), $render($($call),*));
+        png_and_svg!(@one $svg, Format::Svg, "image/svg+xml", "SVG", $method $path ".svg",
+            $summary, $description, ($($params)*), ($($body)?), $ok, ($($arg: $ty),*), $render($($call),*));
+    };
+    (@one $name:ident, $format:expr, $ct:literal, $fmt:literal, $method:ident $path:literal $ext:literal,
+        $summary:literal, $description:literal, ($($params:tt)*), ($($body:ty)?), $ok:literal,
+        ($($arg:ident: $ty:ty),*), $render:ident($($call:expr),*)) => {
+        #[doc = concat!($summary, " as ", $fmt, " (`", stringify!($method), " ", $path, $ext, "`).")]
+        #[utoipa::path($method, path = concat!($path, $ext), tag = "pictures",
+            summary = concat!($summary, " as ", $fmt), description = $description,
+            params($($params)*), $(request_body = $body,)?
+            responses((status = 200, description = $ok, body = inline(PictureBytes), content_type = $ct), CommonErrors))]
+        pub async fn $name($($arg: $ty),*) -> ApiResult<Response> {
+            $render($($call),*, $format).await
+        }
+    };
+}
+
+// The body of a picture answer in the spec, `type: string, format: binary`,
+// which generated clients return as bytes (a bare `type: string` makes them
+// decode a PNG as text).
+/// The picture's bytes.
+#[derive(utoipa::ToSchema)]
+#[schema(value_type = String, format = Binary)]
+pub struct PictureBytes(#[allow(dead_code)] Vec<u8>);
+
+/// `?format=` and `?width=` of `POST /v1/annotations` and `POST /v1/queries`
+/// (not in the spec: generated clients use the picture operations).
+#[derive(Debug, Default, Deserialize)]
 pub struct PictureQuery {
     /// `json` (default), `png` or `svg`; overrides the `Accept` header.
     pub format: Option<String>,
@@ -126,6 +174,7 @@ pub struct FeaturePictureParams {
     /// And the end time in seconds.
     pub to_s: Option<f64>,
     /// Picture width in pixels (400–4000, default 1000).
+    #[param(minimum = 400, maximum = 4000)]
     pub width: Option<u32>,
 }
 
@@ -202,43 +251,30 @@ async fn features_picture(
     Ok(picture_response(format, bytes))
 }
 
-/// A motion's feature matrix as a PNG: features × time, grouped by sub-index.
-#[utoipa::path(get, path = "/v1/motions/{id}/features.png", tag = "pictures",
+png_and_svg! {
+    get "/v1/motions/{id}/features", render_feature_matrix_png, render_feature_matrix_svg,
+    summary = "A motion's feature matrix",
+    description = "Features × time, grouped by sub-index (black = on), of the whole motion or a frame or time range, at the native rate or 30 Hz.",
     params(("id" = String, Path, description = "Motion id"), FeaturePictureParams),
-    responses((status = 200, description = "The feature matrix (black = on)", body = String, content_type = "image/png"), CommonErrors))]
-pub async fn features_png(
-    State(engine): State<AppState>,
-    Path(id): Path<String>,
-    Query(p): Query<FeaturePictureParams>,
-) -> ApiResult<Response> {
-    features_picture(engine, id, p, Format::Png).await
+    ok = "The feature matrix (black = on)",
+    (engine: State<AppState>, id: Path<String>, p: Query<FeaturePictureParams>) =>
+        features_picture(engine.0, id.0, p.0)
 }
 
-/// A motion's feature matrix as an SVG: features × time, grouped by sub-index.
-#[utoipa::path(get, path = "/v1/motions/{id}/features.svg", tag = "pictures",
-    params(("id" = String, Path, description = "Motion id"), FeaturePictureParams),
-    responses((status = 200, description = "The feature matrix (black = on)", body = String, content_type = "image/svg+xml"), CommonErrors))]
-pub async fn features_svg(
-    State(engine): State<AppState>,
-    Path(id): Path<String>,
-    Query(p): Query<FeaturePictureParams>,
-) -> ApiResult<Response> {
-    features_picture(engine, id, p, Format::Svg).await
-}
-
-/// Options of `GET /v1/templates/{id}/image.png|.svg`.
-#[derive(Debug, Deserialize, IntoParams)]
+/// `?width=` of the picture operations that take no other option.
+#[derive(Debug, Default, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 #[serde(deny_unknown_fields)]
-pub struct TemplatePictureParams {
+pub struct PictureWidth {
     /// Picture width in pixels (400–4000, default 1000).
+    #[param(minimum = 400, maximum = 4000)]
     pub width: Option<u32>,
 }
 
 async fn template_picture(
     engine: AppState,
     id: String,
-    p: TemplatePictureParams,
+    p: PictureWidth,
     format: Format,
 ) -> ApiResult<Response> {
     let rec = engine.template(&id)?;
@@ -262,40 +298,62 @@ async fn template_picture(
     Ok(picture_response(format, bytes))
 }
 
-/// A template as a PNG: real values in grey beside the quantised MT (Fig. 21).
-#[utoipa::path(get, path = "/v1/templates/{id}/image.png", tag = "pictures",
-    params(("id" = String, Path, description = "Template id"), TemplatePictureParams),
-    responses((status = 200, description = "The template", body = String, content_type = "image/png"), CommonErrors))]
-pub async fn template_png(
-    State(engine): State<AppState>,
-    Path(id): Path<String>,
-    Query(p): Query<TemplatePictureParams>,
-) -> ApiResult<Response> {
-    template_picture(engine, id, p, Format::Png).await
+png_and_svg! {
+    get "/v1/templates/{id}/image", render_template_png, render_template_svg,
+    summary = "A template",
+    description = "The real-valued template in grey levels (black = 1) beside the quantised one (white 0, black 1, mid-grey don't care), like the paper's Fig. 21.",
+    params(("id" = String, Path, description = "Template id"), PictureWidth),
+    ok = "The template",
+    (engine: State<AppState>, id: Path<String>, p: Query<PictureWidth>) =>
+        template_picture(engine.0, id.0, p.0)
 }
 
-/// A template as an SVG: real values in grey beside the quantised MT (Fig. 21).
-#[utoipa::path(get, path = "/v1/templates/{id}/image.svg", tag = "pictures",
-    params(("id" = String, Path, description = "Template id"), TemplatePictureParams),
-    responses((status = 200, description = "The template", body = String, content_type = "image/svg+xml"), CommonErrors))]
-pub async fn template_svg(
-    State(engine): State<AppState>,
-    Path(id): Path<String>,
-    Query(p): Query<TemplatePictureParams>,
+png_and_svg! {
+    post "/v1/annotations", render_annotation_png, render_annotation_svg,
+    summary = "The annotation of a motion",
+    description = "The answer of `POST /v1/annotations` (same body) as a picture: one Δ curve per template (every 30 Hz frame; `curve_step` does not apply), the dashed τ and the hits, like the paper's Fig. 23.",
+    params(PictureWidth), request_body = AnnotateBody,
+    ok = "The Δ curves with τ and the hits",
+    (engine: State<AppState>, p: Query<PictureWidth>, b: Json<AnnotateBody>) =>
+        annotation_picture(engine.0, b.0, p.0.width)
+}
+
+png_and_svg! {
+    post "/v1/queries", render_query_hits_png, render_query_hits_svg,
+    summary = "The hits of a query",
+    description = "The answer of `POST /v1/queries` (same body) as a picture: one row per motion (the motion of the best hit first), its length as a grey bar, the hits as bars labelled with their rank.",
+    params(PictureWidth), request_body = QueryBody,
+    ok = "The hits on a timeline",
+    (engine: State<AppState>, p: Query<PictureWidth>, b: Json<QueryBody>) =>
+        query_hits_picture(engine.0, b.0, p.0.width)
+}
+
+async fn query_hits_picture(
+    engine: AppState,
+    body: QueryBody,
+    width: Option<u32>,
+    format: Format,
 ) -> ApiResult<Response> {
-    template_picture(engine, id, p, Format::Svg).await
+    let result = super::queries::answer(&engine, body).await?;
+    query_picture(engine, result, width, format).await
 }
 
 /// The picture of `POST /v1/annotations`: the Δ curves (every 30 Hz frame)
-/// with τ and the hits.
+/// with τ and the hits
+/// (`curve_step` does not apply).
 pub async fn annotation_picture(
     engine: AppState,
-    motion_id: String,
-    template_ids: Option<Vec<String>>,
-    tau: f64,
-    format: Format,
+    b: AnnotateBody,
     width: Option<u32>,
+    format: Format,
 ) -> ApiResult<Response> {
+    let AnnotateBody {
+        motion_id,
+        template_ids,
+        tau,
+        curve_step: _,
+    } = b;
+    let tau = tau.unwrap_or(0.1);
     let rec = engine.motion(&motion_id)?;
     let e = engine.clone();
     let bytes = engine
@@ -345,8 +403,8 @@ pub async fn annotation_picture(
 pub async fn query_picture(
     engine: AppState,
     result: QueryResult,
-    format: Format,
     width: Option<u32>,
+    format: Format,
 ) -> ApiResult<Response> {
     let e = engine.clone();
     let bytes = engine

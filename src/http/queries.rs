@@ -102,12 +102,10 @@ fn invalid(msg: impl Into<String>) -> ApiError {
 /// "body_part": "legs", "mode": "adaptive"}`. Hits carry the motion, native
 /// frames, seconds and a score (higher is better), best first.
 ///
-/// With `?format=png|svg` or `Accept: image/png` / `image/svg+xml` the answer
-/// is a picture of the hits on a timeline instead.
+/// The same answer as a picture of the hits on a timeline:
+/// `POST /v1/queries.png` or `POST /v1/queries.svg`.
 #[utoipa::path(post, path = "/v1/queries", tag = "queries", request_body = QueryBody,
-    params(super::pictures::PictureQuery),
-    responses((status = 200, description = "Hits, best first (JSON), or their picture", content(
-        (QueryResult = "application/json"), (String = "image/png"), (String = "image/svg+xml"))), CommonErrors))]
+    responses((status = 200, description = "Hits, best first", body = QueryResult), CommonErrors))]
 pub async fn run_query(
     State(engine): State<AppState>,
     headers: axum::http::HeaderMap,
@@ -115,7 +113,18 @@ pub async fn run_query(
     Json(body): Json<QueryBody>,
 ) -> ApiResult<axum::response::Response> {
     use axum::response::IntoResponse;
+    // `?format=png|svg` or `Accept: image/…` still answer the picture here
+    // (curl); the spec has the picture operations for that.
     let picture = super::pictures::negotiate(&headers, pq.format.as_deref())?;
+    let result = answer(&engine, body).await?;
+    match picture {
+        Some(format) => super::pictures::query_picture(engine, result, pq.width, format).await,
+        None => Ok(Json(result).into_response()),
+    }
+}
+
+/// The hits of a query (JSON or picture alike).
+pub(crate) async fn answer(engine: &AppState, body: QueryBody) -> ApiResult<QueryResult> {
     let mask = match (&body.features, &body.body_part) {
         (Some(_), Some(_)) => return Err(invalid("give `features` or `body_part`, not both")),
         (Some(ids), None) => FeatureMask::from_ids(ids).map_err(|e| invalid(e.to_string()))?,
@@ -156,7 +165,7 @@ pub async fn run_query(
         (Some(_), false) => return Err(invalid("give an `example` or a `progression`, not both")),
         (None, true) => return Err(invalid("a query needs an `example` or a `progression`")),
         (None, false) => None,
-        (Some(ex), true) => Some(example_of(&engine, ex).await?),
+        (Some(ex), true) => Some(example_of(engine, ex).await?),
     };
     let req = QueryRequest {
         example,
@@ -180,19 +189,15 @@ pub async fn run_query(
             })
         }))
         .map_err(|p| faults::contained("query", engine.metrics().cpu(), p))??;
-    let result = match stage {
+    Ok(match stage {
         Stage::Done(r) => r,
         Stage::Pool(prepared) => {
             let e = engine.clone();
             engine
-                .cpu_cancellable(request_deadline(&engine), move |c| e.run_query(prepared, c))
+                .cpu_cancellable(request_deadline(engine), move |c| e.run_query(prepared, c))
                 .await??
         }
-    };
-    match picture {
-        Some(format) => super::pictures::query_picture(engine, result, format, pq.width).await,
-        None => Ok(Json(result).into_response()),
-    }
+    })
 }
 
 async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {

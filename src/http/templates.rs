@@ -31,7 +31,7 @@ pub struct LearnBody {
 }
 
 /// Learn a motion template from example ranges of stored motions (§7.2).
-#[utoipa::path(post, path = "/v1/templates", tag = "templates", request_body = LearnBody,
+#[utoipa::path(post, path = "/v1/templates", tag = "templates", operation_id = "learn_template", request_body = LearnBody,
     responses((status = 201, description = "The learnt template", body = TemplateRecord), CommonErrors))]
 pub async fn learn(
     State(engine): State<AppState>,
@@ -47,14 +47,14 @@ pub async fn learn(
 }
 
 /// Every template.
-#[utoipa::path(get, path = "/v1/templates", tag = "templates",
+#[utoipa::path(get, path = "/v1/templates", tag = "templates", operation_id = "list_templates",
     responses((status = 200, description = "Templates", body = Vec<TemplateRecord>), CommonErrors))]
 pub async fn list(State(engine): State<AppState>) -> ApiResult<Json<Vec<TemplateRecord>>> {
     Ok(Json(engine.templates()?))
 }
 
 /// One template.
-#[utoipa::path(get, path = "/v1/templates/{id}", tag = "templates", params(("id" = String, Path, description = "Template id")),
+#[utoipa::path(get, path = "/v1/templates/{id}", tag = "templates", operation_id = "get_template", params(("id" = String, Path, description = "Template id")),
     responses((status = 200, description = "The template", body = TemplateRecord), CommonErrors))]
 pub async fn get(
     State(engine): State<AppState>,
@@ -77,7 +77,7 @@ pub struct EditBody {
 }
 
 /// Edit a template's name, δ or matrix (validated).
-#[utoipa::path(put, path = "/v1/templates/{id}", tag = "templates", params(("id" = String, Path, description = "Template id")), request_body = EditBody,
+#[utoipa::path(put, path = "/v1/templates/{id}", tag = "templates", operation_id = "edit_template", params(("id" = String, Path, description = "Template id")), request_body = EditBody,
     responses((status = 200, description = "The edited template", body = TemplateRecord), CommonErrors))]
 pub async fn edit(
     State(engine): State<AppState>,
@@ -90,7 +90,7 @@ pub async fn edit(
 }
 
 /// Delete a template.
-#[utoipa::path(delete, path = "/v1/templates/{id}", tag = "templates", params(("id" = String, Path, description = "Template id")),
+#[utoipa::path(delete, path = "/v1/templates/{id}", tag = "templates", operation_id = "delete_template", params(("id" = String, Path, description = "Template id")),
     responses((status = 204, description = "Deleted"), CommonErrors))]
 pub async fn delete(
     State(engine): State<AppState>,
@@ -129,7 +129,7 @@ pub struct RetrieveResult {
 }
 
 /// Every hit of a template in the stored motions, by cost (§7.4–7.5).
-#[utoipa::path(post, path = "/v1/templates/{id}/retrieve", tag = "templates", params(("id" = String, Path, description = "Template id")), request_body = RetrieveBody,
+#[utoipa::path(post, path = "/v1/templates/{id}/retrieve", tag = "templates", operation_id = "retrieve_template_hits", params(("id" = String, Path, description = "Template id")), request_body = RetrieveBody,
     responses((status = 200, description = "Hits, by cost", body = RetrieveResult), CommonErrors))]
 pub async fn retrieve(
     State(engine): State<AppState>,
@@ -184,13 +184,11 @@ pub struct AnnotateBody {
 
 /// Δ curves (JSON arrays) and hits of a motion against chosen or all templates.
 ///
-/// With `?format=png|svg` or `Accept: image/png` / `image/svg+xml` the answer
-/// is a picture of the curves with τ and the hits instead (`curve_step` is
-/// ignored there).
-#[utoipa::path(post, path = "/v1/annotations", tag = "templates", request_body = AnnotateBody,
-    params(super::pictures::PictureQuery),
-    responses((status = 200, description = "Curves and hits (JSON), or their picture", content(
-        (AnnotationResult = "application/json"), (String = "image/png"), (String = "image/svg+xml"))), CommonErrors))]
+/// The same answer as a picture of the curves with τ and the hits:
+/// `POST /v1/annotations.png` or `POST /v1/annotations.svg`.
+#[utoipa::path(post, path = "/v1/annotations", tag = "templates", operation_id = "annotate_motion",
+    request_body = AnnotateBody,
+    responses((status = 200, description = "Curves and hits", body = AnnotationResult), CommonErrors))]
 pub async fn annotate(
     State(engine): State<AppState>,
     headers: axum::http::HeaderMap,
@@ -198,17 +196,10 @@ pub async fn annotate(
     Json(b): Json<AnnotateBody>,
 ) -> ApiResult<axum::response::Response> {
     use axum::response::IntoResponse;
+    // `?format=png|svg` or `Accept: image/…` still answer the picture here
+    // (curl); the spec has the picture operations for that.
     if let Some(format) = super::pictures::negotiate(&headers, pq.format.as_deref())? {
-        let tau = b.tau.unwrap_or(0.1);
-        return super::pictures::annotation_picture(
-            engine,
-            b.motion_id,
-            b.template_ids,
-            tau,
-            format,
-            pq.width,
-        )
-        .await;
+        return super::pictures::annotation_picture(engine, b, pq.width, format).await;
     }
     let e = engine.clone();
     let r = engine
@@ -244,7 +235,7 @@ pub struct ClassifyResult {
 }
 
 /// The best class for a motion (range), with the ranking of all classes.
-#[utoipa::path(post, path = "/v1/classifications", tag = "templates", request_body = ClassifyBody,
+#[utoipa::path(post, path = "/v1/classifications", tag = "templates", operation_id = "classify_motion", request_body = ClassifyBody,
     responses((status = 200, description = "Ranking, best first", body = ClassifyResult), CommonErrors))]
 pub async fn classify(
     State(engine): State<AppState>,
