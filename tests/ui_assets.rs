@@ -265,6 +265,30 @@ async fn no_asset_references_another_host() {
     );
 }
 
+/// `/docs` (Swagger UI): its page and the script that configures it name
+/// no other host, and the online validator (which sends the spec's URL to
+/// validator.swagger.io whenever the page is not on localhost) is off.
+/// `ui/tests/docs.test.mjs` opens it in Chromium under a lab host name.
+#[tokio::test]
+async fn the_api_docs_page_is_air_gapped() {
+    let app = App::new();
+    let page = app.get("/docs/").await;
+    assert_eq!(page.status, StatusCode::OK);
+    let init = app.get("/docs/swagger-initializer.js").await;
+    assert_eq!(init.status, StatusCode::OK);
+    for (name, r) in [("index.html", &page), ("swagger-initializer.js", &init)] {
+        let text = String::from_utf8_lossy(&r.body);
+        let urls = absolute_urls(&text);
+        assert!(urls.is_empty(), "/docs/{name} names {urls:?}");
+    }
+    let init = String::from_utf8_lossy(&init.body);
+    assert!(
+        init.contains(r#""validatorUrl": "none""#),
+        "the validator is not off:\n{init}"
+    );
+    assert!(init.contains(r#""url": "/openapi.json""#), "{init}");
+}
+
 #[tokio::test]
 async fn etags_revalidate_and_unknown_files_are_json_404() {
     let app = App::new();

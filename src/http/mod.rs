@@ -49,7 +49,7 @@ pub type AppState = Arc<Engine>;
     info(
         title = "relmo",
         description = "Relational motion retrieval for 3D motion capture (Müller & Röder): upload ASF/AMC and BVH motions, get their relational features, query by example, learn motion templates.",
-        license(name = "MIT OR Apache-2.0", identifier = "MIT OR Apache-2.0")
+        license(name = "MIT OR Apache-2.0")
     ),
     tags(
         (name = "motions", description = "Upload, list, read and delete motions"),
@@ -302,6 +302,19 @@ async fn method_not_allowed() -> ApiError {
     )
 }
 
+/// Swagger UI at `/docs` on `/openapi.json`, air-gapped: the vendored
+/// files only, and its online validator (which would send the spec's URL to
+/// validator.swagger.io and show its badge) off. Operation ids are shown:
+/// they are the method names of generated SDKs.
+fn docs(spec: utoipa::openapi::OpenApi) -> SwaggerUi {
+    let config = utoipa_swagger_ui::Config::default()
+        .validator_url("none")
+        .display_operation_id(true);
+    SwaggerUi::new("/docs")
+        .url("/openapi.json", spec)
+        .config(config)
+}
+
 /// The whole application: API routes, Swagger UI at `/docs`, the spec at
 /// `/openapi.json`, and the tower-http layers (request ids, tracing, gzip,
 /// body limits, timeout, panics as 500, CORS, API key for writes). Test-only
@@ -334,7 +347,7 @@ pub fn app_with(engine: AppState, opts: AppOptions) -> Router {
     let limit = (cfg.body_limit_mb as usize).saturating_mul(1 << 20);
     let mut app = api
         .route_layer(middleware::from_fn_with_state(engine.clone(), api_key))
-        .merge(SwaggerUi::new("/docs").url("/openapi.json", spec))
+        .merge(docs(spec))
         .merge(ui::routes())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed);

@@ -55,15 +55,17 @@ export async function startServer() {
  * Launches headless Chromium (`/usr/bin/chromium` unless CHROMIUM is set).
  * Playwright gives every launch a fresh temporary `--user-data-dir` of its
  * own (and refuses one passed as an argument); the flags keep Chromium from
- * stalling on background network requests on a closed network.
+ * stalling on background network requests on a closed network. `extraArgs`
+ * are more Chromium flags (e.g. `--host-resolver-rules=…`).
  */
-export async function launchBrowser() {
+export async function launchBrowser(extraArgs = []) {
   const browser = await chromium.launch({
     executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
     headless: true,
     args: [
       '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
       '--disable-background-networking', '--disable-component-update', '--disable-sync',
+      ...extraArgs,
     ],
   });
   return { browser, close: () => browser.close() };
