@@ -205,6 +205,82 @@ pub struct UploadRequest {
     pub fps: Option<f64>,
 }
 
+/// A fresh multipart boundary: 256 random bits in hex, as reqwest makes
+/// them (the standard library's randomly keyed hasher is the source).
+fn multipart_boundary() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    let keys = std::collections::hash_map::RandomState::new();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let word = |i: u64| {
+        let mut h = keys.build_hasher();
+        h.write_u64(i);
+        h.write_u128(nanos);
+        h.finish()
+    };
+    format!(
+        "{:016x}-{:016x}-{:016x}-{:016x}",
+        word(0),
+        word(1),
+        word(2),
+        word(3)
+    )
+}
+
+/// The `multipart/form-data` body of an upload in one buffer: the parts
+/// `motion` (each file), `skeleton`, `label`, `fps`, byte for byte as
+/// reqwest's `multipart::Form` writes them (its tests check this), so that
+/// the request leaves as one body. (reqwest's blocking client pumps a
+/// multipart form to its I/O thread in 8 KB chunks, a wake-up each: for a
+/// bulk ingest that was most of the client's CPU.)
+fn multipart_body(up: &UploadRequest, boundary: &str) -> Vec<u8> {
+    let size: usize = up
+        .motions
+        .iter()
+        .chain(&up.skeleton)
+        .map(|f| f.bytes.len() + f.name.len() + 128)
+        .sum();
+    let mut out = Vec::with_capacity(size + 256);
+    let mut part = |name: &str, file_name: Option<&str>, bytes: &[u8]| {
+        out.extend_from_slice(b"--");
+        out.extend_from_slice(boundary.as_bytes());
+        out.extend_from_slice(b"\r\nContent-Disposition: form-data; name=\"");
+        out.extend_from_slice(name.as_bytes());
+        out.extend_from_slice(b"\"");
+        if let Some(f) = file_name {
+            // reqwest's escaping of a file name (RFC 7578 has none of its own)
+            let legal = f
+                .replace('\\', "\\\\")
+                .replace('"', "\\\"")
+                .replace('\r', "\\\r")
+                .replace('\n', "\\\n");
+            out.extend_from_slice(b"; filename=\"");
+            out.extend_from_slice(legal.as_bytes());
+            out.extend_from_slice(b"\"");
+        }
+        out.extend_from_slice(b"\r\n\r\n");
+        out.extend_from_slice(bytes);
+        out.extend_from_slice(b"\r\n");
+    };
+    for f in &up.motions {
+        part("motion", Some(&f.name), &f.bytes);
+    }
+    if let Some(s) = &up.skeleton {
+        part("skeleton", Some(&s.name), &s.bytes);
+    }
+    if let Some(l) = &up.label {
+        part("label", None, l.as_bytes());
+    }
+    if let Some(fps) = up.fps {
+        part("fps", None, fps.to_string().as_bytes());
+    }
+    out.extend_from_slice(b"--");
+    out.extend_from_slice(boundary.as_bytes());
+    out.extend_from_slice(b"--\r\n");
+    out
+}
+
 /// A blocking client for one server.
 #[derive(Debug, Clone)]
 pub struct Client {
@@ -388,28 +464,18 @@ impl Client {
     pub const BUSY_PATIENCE: std::time::Duration = std::time::Duration::from_secs(900);
 
     fn upload_once(&self, up: &UploadRequest) -> Result<Task, ClientError> {
-        use reqwest::blocking::multipart::{Form, Part};
-        let mut form = Form::new();
-        for f in &up.motions {
-            form = form.part(
-                "motion",
-                Part::bytes(f.bytes.clone()).file_name(f.name.clone()),
-            );
-        }
-        if let Some(s) = &up.skeleton {
-            form = form.part(
-                "skeleton",
-                Part::bytes(s.bytes.clone()).file_name(s.name.clone()),
-            );
-        }
-        if let Some(l) = &up.label {
-            form = form.text("label", l.clone());
-        }
-        if let Some(fps) = up.fps {
-            form = form.text("fps", fps.to_string());
-        }
+        let boundary = multipart_boundary();
+        let body = multipart_body(up, &boundary);
         let url = self.url("/v1/motions");
-        let v = self.send("POST", url.clone(), self.http.post(&url).multipart(form))?;
+        let req = self
+            .http
+            .post(&url)
+            .header(
+                reqwest::header::CONTENT_TYPE,
+                format!("multipart/form-data; boundary={boundary}"),
+            )
+            .body(body);
+        let v = self.send("POST", url.clone(), req)?;
         self.typed("/v1/motions", v)
     }
 
@@ -483,6 +549,72 @@ impl Client {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The body reqwest's multipart form streams for `up` (the client's
+    /// former encoding), with its boundary.
+    fn reqwest_body(up: &UploadRequest) -> (String, Vec<u8>) {
+        use reqwest::blocking::multipart::{Form, Part};
+        use std::io::Read;
+        let mut form = Form::new();
+        for f in &up.motions {
+            form = form.part(
+                "motion",
+                Part::bytes(f.bytes.clone()).file_name(f.name.clone()),
+            );
+        }
+        if let Some(s) = &up.skeleton {
+            form = form.part(
+                "skeleton",
+                Part::bytes(s.bytes.clone()).file_name(s.name.clone()),
+            );
+        }
+        if let Some(l) = &up.label {
+            form = form.text("label", l.clone());
+        }
+        if let Some(fps) = up.fps {
+            form = form.text("fps", fps.to_string());
+        }
+        let boundary = form.boundary().to_string();
+        let mut body = Vec::new();
+        form.into_reader().read_to_end(&mut body).unwrap();
+        (boundary, body)
+    }
+
+    #[test]
+    fn multipart_bodies_are_reqwest_s_byte_for_byte() {
+        let file = |name: &str, bytes: &[u8]| UploadFile {
+            name: name.to_string(),
+            bytes: bytes.to_vec(),
+        };
+        let ups = [
+            UploadRequest {
+                motions: vec![file("a.bvh", b"HIERARCHY\r\n--x--\r\n")],
+                skeleton: None,
+                label: None,
+                fps: None,
+            },
+            UploadRequest {
+                motions: vec![
+                    file("walk 01.amc", &[0, 255, 13, 10, 45, 45]),
+                    file("odd \"name\"\\ with\r\nbreaks é.amc", b""),
+                ],
+                skeleton: Some(file("s.asf", b":version 1.10")),
+                label: Some("kick \"front\" é".into()),
+                fps: Some(59.94),
+            },
+        ];
+        for up in &ups {
+            let (boundary, want) = reqwest_body(up);
+            assert_eq!(
+                String::from_utf8_lossy(&multipart_body(up, &boundary)),
+                String::from_utf8_lossy(&want)
+            );
+            assert_eq!(multipart_body(up, &boundary), want);
+        }
+        let (a, b) = (multipart_boundary(), multipart_boundary());
+        assert_ne!(a, b);
+        assert_eq!(a.len(), 67);
+    }
 
     #[test]
     fn urls_are_checked() {
