@@ -48,9 +48,9 @@ pub type AppState = Arc<Engine>;
 #[openapi(
     info(
         title = "relmo",
-        description = "Relational motion retrieval for 3D motion capture (Müller & Röder): upload ASF/AMC and BVH motions, get their relational features, query by example, learn motion templates.",
-        license(name = "MIT OR Apache-2.0")
+        description = "Relational motion retrieval for 3D motion capture (Müller & Röder): upload ASF/AMC and BVH motions, get their relational features, query by example, learn motion templates. Licensed MIT OR Apache-2.0."
     ),
+    modifiers(&NoLicenseObject),
     tags(
         (name = "motions", description = "Upload, list, read and delete motions"),
         (name = "tasks", description = "Long-running work started by uploads"),
@@ -61,6 +61,19 @@ pub type AppState = Arc<Engine>;
     )
 )]
 struct ApiDoc;
+
+/// Leaves `info.license` out of the spec (the licence is named in the
+/// description instead): utoipa fills it from Cargo.toml as an SPDX
+/// `identifier`, which Swagger UI shows as a link to spdx.org (another host
+/// on the offline `/docs`), and openapi-generator refuses a licence that has
+/// neither an identifier nor a URL.
+struct NoLicenseObject;
+
+impl utoipa::Modify for NoLicenseObject {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        openapi.info.license = None;
+    }
+}
 
 /// Every API route, declared once: the router and the spec both come from here.
 fn api_routes() -> OpenApiRouter<AppState> {
