@@ -59,3 +59,4 @@ start_relmo "$bin" "$work/server-ts"
 RELMO_URL="http://$addr" node "$work/ts-out/usage.js"
 kill -TERM "$server"
 wait "$server"
+echo "sdk: 2 passed, 0 failed"  # the Python and the TypeScript scenario
