@@ -101,12 +101,11 @@ pub(super) struct Computed {
 }
 
 /// The items computed at accept of one task, by item index (`None`: not
-/// kept, the task computes it from its blob), and the frames they hold.
+/// kept, the task computes it from its blob), and its skeleton's blob.
 #[derive(Default)]
 pub(super) struct ComputedTask {
     items: Vec<Option<Computed>>,
     skeleton_blob: Option<String>,
-    frames: usize,
 }
 
 /// Most frames whose computed features wait in memory for their tasks
@@ -382,12 +381,6 @@ impl Engine {
             self.release_computed(&computed);
             return Err(Error::Uploads(errors));
         }
-        computed.frames = computed
-            .items
-            .iter()
-            .flatten()
-            .map(|c| c.features.n_frames())
-            .sum();
         Ok((sh.skeleton.map(|(_, rec)| rec), hashes, computed))
     }
 
@@ -416,10 +409,15 @@ impl Engine {
     }
 
     /// Gives the frames of computed items back to the budget.
-    fn release_computed(&self, c: &ComputedTask) {
-        let n: usize = c.items.iter().flatten().map(|c| c.rec.n_frames).sum();
+    fn release_frames<'a>(&self, items: impl Iterator<Item = &'a Computed>) {
+        let n: usize = items.map(|c| c.rec.n_frames).sum();
         self.computed_frames
             .fetch_sub(n, std::sync::atomic::Ordering::SeqCst);
+    }
+
+    /// [`Engine::release_frames`] of a task's computed items.
+    fn release_computed(&self, c: &ComputedTask) {
+        self.release_frames(c.items.iter().flatten());
     }
 
     /// Drops what was computed at accept for a task (it ended, or failed).
@@ -699,23 +697,18 @@ impl Engine {
                 (items, c.skeleton_blob.clone())
             });
         if let Some((computed, skeleton_blob)) = taken {
+            self.release_frames(computed.iter().flatten());
             if computed.len() == range.len() && computed.iter().all(Option::is_some) {
-                let computed: Vec<Computed> = computed.into_iter().flatten().collect();
-                let n: usize = computed.iter().map(|c| c.rec.n_frames).sum();
-                self.computed_frames
-                    .fetch_sub(n, std::sync::atomic::Ordering::SeqCst);
                 return Ok(Batch {
                     items: computed
                         .into_par_iter()
+                        .flatten()
                         .map(|c| self.prepared_from(task, c))
                         .collect(),
                     skeleton_blob,
                 });
             }
             // some were not kept: the whole batch from the blobs
-            let n: usize = computed.iter().flatten().map(|c| c.rec.n_frames).sum();
-            self.computed_frames
-                .fetch_sub(n, std::sync::atomic::Ordering::SeqCst);
         }
         let skel_bytes = match &spec.skeleton {
             Some((blob, _)) => Some(self.store.get_blob(blob)?),
