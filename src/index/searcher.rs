@@ -108,6 +108,13 @@ fn pair_key(a: u32, b: u32) -> u64 {
     (a as u64) << 32 | b as u64
 }
 
+/// The indices of `spans` ordered by document id.
+fn by_doc_order(spans: &[DocSpan]) -> Vec<u32> {
+    let mut by_doc: Vec<u32> = (0..spans.len() as u32).collect();
+    by_doc.sort_unstable_by_key(|&i| spans[i as usize].doc);
+    by_doc
+}
+
 /// Whether the permutation `by_doc` is the identity.
 fn in_id_order(by_doc: &[u32]) -> bool {
     by_doc.iter().enumerate().all(|(i, &j)| i as u32 == j)
@@ -193,8 +200,7 @@ impl SubIndexSearcher {
             });
         }
         spans.sort_unstable_by_key(|s| s.base);
-        let mut by_doc: Vec<u32> = (0..spans.len() as u32).collect();
-        by_doc.sort_unstable_by_key(|&i| spans[i as usize].doc);
+        let by_doc = by_doc_order(&spans);
         let mut list_codes = Vec::with_capacity(index.n_lists());
         let mut list_offsets = Vec::with_capacity(index.n_lists() + 1);
         let mut postings = Vec::with_capacity(index.n_segments() as usize);
@@ -230,9 +236,29 @@ impl SubIndexSearcher {
             pair_offsets.truncate(1);
         }
         let n_bits = index.projection().n_bits();
+        SubIndexSearcher::assemble(
+            n_bits,
+            BitColumns::new(&codes, n_bits, GAP),
+            (codes, starts, lens),
+            (list_codes, list_offsets, postings),
+            (pair_keys, pair_offsets, pair_postings),
+            (spans, by_doc),
+        )
+    }
+
+    /// The snapshot of its parts; the list lengths and whether documents
+    /// lie in id order are derived here.
+    fn assemble(
+        n_bits: u32,
+        columns: BitColumns,
+        (codes, starts, lens): (Vec<u32>, Vec<u32>, Vec<u32>),
+        (list_codes, list_offsets, postings): (Vec<u32>, Vec<u32>, Vec<u32>),
+        (pair_keys, pair_offsets, pair_postings): (Vec<u64>, Vec<u32>, Vec<u32>),
+        (spans, by_doc): (Vec<DocSpan>, Vec<u32>),
+    ) -> SubIndexSearcher {
         SubIndexSearcher {
             n_bits,
-            columns: BitColumns::new(&codes, n_bits, GAP),
+            columns,
             codes,
             starts,
             lens,
@@ -331,8 +357,7 @@ impl SubIndexSearcher {
                 n_segments: len as u32,
             });
         }
-        let mut by_doc: Vec<u32> = (0..spans.len() as u32).collect();
-        by_doc.sort_unstable_by_key(|&i| spans[i as usize].doc);
+        let by_doc = by_doc_order(&spans);
         if by_doc
             .windows(2)
             .any(|w| spans[w[0] as usize].doc == spans[w[1] as usize].doc)
@@ -353,31 +378,21 @@ impl SubIndexSearcher {
             &new_ids,
             filter.then_some(&alive),
         );
-        let (pair_keys, mut pair_offsets, pair_postings) = merge_lists(
+        // (no pair keys: the offsets are [0], as `new` leaves them)
+        let pairs = merge_lists(
             (&self.pair_keys, &self.pair_offsets, &self.pair_postings),
             &new_pairs,
             filter.then_some(&alive),
         );
-        if pair_keys.is_empty() {
-            pair_offsets.truncate(1);
-        }
-        Some(SubIndexSearcher {
-            n_bits: self.n_bits,
-            columns: self.columns.updated(&codes, self.n_bits, GAP, &changed),
-            codes,
-            starts,
-            lens,
-            list_codes,
-            list_lens: list_offsets.windows(2).map(|w| w[1] - w[0]).collect(),
-            list_offsets,
-            postings,
-            pair_keys,
-            pair_offsets,
-            pair_postings,
-            docs_in_id_order: in_id_order(&by_doc),
-            spans,
-            by_doc,
-        })
+        let columns = self.columns.updated(&codes, self.n_bits, GAP, &changed);
+        Some(SubIndexSearcher::assemble(
+            self.n_bits,
+            columns,
+            (codes, starts, lens),
+            (list_codes, list_offsets, postings),
+            pairs,
+            (spans, by_doc),
+        ))
     }
 
     /// Bytes the snapshot holds (segment table, lists, pair lists, bit
