@@ -18,7 +18,8 @@
 
 use rayon::prelude::*;
 
-use super::annotate::{classify, retrieve};
+use super::annotate::{classify, open_set_label, retrieve, Competition, RetrievalHit};
+use super::calibrate::{calibrate, Calibration, ClassExamples, NotCalibrated, DEFAULT_TAU};
 use super::learn::{dtw_distance, learn_template, LearnOptions};
 use super::matching::{HitParams, Matcher};
 use super::TemplateError;
@@ -82,6 +83,30 @@ pub struct ClassRetrieval {
 }
 
 impl ClassRetrieval {
+    /// Adds the hits with cost ≤ `tau` of one fold's retrieval over `test`.
+    fn count(&mut self, test: &[&Clip], hits: &[RetrievalHit], tau: f64) {
+        let mut found = vec![false; test.len()];
+        for h in hits.iter().filter(|h| h.hit.cost <= tau) {
+            self.hits += 1;
+            if test[h.doc].label == self.class {
+                self.relevant_hits += 1;
+                found[h.doc] = true;
+            }
+        }
+        self.relevant_clips += test.iter().filter(|c| c.label == self.class).count();
+        self.found_clips += found.iter().filter(|&&f| f).count();
+    }
+
+    fn empty(class: &str) -> ClassRetrieval {
+        ClassRetrieval {
+            class: class.to_string(),
+            hits: 0,
+            relevant_hits: 0,
+            relevant_clips: 0,
+            found_clips: 0,
+        }
+    }
+
     /// relevant_hits / hits (0 without hits).
     pub fn precision(&self) -> f64 {
         if self.hits == 0 {
@@ -274,16 +299,7 @@ pub fn evaluate_retrieval_with(
         .iter()
         .map(|&tau| RetrievalResult {
             tau,
-            classes: classes
-                .iter()
-                .map(|c| ClassRetrieval {
-                    class: c.clone(),
-                    hits: 0,
-                    relevant_hits: 0,
-                    relevant_clips: 0,
-                    found_clips: 0,
-                })
-                .collect(),
+            classes: classes.iter().map(|c| ClassRetrieval::empty(c)).collect(),
         })
         .collect();
     let max_tau = taus.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -297,21 +313,189 @@ pub fn evaluate_retrieval_with(
                 .expect("class of a matcher");
             let hits = retrieve(m, &docs, &HitParams::with_tau(max_tau));
             for r in &mut results {
-                let row = &mut r.classes[ci];
-                let mut found = vec![false; test.len()];
-                for h in hits.iter().filter(|h| h.hit.cost <= r.tau) {
-                    row.hits += 1;
-                    if test[h.doc].label == row.class {
-                        row.relevant_hits += 1;
-                        found[h.doc] = true;
-                    }
-                }
-                row.relevant_clips += test.iter().filter(|c| c.label == row.class).count();
-                row.found_clips += found.iter().filter(|&&f| f).count();
+                r.classes[ci].count(&test, &hits, r.tau);
             }
         }
         done += test.len();
         on_fold(done, clips.len());
     }
     Ok(results)
+}
+
+/// A class MT of one fold with its calibrated threshold.
+#[derive(Debug, Clone)]
+pub struct CalibratedModel {
+    /// The class MT, quantised.
+    pub matcher: Matcher,
+    /// τ_c, or [`DEFAULT_TAU`] when not calibrated.
+    pub tau: f64,
+    /// The calibration, or why there is none.
+    pub calibration: Result<Calibration, NotCalibrated>,
+}
+
+/// The class MTs learnt from the clips outside `group` (all clips when
+/// `group` is `None`), each calibrated ([`calibrate`]) over the actors of
+/// its own training clips, with the training clips of the other classes as
+/// negatives: the clips of `group` are seen neither by learning nor by
+/// calibration.
+pub fn fold_models(
+    clips: &[Clip],
+    group: Option<&str>,
+    classes: &[String],
+    opts: &EvalOptions,
+) -> Result<Vec<CalibratedModel>, TemplateError> {
+    let train: Vec<&Clip> = clips
+        .iter()
+        .filter(|x| group.is_none_or(|g| x.group != g))
+        .collect();
+    classes
+        .par_iter()
+        .filter_map(|c| {
+            let own: Vec<&&Clip> = train.iter().filter(|x| &x.label == c).collect();
+            if own.is_empty() {
+                return None;
+            }
+            let feats: Vec<FeatureMatrix> = own.iter().map(|x| x.features.clone()).collect();
+            let groups: Vec<&str> = own.iter().map(|x| x.group.as_str()).collect();
+            let negatives: Vec<FeatureMatrix> = train
+                .iter()
+                .filter(|x| &x.label != c)
+                .map(|x| x.features.clone())
+                .collect();
+            Some((|| {
+                let (t, _) = learn_template(c, &feats, &opts.learn)?;
+                let class = ClassExamples {
+                    name: c,
+                    clips: &feats,
+                    groups: &groups,
+                };
+                let calibration = calibrate(&class, &negatives, &opts.learn, opts.delta)?;
+                Ok(CalibratedModel {
+                    matcher: Matcher::new(&t.quantize(opts.delta)),
+                    tau: calibration.as_ref().map_or(DEFAULT_TAU, |c| c.tau),
+                    calibration,
+                })
+            })())
+        })
+        .collect()
+}
+
+/// One open-set answer: (clip, held-out group of the fold or `"all"`,
+/// label given, its cost).
+pub type OpenSetAnswer = (String, String, Option<String>, f64);
+
+/// Leave-one-group-out figures with each template's own τ_c
+/// ([`evaluate_calibrated`]).
+#[derive(Debug, Clone)]
+pub struct CalibratedReport {
+    /// Retrieval at each class's τ_c (`tau` is NaN: per class).
+    pub retrieval: RetrievalResult,
+    /// Open-set classification of the labelled clips (competition on):
+    /// (clip, true label, label given or `None`).
+    pub classification: Vec<(String, String, Option<String>)>,
+    /// Per fold (held-out group) and class: τ_c and the calibration's F1
+    /// (`None` when not calibrated).
+    pub taus: Vec<(String, String, f64, Option<f64>)>,
+    /// The "none of these" clips classified by each fold's templates and by
+    /// templates learnt and calibrated on every labelled clip (`"all"`).
+    pub none: Vec<OpenSetAnswer>,
+}
+
+impl CalibratedReport {
+    /// Labelled clips given their own class.
+    pub fn correct(&self) -> usize {
+        self.classification
+            .iter()
+            .filter(|c| c.2.as_deref() == Some(c.1.as_str()))
+            .count()
+    }
+
+    /// Labelled clips answered "none of these".
+    pub fn rejected(&self) -> usize {
+        self.classification.iter().filter(|c| c.2.is_none()).count()
+    }
+
+    /// "None of these" answers that wrongly gave a class, per fold name.
+    pub fn none_given_a_class(&self, fold: &str) -> usize {
+        self.none
+            .iter()
+            .filter(|n| n.1 == fold && n.2.is_some())
+            .count()
+    }
+}
+
+/// Leave-one-group-out retrieval and open-set classification with each
+/// class's calibrated τ_c ([`fold_models`]), and the answers for the
+/// `none` clips (of no class; never used for learning or calibration).
+pub fn evaluate_calibrated(
+    clips: &[Clip],
+    none: &[Clip],
+    opts: &EvalOptions,
+    on_fold: &dyn Fn(usize, usize),
+) -> Result<CalibratedReport, TemplateError> {
+    let classes = sorted_unique(clips.iter().map(|c| c.label.clone()));
+    let groups = sorted_unique(clips.iter().map(|c| c.group.clone()));
+    let comp = Competition::default();
+    let mut retrieval = RetrievalResult {
+        tau: f64::NAN,
+        classes: classes.iter().map(|c| ClassRetrieval::empty(c)).collect(),
+    };
+    let (mut classification, mut taus, mut none_answers) = (Vec::new(), Vec::new(), Vec::new());
+    let mut folds: Vec<Option<&str>> = groups.iter().map(|g| Some(g.as_str())).collect();
+    folds.push(None);
+    for (k, g) in folds.iter().enumerate() {
+        let models = fold_models(clips, *g, &classes, opts)?;
+        let ms: Vec<Matcher> = models.iter().map(|m| m.matcher.clone()).collect();
+        let tau_of = |label: &str| {
+            models
+                .iter()
+                .find(|m| m.matcher.name() == label)
+                .map_or(DEFAULT_TAU, |m| m.tau)
+        };
+        let decide = |c: &Clip| {
+            let ranking = classify(&ms, c.features.rows());
+            let best = open_set_label(&ranking, tau_of, Some(&comp));
+            let cost = ranking.first().map_or(f64::INFINITY, |s| s.cost);
+            (best.map(|s| s.label.clone()), cost)
+        };
+        let fold_name = g.unwrap_or("all").to_string();
+        none_answers.extend(
+            none.par_iter()
+                .map(|c| {
+                    let (label, cost) = decide(c);
+                    (c.name.clone(), fold_name.clone(), label, cost)
+                })
+                .collect::<Vec<_>>(),
+        );
+        let Some(g) = g else { continue };
+        for m in &models {
+            taus.push((
+                g.to_string(),
+                m.matcher.name().to_string(),
+                m.tau,
+                m.calibration.as_ref().ok().map(|c| c.f1),
+            ));
+        }
+        let test: Vec<&Clip> = clips.iter().filter(|c| &c.group == g).collect();
+        classification.extend(
+            test.par_iter()
+                .map(|c| (c.name.clone(), c.label.clone(), decide(c).0))
+                .collect::<Vec<_>>(),
+        );
+        let docs: Vec<&[u64]> = test.iter().map(|c| c.features.rows()).collect();
+        for m in &models {
+            let ci = classes
+                .binary_search(&m.matcher.name().to_string())
+                .expect("class of a model");
+            let hits = retrieve(&m.matcher, &docs, &HitParams::with_tau(m.tau));
+            retrieval.classes[ci].count(&test, &hits, m.tau);
+        }
+        on_fold(k + 1, folds.len());
+    }
+    Ok(CalibratedReport {
+        retrieval,
+        classification,
+        taus,
+        none: none_answers,
+    })
 }

@@ -50,6 +50,7 @@
 //! read and written as JSON text by the caller.
 
 pub mod annotate;
+pub mod calibrate;
 pub mod eval;
 pub mod keyframes;
 pub mod learn;
@@ -57,9 +58,11 @@ pub mod matching;
 pub mod template;
 
 pub use annotate::{
-    annotate, annotate_with_cancel, classify, classify_with_cancel, retrieve, retrieve_with_cancel,
-    Annotation, ClassScore, RetrievalHit,
+    annotate, annotate_classes, annotate_with_cancel, classify, classify_with_cancel,
+    open_set_label, retrieve, retrieve_with_cancel, Annotation, ClassScore, Competition,
+    NativeFrames, RetrievalHit,
 };
+pub use calibrate::{calibrate, Calibration, NotCalibrated, DEFAULT_TAU};
 pub use learn::{
     dtw_distance, learn_from_templates, learn_from_templates_with_cancel, learn_template,
     learn_template_with_cancel, LearnOptions, LearnReport,

@@ -45,6 +45,24 @@ pub struct TemplateJson {
     pub matrix: Vec<Vec<f64>>,
     /// One weight per column.
     pub weights: Vec<f64>,
+    /// The calibrated hit threshold τ_c and how it was found
+    /// ([`Calibration`](super::calibrate::Calibration), issue 18), or null:
+    /// then the fixed τ = 0.1 applies. Additive: no cell depends on it, and
+    /// [`MotionTemplate`] does not keep it (editing a template's cells
+    /// invalidates it).
+    #[serde(default)]
+    pub calibration: Option<super::calibrate::Calibration>,
+}
+
+impl TemplateJson {
+    /// The hit threshold of the template: its τ_c when calibrated at
+    /// quantisation `delta`, else the fixed [`DEFAULT_TAU`](super::calibrate::DEFAULT_TAU).
+    pub fn tau(&self, delta: f64) -> f64 {
+        self.calibration
+            .as_ref()
+            .filter(|c| c.delta == delta && c.tau.is_finite() && c.tau >= 0.0)
+            .map_or(super::calibrate::DEFAULT_TAU, |c| c.tau)
+    }
 }
 
 fn check_features(features: &[u8]) -> Result<(), TemplateError> {
@@ -455,6 +473,7 @@ impl MotionTemplate {
                 .map(|k| self.column(k).expect("k < len").to_vec())
                 .collect(),
             weights: self.weights.clone(),
+            calibration: None,
         }
     }
 
