@@ -375,12 +375,16 @@ pub fn run_query(a: &super::index::QueryArgs, client: &Client) -> anyhow::Result
 pub fn run_annotate(
     motion: &Path,
     template_ids: &[String],
-    tau: f64,
+    tau: Option<f64>,
+    competitive: bool,
     no_curves: bool,
     client: &Client,
 ) -> anyhow::Result<()> {
     let id = resolve_motion(client, motion)?;
-    let mut body = json!({"motion_id": id, "tau": tau});
+    let mut body = json!({"motion_id": id, "competitive": competitive});
+    if let Some(t) = tau {
+        body["tau"] = json!(t);
+    }
     if !template_ids.is_empty() {
         body["template_ids"] = json!(template_ids);
     }
@@ -394,9 +398,18 @@ pub fn run_annotate(
 }
 
 /// `relmo classify --server`.
-pub fn run_classify(motion: &Path, template_ids: &[String], client: &Client) -> anyhow::Result<()> {
+pub fn run_classify(
+    motion: &Path,
+    template_ids: &[String],
+    tau: Option<f64>,
+    competitive: bool,
+    client: &Client,
+) -> anyhow::Result<()> {
     let id = resolve_motion(client, motion)?;
-    let mut body = json!({"motion_id": id});
+    let mut body = json!({"motion_id": id, "competitive": competitive});
+    if let Some(t) = tau {
+        body["tau"] = json!(t);
+    }
     if !template_ids.is_empty() {
         body["template_ids"] = json!(template_ids);
     }

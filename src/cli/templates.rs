@@ -29,12 +29,15 @@ use super::MotionInput;
 use crate::features::{FeatureMatrix, FeatureSet};
 use crate::mocap::io::load_files;
 use crate::mocap::load::{standard_trajectories, LoadOptions};
-use crate::templates::annotate::{annotate, classify, retrieve};
+use crate::templates::annotate::{
+    annotate_classes, classify, open_set_label, retrieve, Competition, NativeFrames,
+};
 use crate::templates::eval::{
-    evaluate_classification_with, evaluate_retrieval_with, Clip, EvalOptions,
+    evaluate_calibrated, evaluate_classification_with, evaluate_retrieval_with, Clip, EvalOptions,
 };
 use crate::templates::{
-    learn_template, HitParams, LearnOptions, Matcher, MotionTemplate, DEFAULT_DELTA, TEMPLATE_FPS,
+    calibrate, learn_template, HitParams, LearnOptions, Matcher, MotionTemplate, TemplateJson,
+    DEFAULT_DELTA, TEMPLATE_FPS,
 };
 
 /// `relmo template …`.
@@ -65,6 +68,14 @@ pub struct LearnArgs {
     /// Also learn from the left/right mirrored clips.
     #[arg(long)]
     pub mirror: bool,
+    /// Clips of other classes (a manifest, `path,skeleton` or `labels.csv`;
+    /// rows labelled NAME are skipped): calibrate the template's own hit
+    /// threshold τ_c by leave-one-performer-out cross-validation (stored as
+    /// `"calibration"`). A `labels.csv` `--manifest` holding NAME gives its
+    /// other classes as negatives by itself. Without negatives the template
+    /// has `"calibration": null` and the fixed τ = 0.1 applies.
+    #[arg(long)]
+    pub negatives: Option<PathBuf>,
     /// Output file (JSON).
     #[arg(long, short = 'o')]
     pub out: PathBuf,
@@ -85,6 +96,15 @@ pub struct ClassifyArgs {
     /// Classify with a running server's templates instead of a local folder.
     #[command(flatten)]
     pub remote: super::client::ServerArgs,
+    /// One threshold τ for every class (default: each template's own τ_c,
+    /// 0.1 for an uncalibrated one). No class reaching its threshold gives
+    /// `"label": null`.
+    #[arg(long)]
+    pub tau: Option<f64>,
+    /// Give the lowest class reaching its threshold even when another
+    /// class has a clearly lower cost (competition is on by default).
+    #[arg(long)]
+    pub no_competition: bool,
     /// Quantisation threshold δ.
     #[arg(long, default_value_t = DEFAULT_DELTA)]
     pub delta: f64,
@@ -105,9 +125,14 @@ pub struct AnnotateArgs {
     /// Annotate with a running server's templates instead of a local folder.
     #[command(flatten)]
     pub remote: super::client::ServerArgs,
-    /// Hit threshold τ on Δ_C.
-    #[arg(long, default_value_t = 0.1)]
-    pub tau: f64,
+    /// Hit threshold τ on Δ_C for every class (default: each template's
+    /// own τ_c, 0.1 for an uncalibrated one).
+    #[arg(long)]
+    pub tau: Option<f64>,
+    /// Keep every hit below its threshold, even where another class has a
+    /// clearly lower cost (competition is on by default).
+    #[arg(long)]
+    pub no_competition: bool,
     /// Quantisation threshold δ.
     #[arg(long, default_value_t = DEFAULT_DELTA)]
     pub delta: f64,
@@ -130,9 +155,10 @@ pub struct RetrieveArgs {
     /// The ASF skeleton of AMC motions (when not given by the manifest).
     #[arg(long, short = 's')]
     pub skeleton: Option<PathBuf>,
-    /// Hit threshold τ on Δ_C.
-    #[arg(long, default_value_t = 0.1)]
-    pub tau: f64,
+    /// Hit threshold τ on Δ_C (default: the template's own τ_c, 0.1 when
+    /// it has none).
+    #[arg(long)]
+    pub tau: Option<f64>,
     /// Quantisation threshold δ.
     #[arg(long, default_value_t = DEFAULT_DELTA)]
     pub delta: f64,
@@ -228,37 +254,130 @@ pub fn run_template(cmd: &TemplateCommand) -> anyhow::Result<()> {
     }
 }
 
+/// A clip of a manifest or the command line: path, skeleton, label and
+/// group (the performer) when the manifest gives them.
+struct ManifestClip {
+    path: PathBuf,
+    skeleton: Option<PathBuf>,
+    label: Option<String>,
+    group: String,
+    fps: Option<f64>,
+}
+
+/// The clips of a manifest: `path,skeleton` rows, or `labels.csv` rows
+/// (`path,format,skeleton,fps,frames,label,subject`; only AMC and BVH).
+/// The group of a clip is its `subject`, else its skeleton file, else the
+/// clip itself (a performer per file).
+fn manifest_clips(m: &Path, skeleton: Option<&Path>) -> anyhow::Result<Vec<ManifestClip>> {
+    let base = m.parent().unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    for row in read_manifest(m)? {
+        let labelled = row.len() >= 6;
+        if labelled && !(row[1] == "amc" || row[1] == "bvh") {
+            continue;
+        }
+        let p = resolve(base, &row[0]).context("manifest row without a path")?;
+        // labels.csv rows have the skeleton in column 3; path,skeleton in column 2.
+        let skel = row
+            .iter()
+            .skip(1)
+            .map(|c| base.join(c))
+            .find(|c| is_asf(c))
+            .or_else(|| skeleton.map(Path::to_path_buf));
+        let label = labelled.then(|| row[5].clone()).filter(|l| !l.is_empty());
+        let group = row
+            .get(6)
+            .filter(|g| !g.is_empty())
+            .cloned()
+            .or_else(|| skel.as_ref().map(|s| s.display().to_string()))
+            .unwrap_or_else(|| p.display().to_string());
+        let fps = if labelled && row[1] == "amc" {
+            row[3].parse().ok()
+        } else {
+            None
+        };
+        out.push(ManifestClip {
+            path: p,
+            skeleton: skel,
+            label,
+            group,
+            fps,
+        });
+    }
+    Ok(out)
+}
+
 fn run_learn(a: &LearnArgs) -> anyhow::Result<()> {
-    let mut inputs: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
+    let mut inputs: Vec<ManifestClip> = Vec::new();
+    let mut negatives: Vec<ManifestClip> = Vec::new();
     if let Some(m) = &a.manifest {
-        let base = m.parent().unwrap_or(Path::new("."));
-        for row in read_manifest(m)? {
-            let p = resolve(base, &row[0]).context("manifest row without a path")?;
-            // labels.csv rows have the skeleton in column 3; path,skeleton in column 2.
-            let skel = row
-                .iter()
-                .skip(1)
-                .map(|c| base.join(c))
-                .find(|c| is_asf(c))
-                .or_else(|| a.skeleton.clone());
-            inputs.push((p, skel));
+        let rows = manifest_clips(m, a.skeleton.as_deref())?;
+        if rows.iter().any(|r| r.label.as_deref() == Some(&a.name)) {
+            // a labelled manifest with this class: its rows are the
+            // examples, the other classes' rows the negatives
+            for r in rows {
+                match r.label.as_deref() {
+                    Some(l) if l == a.name => inputs.push(r),
+                    Some(_) => negatives.push(r),
+                    None => {}
+                }
+            }
+        } else {
+            inputs.extend(rows);
         }
     }
-    inputs.extend(a.clips.iter().map(|c| (c.clone(), a.skeleton.clone())));
+    if let Some(n) = &a.negatives {
+        negatives.extend(
+            manifest_clips(n, a.skeleton.as_deref())?
+                .into_iter()
+                .filter(|r| r.label.as_deref() != Some(&a.name)),
+        );
+    }
+    inputs.extend(a.clips.iter().map(|c| {
+        ManifestClip {
+            path: c.clone(),
+            skeleton: a.skeleton.clone(),
+            label: None,
+            group: a
+                .skeleton
+                .as_ref()
+                .map_or_else(|| c.display().to_string(), |s| s.display().to_string()),
+            fps: None,
+        }
+    }));
     if inputs.is_empty() {
         bail!("no training clips: give CLIPS or --manifest");
     }
-    let clips: Vec<FeatureMatrix> = inputs
+    let load = |r: &ManifestClip| load_features(&r.path, r.skeleton.as_deref(), a.fps.or(r.fps));
+    let clips: Vec<FeatureMatrix> = inputs.par_iter().map(load).collect::<anyhow::Result<_>>()?;
+    let negs: Vec<FeatureMatrix> = negatives
         .par_iter()
-        .map(|(p, s)| load_features(p, s.as_deref(), a.fps))
+        .map(load)
         .collect::<anyhow::Result<_>>()?;
     let opts = LearnOptions {
         add_mirrored: a.mirror,
         ..LearnOptions::default()
     };
     let (t, report) = learn_template(&a.name, &clips, &opts)?;
-    std::fs::write(&a.out, t.to_json_string() + "\n")
-        .with_context(|| a.out.display().to_string())?;
+    let groups: Vec<&str> = inputs.iter().map(|r| r.group.as_str()).collect();
+    let mut json = t.to_json();
+    let class = crate::templates::calibrate::ClassExamples {
+        name: &a.name,
+        clips: &clips,
+        groups: &groups,
+    };
+    match calibrate(&class, &negs, &opts, DEFAULT_DELTA)? {
+        Ok(c) => {
+            eprintln!(
+                "{}: calibrated τ_c = {:.4} ({} folds, {} positives, {} negatives, F1 {:.3})",
+                a.name, c.tau, c.folds, c.positives, c.negatives, c.f1
+            );
+            json.calibration = Some(c);
+        }
+        Err(why) => eprintln!("{}: {why}", a.name),
+    }
+    let text = serde_json::to_string_pretty(&json).expect("template serialises");
+    std::fs::write(&a.out, text + "\n").with_context(|| a.out.display().to_string())?;
     eprintln!(
         "{}: {} columns from {} inputs, {} iterations, max error {:.5}",
         a.name,
@@ -272,6 +391,12 @@ fn run_learn(a: &LearnArgs) -> anyhow::Result<()> {
 
 /// Reads every `*.json` template of a folder, sorted by file name.
 pub fn read_templates(dir: &Path) -> anyhow::Result<Vec<MotionTemplate>> {
+    Ok(read_template_jsons(dir)?.into_iter().map(|t| t.0).collect())
+}
+
+/// Reads every `*.json` template of a folder as JSON (with its
+/// calibration), sorted by file name.
+fn read_template_jsons(dir: &Path) -> anyhow::Result<Vec<(MotionTemplate, TemplateJson)>> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| dir.display().to_string())?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -284,21 +409,31 @@ pub fn read_templates(dir: &Path) -> anyhow::Result<Vec<MotionTemplate>> {
     if files.is_empty() {
         bail!("{}: no *.json templates", dir.display());
     }
-    files
-        .iter()
-        .map(|f| {
-            let text = std::fs::read_to_string(f).with_context(|| f.display().to_string())?;
-            MotionTemplate::from_json_str(&text).with_context(|| f.display().to_string())
-        })
-        .collect()
+    files.iter().map(|f| read_template_json(f)).collect()
 }
 
-fn matchers(dir: &Path, delta: f64) -> anyhow::Result<Vec<Matcher>> {
+fn read_template_json(f: &Path) -> anyhow::Result<(MotionTemplate, TemplateJson)> {
+    let text = std::fs::read_to_string(f).with_context(|| f.display().to_string())?;
+    let j: TemplateJson = serde_json::from_str(&text)
+        .map_err(|e| crate::templates::TemplateError::Json(e.to_string()))
+        .with_context(|| f.display().to_string())?;
+    let t = MotionTemplate::try_from(j.clone()).with_context(|| f.display().to_string())?;
+    Ok((t, j))
+}
+
+/// The matchers of a folder's templates and each one's threshold: `tau`
+/// when given, else its own calibrated τ_c (0.1 when it has none).
+fn matchers(dir: &Path, delta: f64, tau: Option<f64>) -> anyhow::Result<(Vec<Matcher>, Vec<f64>)> {
     check_delta(delta)?;
-    Ok(read_templates(dir)?
+    Ok(read_template_jsons(dir)?
         .iter()
-        .map(|t| Matcher::new(&t.quantize(delta)))
-        .collect())
+        .map(|(t, j)| {
+            (
+                Matcher::new(&t.quantize(delta)),
+                tau.unwrap_or_else(|| j.tau(delta)),
+            )
+        })
+        .unzip())
 }
 
 fn check_delta(delta: f64) -> anyhow::Result<()> {
@@ -331,33 +466,56 @@ fn num(x: f64) -> serde_json::Value {
     }
 }
 
-/// Runs `relmo classify`: prints `{"ranking": [{"label", "cost"}]}`, best first.
+/// Runs `relmo classify`: prints `{"label", "ranking": [{"label", "cost", "tau"}]}`,
+/// best first; `label` is null when no class reaches its threshold.
 pub fn run_classify(a: &ClassifyArgs) -> anyhow::Result<()> {
+    if let Some(t) = a.tau {
+        check_tau(t)?;
+    }
     if let Some(client) = a.remote.client()? {
-        return super::client::run_classify(&a.input.motion, &a.template_ids, &client);
+        return super::client::run_classify(
+            &a.input.motion,
+            &a.template_ids,
+            a.tau,
+            !a.no_competition,
+            &client,
+        );
     }
     let dir = a
         .templates
         .as_deref()
         .context("--templates DIR is required")?;
-    let ms = matchers(dir, a.delta)?;
+    let (ms, taus) = matchers(dir, a.delta, a.tau)?;
     let (motion, opts) = a.input.load()?;
     let f = features_30(&motion, &opts)?;
-    let ranking: Vec<serde_json::Value> = classify(&ms, f.rows())
-        .into_iter()
-        .map(|s| json!({"label": s.label, "cost": num(s.cost)}))
+    let ranking = classify(&ms, f.rows());
+    let tau_of = |l: &str| {
+        ms.iter()
+            .position(|m| m.name() == l)
+            .map_or(crate::templates::DEFAULT_TAU, |i| taus[i])
+    };
+    let comp = Competition::default();
+    let label = open_set_label(&ranking, tau_of, (!a.no_competition).then_some(&comp))
+        .map(|s| s.label.clone());
+    let ranking: Vec<serde_json::Value> = ranking
+        .iter()
+        .map(|s| json!({"label": s.label, "cost": num(s.cost), "tau": tau_of(&s.label)}))
         .collect();
-    print_json(&json!({ "ranking": ranking }))
+    print_json(&json!({ "label": label, "ranking": ranking }))
 }
 
-/// Runs `relmo annotate`: prints `{"fps", "curves", "hits", "segments"}`.
+/// Runs `relmo annotate`: prints `{"fps", "curves", "taus", "hits", "segments"}`;
+/// hit frames are native frames of the motion, with seconds beside them.
 pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
-    check_tau(a.tau)?;
+    if let Some(t) = a.tau {
+        check_tau(t)?;
+    }
     if let Some(client) = a.remote.client()? {
         return super::client::run_annotate(
             &a.input.motion,
             &a.template_ids,
             a.tau,
+            !a.no_competition,
             a.no_curves,
             &client,
         );
@@ -366,10 +524,19 @@ pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
         .templates
         .as_deref()
         .context("--templates DIR is required")?;
-    let ms = matchers(dir, a.delta)?;
+    let (ms, taus) = matchers(dir, a.delta, a.tau)?;
     let (motion, opts) = a.input.load()?;
     let f = features_30(&motion, &opts)?;
-    let ann = annotate(&ms, f.rows(), f.fps(), &HitParams::with_tau(a.tau));
+    let comp = Competition::default();
+    let ann = annotate_classes(
+        &ms,
+        &taus,
+        f.rows(),
+        f.fps(),
+        &HitParams::default(),
+        (!a.no_competition).then_some(&comp),
+        &crate::cancel::Cancel::never(),
+    )?;
     let mut curves = serde_json::Map::new();
     if !a.no_curves {
         for (name, c) in &ann.curves {
@@ -379,23 +546,37 @@ pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
             );
         }
     }
-    let hit = |h: &crate::templates::annotate::LabelledHit| json!({"label": h.label, "start_frame": h.start_frame, "end_frame": h.end_frame, "cost": h.cost});
+    let clock = NativeFrames::new(motion.fps(), motion.n_frames());
+    let hit = |h: &crate::templates::annotate::LabelledHit| {
+        let (s, e, s_s, e_s) = clock.range(h.start_frame, h.end_frame);
+        json!({"label": h.label, "start_frame": s, "end_frame": e, "start_s": s_s, "end_s": e_s,
+               "start_frame_30": h.start_frame, "end_frame_30": h.end_frame, "cost": h.cost})
+    };
+    let tau_map: serde_json::Map<String, serde_json::Value> = ms
+        .iter()
+        .zip(&taus)
+        .map(|(m, &t)| (m.name().to_string(), json!(t)))
+        .collect();
     print_json(&json!({
-        "fps": TEMPLATE_FPS,
+        "fps": f.fps(),
+        "native_fps": motion.fps(),
+        "competitive": !a.no_competition,
+        "taus": tau_map,
         "curves": curves,
         "hits": ann.hits.iter().map(hit).collect::<Vec<_>>(),
         "segments": ann.segments.iter().map(hit).collect::<Vec<_>>(),
     }))
 }
 
-/// Runs `relmo retrieve`: prints `{"hits": [{"file", "start_frame", "end_frame", "cost"}]}` by cost.
+/// Runs `relmo retrieve`: prints `{"tau", "hits": [{"file", "start_frame",
+/// "end_frame", "start_s", "end_s", "cost"}]}` by cost (native frames).
 pub fn run_retrieve(a: &RetrieveArgs) -> anyhow::Result<()> {
-    check_tau(a.tau)?;
+    if let Some(t) = a.tau {
+        check_tau(t)?;
+    }
     check_delta(a.delta)?;
-    let text =
-        std::fs::read_to_string(&a.template).with_context(|| a.template.display().to_string())?;
-    let t =
-        MotionTemplate::from_json_str(&text).with_context(|| a.template.display().to_string())?;
+    let (t, j) = read_template_json(&a.template)?;
+    let tau = a.tau.unwrap_or_else(|| j.tau(a.delta));
     let m = Matcher::new(&t.quantize(a.delta));
     let mut files: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
     if let Some(man) = &a.manifest {
@@ -418,48 +599,76 @@ pub fn run_retrieve(a: &RetrieveArgs) -> anyhow::Result<()> {
         }
     }
     files.extend(a.motions.iter().map(|p| (p.clone(), a.skeleton.clone())));
-    let feats: Vec<FeatureMatrix> = files
+    let feats: Vec<(FeatureMatrix, NativeFrames)> = files
         .par_iter()
-        .map(|(p, s)| load_features(p, s.as_deref(), None))
+        .map(|(p, s)| {
+            let opts = LoadOptions::default();
+            let mo = load_files(p, s.as_deref(), &opts).with_context(|| p.display().to_string())?;
+            let f = features_30(&mo.value, &opts).with_context(|| p.display().to_string())?;
+            Ok((f, NativeFrames::new(mo.value.fps(), mo.value.n_frames())))
+        })
         .collect::<anyhow::Result<_>>()?;
-    let docs: Vec<&[u64]> = feats.iter().map(|f| f.rows()).collect();
-    let params = HitParams::with_tau(a.tau);
+    let docs: Vec<&[u64]> = feats.iter().map(|f| f.0.rows()).collect();
+    let params = HitParams::with_tau(tau);
     let hits = retrieve(&m, &docs, &params);
     let out: Vec<serde_json::Value> = hits
         .iter()
         .map(|h| {
-            json!({"file": files[h.doc].0.display().to_string(), "start_frame": h.hit.start_frame,
-                   "end_frame": h.hit.end_frame, "cost": h.hit.cost})
+            let (s, e, s_s, e_s) = feats[h.doc].1.range(h.hit.start_frame, h.hit.end_frame);
+            json!({"file": files[h.doc].0.display().to_string(), "start_frame": s,
+                   "end_frame": e, "start_s": s_s, "end_s": e_s, "cost": h.hit.cost})
         })
         .collect();
-    print_json(&json!({ "hits": out }))
+    print_json(&json!({ "tau": tau, "hits": out }))
+}
+
+/// The HDM05 actor of a file name `HDM_<actor>_…`.
+fn hdm05_actor(path: &str) -> Option<String> {
+    let file = Path::new(path).file_name()?.to_str()?;
+    Some(file.strip_prefix("HDM_")?.split('_').next()?.to_string())
 }
 
 /// The labelled HDM05 clips of a manifest (rows with a label whose file
 /// name starts with `HDM_<actor>_`), as 30 Hz features, grouped by actor.
 pub fn load_labelled_hdm05(manifest: &Path) -> anyhow::Result<Vec<Clip>> {
+    let clips = load_manifest_clips(manifest, &|r| hdm05_actor(&r[0]))?;
+    if clips.is_empty() {
+        bail!("{}: no labelled HDM_<actor>_ clips", manifest.display());
+    }
+    Ok(clips)
+}
+
+/// The "none of these" clips of a manifest: labelled AMC and BVH motions
+/// that are not HDM05 clips and whose label is none of `classes` (group:
+/// the manifest's `subject` column).
+pub fn load_none_of_these(manifest: &Path, classes: &[String]) -> anyhow::Result<Vec<Clip>> {
+    load_manifest_clips(manifest, &|r| {
+        (hdm05_actor(&r[0]).is_none() && !classes.contains(&r[5]))
+            .then(|| r.get(6).cloned().unwrap_or_default())
+    })
+}
+
+/// The labelled AMC/BVH rows of a `labels.csv` manifest for which `group`
+/// gives a group, as 30 Hz features.
+fn load_manifest_clips(
+    manifest: &Path,
+    group: &dyn Fn(&[String]) -> Option<String>,
+) -> anyhow::Result<Vec<Clip>> {
     let base = manifest.parent().unwrap_or(Path::new("."));
     type Row = (PathBuf, Option<PathBuf>, String, String, Option<f64>);
     let rows: Vec<Row> = read_manifest(manifest)?
         .into_iter()
         .filter_map(|r| {
-            if r.len() < 6 || r[5].is_empty() {
+            if r.len() < 6 || r[5].is_empty() || !(r[1] == "amc" || r[1] == "bvh") {
                 return None;
             }
-            let file = Path::new(&r[0]).file_name()?.to_str()?.to_string();
-            let actor = file.strip_prefix("HDM_")?.split('_').next()?.to_string();
+            let g = group(&r)?;
             let skel = (r[1] == "amc").then(|| base.join(&r[2]));
-            Some((
-                base.join(&r[0]),
-                skel,
-                r[5].clone(),
-                actor,
-                r[3].parse().ok(),
-            ))
+            Some((base.join(&r[0]), skel, r[5].clone(), g, r[3].parse().ok()))
         })
         .collect();
     if rows.is_empty() {
-        bail!("{}: no labelled HDM_<actor>_ clips", manifest.display());
+        return Ok(Vec::new());
     }
     let pb = super::progress::bar(rows.len() as u64, "clips");
     let clips = rows
@@ -493,6 +702,19 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
         },
         delta: a.delta,
     };
+    let classes: Vec<String> = {
+        let mut v: Vec<String> = clips.iter().map(|c| c.label.clone()).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let none = load_none_of_these(&a.manifest, &classes)?;
+    let pb = super::progress::bar(4, "calibrated");
+    pb.set_message("folds: each actor held out, then all actors");
+    let cal = evaluate_calibrated(&clips, &none, &opts, &|done, _| {
+        pb.set_position(done as u64)
+    })?;
+    pb.finish_and_clear();
     let mut out = std::io::stdout().lock();
     match cmd {
         EvalCommand::Classify(_) => {
@@ -511,7 +733,8 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
                 };
                 serde_json::to_writer(
                     &mut out,
-                    &json!({"motion_templates": j(&mt), "nearest_neighbour_dtw": j(&nn)}),
+                    &json!({"motion_templates": j(&mt), "nearest_neighbour_dtw": j(&nn),
+                            "calibrated_open_set": open_set_json(&cal)}),
                 )?;
                 writeln!(out)?;
                 return Ok(());
@@ -546,6 +769,7 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
                     writeln!(out, "  wrong: {} ({} → {})", p.0, p.1, p.2)?;
                 }
             }
+            write_open_set(&mut out, &cal)?;
         }
         EvalCommand::Retrieve(_) => {
             let pb = super::progress::bar(clips.len() as u64, "retrieve");
@@ -565,19 +789,44 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
                                    .collect::<Vec<_>>()})
                     })
                     .collect();
-                serde_json::to_writer(&mut out, &v)?;
+                let c = &cal.retrieval;
+                let taus: Vec<serde_json::Value> = cal
+                    .taus
+                    .iter()
+                    .map(|t| json!({"held_out": t.0, "class": t.1, "tau": t.2, "f1": t.3}))
+                    .collect();
+                serde_json::to_writer(
+                    &mut out,
+                    &json!({"fixed": v, "calibrated": {
+                    "macro_precision": c.macro_precision(), "macro_recall": c.macro_recall(),
+                    "classes": c.classes.iter().map(|c| json!({"class": c.class, "hits": c.hits,
+                        "relevant_hits": c.relevant_hits, "relevant_clips": c.relevant_clips,
+                        "found_clips": c.found_clips, "precision": c.precision(), "recall": c.recall()})).collect::<Vec<_>>(),
+                    "taus": taus}}),
+                )?;
                 writeln!(out)?;
                 return Ok(());
             }
             writeln!(out, "leave-one-actor-out retrieval, {} clips", clips.len())?;
-            for r in &results {
-                writeln!(
-                    out,
-                    "\nτ = {}: macro precision {:.3}, macro recall {:.3}",
-                    r.tau,
-                    r.macro_precision(),
-                    r.macro_recall()
-                )?;
+            let mut all: Vec<&crate::templates::eval::RetrievalResult> = results.iter().collect();
+            all.push(&cal.retrieval);
+            for r in all {
+                if r.tau.is_nan() {
+                    writeln!(
+                        out,
+                        "\neach template's calibrated τ_c: macro precision {:.3}, macro recall {:.3}",
+                        r.macro_precision(),
+                        r.macro_recall()
+                    )?;
+                } else {
+                    writeln!(
+                        out,
+                        "\nτ = {}: macro precision {:.3}, macro recall {:.3}",
+                        r.tau,
+                        r.macro_precision(),
+                        r.macro_recall()
+                    )?;
+                }
                 writeln!(
                     out,
                     "  {:<30} {:>5} {:>8} {:>9} {:>6}",
@@ -595,7 +844,78 @@ pub fn run_eval(cmd: &EvalCommand) -> anyhow::Result<()> {
                     )?;
                 }
             }
+            writeln!(out, "\nτ_c per held-out actor (calibration F1):")?;
+            for t in &cal.taus {
+                let f1 =
+                    t.3.map_or("not calibrated".to_string(), |f| format!("F1 {f:.3}"));
+                writeln!(out, "  {:<4} {:<30} τ_c = {:.4} ({f1})", t.0, t.1, t.2)?;
+            }
+            write_open_set(&mut out, &cal)?;
         }
+    }
+    Ok(())
+}
+
+/// The open-set figures of [`evaluate_calibrated`] as JSON.
+fn open_set_json(cal: &crate::templates::eval::CalibratedReport) -> serde_json::Value {
+    json!({
+        "correct": cal.correct(), "rejected": cal.rejected(), "total": cal.classification.len(),
+        "errors": cal.classification.iter().filter(|c| c.2.as_deref() != Some(c.1.as_str()))
+            .map(|c| json!({"clip": c.0, "label": c.1, "given": c.2})).collect::<Vec<_>>(),
+        "none_of_these": cal.none.iter().map(|n| json!({"clip": n.0, "templates": n.1, "given": n.2, "best_cost": num(n.3)})).collect::<Vec<_>>(),
+    })
+}
+
+/// The open-set figures of [`evaluate_calibrated`] as text.
+fn write_open_set(
+    out: &mut impl Write,
+    cal: &crate::templates::eval::CalibratedReport,
+) -> anyhow::Result<()> {
+    writeln!(
+        out,
+        "\nopen-set classification with each template's τ_c (competitive): {}/{} correct, {} answered none of these, {} given another class",
+        cal.correct(),
+        cal.classification.len(),
+        cal.rejected(),
+        cal.classification.len() - cal.correct() - cal.rejected()
+    )?;
+    for c in cal
+        .classification
+        .iter()
+        .filter(|c| c.2.as_deref() != Some(c.1.as_str()))
+    {
+        writeln!(
+            out,
+            "  {}: {} → {}",
+            c.0,
+            c.1,
+            c.2.as_deref().unwrap_or("none")
+        )?;
+    }
+    let mut folds: Vec<&str> = cal.none.iter().map(|n| n.1.as_str()).collect();
+    folds.dedup();
+    let n = cal.none.len() / folds.len().max(1);
+    writeln!(
+        out,
+        "\"none of these\" clips ({n}, no HDM05 class) given a class:"
+    )?;
+    for f in folds {
+        let which = if f == "all" {
+            "templates learnt on every actor".to_string()
+        } else {
+            format!("templates without {f}")
+        };
+        writeln!(out, "  {which:<32}: {}/{n}", cal.none_given_a_class(f))?;
+    }
+    for a in cal.none.iter().filter(|a| a.2.is_some()) {
+        writeln!(
+            out,
+            "    {} ({}) → {} at {:.4}",
+            a.0,
+            a.1,
+            a.2.as_deref().unwrap_or(""),
+            a.3
+        )?;
     }
     Ok(())
 }
