@@ -711,6 +711,15 @@ async fn templates_learn_annotate_classify_retrieve() {
     assert_eq!(s, StatusCode::CREATED, "{tpl}");
     let tid = tpl["id"].as_str().unwrap().to_string();
     assert_eq!(tpl["template"]["fps"], 30.0);
+    // no negatives: not calibrated, and the answer says why
+    assert_eq!(tpl["template"]["calibration"], Value::Null, "{tpl}");
+    assert!(
+        tpl["calibration_reason"]
+            .as_str()
+            .unwrap()
+            .contains("no negatives"),
+        "{tpl}"
+    );
     assert_eq!(
         tpl["template"]["matrix"].as_array().unwrap().len(),
         3,
@@ -729,6 +738,19 @@ async fn templates_learn_annotate_classify_retrieve() {
         c["ranking"][0]["cost"], 0.0,
         "a template learnt from one clip matches it exactly"
     );
+    assert_eq!(c["label"], "stick", "{c}");
+    assert_eq!(c["ranking"][0]["tau"], 0.1, "uncalibrated: the fixed τ");
+    // open set: the last frames alone do not reach a zero threshold
+    let (s, c) = app
+        .send(post(
+            "/v1/classifications",
+            serde_json::json!({"motion_id": id, "from_frame": 6, "tau": 0.0}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{c}");
+    assert!(c["ranking"][0]["cost"].as_f64().unwrap() > 0.0, "{c}");
+    assert_eq!(c["label"], Value::Null, "{c}");
+    assert_eq!(c["ranking"].as_array().unwrap().len(), 1, "{c}");
 
     let (s, a) = app
         .send(post(
@@ -746,6 +768,24 @@ async fn templates_learn_annotate_classify_retrieve() {
             .any(|h| h["cost"] == 0.0 && h["start_frame"] == 0),
         "{a}"
     );
+    // frames at the motion's native 120 Hz, seconds beside them, the 30 Hz
+    // frames of the curves too
+    for h in a["hits"].as_array().unwrap() {
+        let (s30, e30) = (
+            h["start_frame_30"].as_u64().unwrap(),
+            h["end_frame_30"].as_u64().unwrap(),
+        );
+        let (s, e) = (
+            h["start_frame"].as_u64().unwrap(),
+            h["end_frame"].as_u64().unwrap(),
+        );
+        assert_eq!(s, 4 * s30, "{h}");
+        assert_eq!(e, (4 * e30 + 3).min(11), "{h}");
+        assert_eq!(h["start_s"].as_f64().unwrap(), s as f64 / 120.0, "{h}");
+        assert_eq!(h["end_s"].as_f64().unwrap(), (e + 1) as f64 / 120.0, "{h}");
+    }
+    assert_eq!(a["taus"]["stick"], 0.1, "{a}");
+    assert_eq!(a["competitive"], true, "{a}");
 
     let (s, r) = app
         .send(post(

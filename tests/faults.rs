@@ -468,7 +468,7 @@ async fn a_passed_deadline_stops_the_work() {
     let r = app
         .engine
         .cpu_cancellable(Some(Duration::from_millis(500)), move |c| {
-            e.annotate(&id2, None, 0.1, 1, c)
+            e.annotate(&id2, None, Some(0.1), false, 1, c)
         })
         .await
         .unwrap();

@@ -135,12 +135,24 @@ fn reference_templates(e: &Engine) -> Vec<(TemplateRecord, MotionTemplate, Match
         .collect()
 }
 
-/// A hit as the engine answers it (JSON).
-fn hit(rec: &TemplateRecord, motion: &str, start: usize, end: usize, cost: f64) -> Value {
+/// A hit at 30 Hz frames `start..=end` as the engine answers it (JSON):
+/// native frames of the motion with seconds beside them.
+fn hit(
+    e: &Engine,
+    rec: &TemplateRecord,
+    motion: &str,
+    (start, end): (usize, usize),
+    cost: f64,
+) -> Value {
+    let m = e.motion(motion).unwrap();
+    let step = ((m.fps / 30.0).round() as usize).max(1);
+    let native_end = ((end + 1) * step - 1).min(m.n_frames - 1);
+    let native_start = (start * step).min(native_end);
     json!({
         "label": rec.name, "template_id": rec.id, "motion_id": motion,
-        "start_frame": start, "end_frame": end,
-        "start_s": start as f64 / 30.0, "end_s": (end + 1) as f64 / 30.0, "cost": cost,
+        "start_frame": native_start, "end_frame": native_end,
+        "start_s": native_start as f64 / m.fps, "end_s": (native_end + 1) as f64 / m.fps,
+        "start_frame_30": start, "end_frame_30": end, "cost": cost,
     })
 }
 
@@ -154,7 +166,9 @@ fn by_name<'a>(
 /// The engine's annotation of `motion` against every template, as JSON,
 /// next to the reference.
 fn check_annotation(e: &Engine, motion: &str, tau: f64) -> Value {
-    let got = e.annotate(motion, None, tau, 1, &Cancel::never()).unwrap();
+    let got = e
+        .annotate(motion, None, Some(tau), false, 1, &Cancel::never())
+        .unwrap();
     let ts = reference_templates(e);
     let ms: Vec<Matcher> = ts.iter().map(|t| t.2.clone()).collect();
     let a = annotate(&ms, &store_rows(e, motion), 30.0, &HitParams::with_tau(tau));
@@ -170,11 +184,13 @@ fn check_annotation(e: &Engine, motion: &str, tau: f64) -> Value {
         hs.iter()
             .map(|h| {
                 let rec = by_name(&ts, &h.label);
-                hit(rec, motion, h.start_frame, h.end_frame, h.cost)
+                hit(e, rec, motion, (h.start_frame, h.end_frame), h.cost)
             })
             .collect()
     };
-    let want = json!({"fps": 30.0, "curves": curves, "hits": conv(&a.hits), "segments": conv(&a.segments)});
+    let taus: BTreeMap<&str, f64> = ts.iter().map(|t| (t.0.name.as_str(), tau)).collect();
+    let want = json!({"fps": 30.0, "curves": curves, "taus": taus, "competitive": false,
+                      "hits": conv(&a.hits), "segments": conv(&a.segments)});
     let got = serde_json::to_value(&got).unwrap();
     assert_eq!(got, want, "annotation of {motion}");
     got
@@ -183,29 +199,44 @@ fn check_annotation(e: &Engine, motion: &str, tau: f64) -> Value {
 /// The engine's ranking of `example` against every template, next to the
 /// reference.
 fn check_classification(e: &Engine, example: &ExampleRef) -> Value {
-    let got = e.classify(example, None, &Cancel::never()).unwrap();
+    let got = e
+        .classify(example, None, None, true, &Cancel::never())
+        .unwrap();
     let ts = reference_templates(e);
     let ms: Vec<Matcher> = ts.iter().map(|t| t.2.clone()).collect();
     let fm = e.features(&example.motion_id, None).unwrap();
     let from = example.from_frame.unwrap_or(0);
     let to = example.to_frame.unwrap_or(fm.n_frames() - 1);
     let rows = fm.frames(from, to).decimate_to(30.0);
-    let want: Vec<Value> = classify(&ms, rows.rows())
+    let ranking = classify(&ms, rows.rows());
+    let want: Vec<Value> = ranking
         .iter()
         .map(|c| {
             let rec = by_name(&ts, &c.label);
-            json!({"label": c.label, "template_id": rec.id, "cost": c.cost.is_finite().then_some(c.cost)})
+            json!({"label": c.label, "template_id": rec.id, "cost": c.cost.is_finite().then_some(c.cost),
+                   "tau": rec.template.tau(rec.delta)})
         })
         .collect();
+    let tau_of = |l: &str| by_name(&ts, l).template.tau(0.1);
+    let label = relmo::templates::open_set_label(
+        &ranking,
+        tau_of,
+        Some(&relmo::templates::Competition::default()),
+    )
+    .map(|c| c.label.clone());
+    let template_id = label.as_deref().map(|l| by_name(&ts, l).id.clone());
+    let want =
+        json!({"label": label, "template_id": template_id, "competitive": true, "ranking": want});
     let got = serde_json::to_value(&got).unwrap();
-    assert_eq!(got, json!(want), "classification of {example:?}");
-    got
+    assert_eq!(got, want, "classification of {example:?}");
+    got["ranking"].clone()
 }
 
 /// The engine's full retrieval of template `id` over the whole store, next
 /// to the reference (every motion's rows from the store).
 fn check_retrieval(e: &Engine, id: &str, tau: f64, limit: usize) -> Value {
-    let (hits, computed, total) = e.retrieve(id, tau, limit, &Cancel::never()).unwrap();
+    let (used, hits, computed, total) = e.retrieve(id, Some(tau), limit, &Cancel::never()).unwrap();
+    assert_eq!(used, tau);
     let ts = reference_templates(e);
     let (rec, _, m) = ts.iter().find(|t| t.0.id == id).unwrap();
     let params = HitParams::with_tau(tau);
@@ -226,7 +257,7 @@ fn check_retrieval(e: &Engine, id: &str, tau: f64, limit: usize) -> Value {
     want.truncate(limit);
     let want: Vec<Value> = want
         .iter()
-        .map(|(c, mo, s, t)| hit(rec, mo, *s, *t, *c))
+        .map(|(c, mo, s, t)| hit(e, rec, mo, (*s, *t), *c))
         .collect();
     let got = serde_json::to_value(&hits).unwrap();
     assert_eq!(got, json!(want), "retrieval of {id}");
@@ -238,10 +269,10 @@ fn check_retrieval(e: &Engine, id: &str, tau: f64, limit: usize) -> Value {
 /// on the engine's index snapshot (the same one: taken again until it did
 /// not change meanwhile).
 fn check_keyframe_retrieval(e: &Engine, id: &str, tau: f64, limit: usize) -> Value {
-    let (searcher, (hits, computed, total)) = loop {
+    let (searcher, (_, hits, computed, total)) = loop {
         let before = e.searcher();
         let r = e
-            .retrieve_keyframes(id, tau, limit, &Cancel::never())
+            .retrieve_keyframes(id, Some(tau), limit, &Cancel::never())
             .unwrap();
         if Arc::ptr_eq(&before, &e.searcher()) {
             break (before, r);
@@ -262,7 +293,13 @@ fn check_keyframe_retrieval(e: &Engine, id: &str, tau: f64, limit: usize) -> Val
         .iter()
         .map(|h| {
             let name = &searcher.documents()[&h.doc].name;
-            hit(rec, name, h.hit.start_frame, h.hit.end_frame, h.hit.cost)
+            hit(
+                e,
+                rec,
+                name,
+                (h.hit.start_frame, h.hit.end_frame),
+                h.hit.cost,
+            )
         })
         .collect();
     let got = serde_json::to_value(&hits).unwrap();
@@ -281,7 +318,7 @@ fn whole(motion: &str) -> ExampleRef {
 
 fn learn(e: &Engine, name: &str, examples: &[&str]) -> TemplateRecord {
     let ex = examples.iter().map(|m| whole(m)).collect();
-    e.learn_template(name, ex, None, false, &Cancel::never())
+    e.learn_template(name, ex, None, false, Vec::new(), &Cancel::never())
         .unwrap()
 }
 
@@ -522,7 +559,9 @@ async fn requests_racing_changes_see_every_change_that_returned() {
                 while !stop.load(Ordering::SeqCst) {
                     let gone = deleted.load(Ordering::SeqCst);
                     let born = learnt.lock().clone();
-                    let a = e.annotate(&m, None, 0.1, 1, &Cancel::never()).unwrap();
+                    let a = e
+                        .annotate(&m, None, Some(0.1), false, 1, &Cancel::never())
+                        .unwrap();
                     let seen: std::collections::BTreeSet<&str> =
                         a.curves.keys().map(|k| k.as_str()).collect();
                     for (i, id) in initial[..gone].iter().enumerate() {

@@ -41,7 +41,10 @@ use crate::cancel::Cancel;
 use crate::features::FeatureMatrix;
 use crate::index::{DocId, DocInfo, Searcher};
 use crate::store::{now_s, sha256_hex, MotionRecord, StoreError};
-use crate::templates::annotate::{annotate_with_cancel, classify_with_cancel};
+use crate::templates::annotate::{
+    annotate_classes, classify_with_cancel, open_set_label, Competition, NativeFrames,
+};
+use crate::templates::calibrate::{self, calibrate};
 use crate::templates::matching::{extract_hits, DistanceCurve, Scratch};
 use crate::templates::{
     learn_template_with_cancel, HitParams, LearnOptions, Matcher, MotionTemplate, TemplateError,
@@ -64,6 +67,11 @@ pub struct TemplateRecord {
     pub examples: Vec<ExampleRef>,
     /// Seconds since the Unix epoch.
     pub created_at: u64,
+    /// Why `template.calibration` is null (no negatives, one performer, an
+    /// edit of the cells or δ), or null when the template is calibrated.
+    /// Without a calibration the fixed τ = 0.1 applies.
+    #[serde(default)]
+    pub calibration_reason: Option<String>,
 }
 
 /// A range of a stored motion.
@@ -86,14 +94,18 @@ pub struct TemplateHit {
     pub template_id: String,
     /// The motion.
     pub motion_id: String,
-    /// First frame at 30 Hz.
+    /// First frame at the motion's native rate.
     pub start_frame: usize,
-    /// Last frame (inclusive) at 30 Hz.
+    /// Last frame (inclusive) at the motion's native rate.
     pub end_frame: usize,
-    /// Start in seconds.
+    /// Start in seconds (`start_frame` / fps).
     pub start_s: f64,
-    /// End in seconds.
+    /// End in seconds (the end of `end_frame`).
     pub end_s: f64,
+    /// First frame at 30 Hz (an index into the Δ curves).
+    pub start_frame_30: usize,
+    /// Last frame (inclusive) at 30 Hz.
+    pub end_frame_30: usize,
     /// Δ_C at the end frame (lower is better).
     pub cost: f64,
 }
@@ -107,6 +119,24 @@ pub struct ClassRank {
     pub template_id: String,
     /// min over the clip of Δ_C (null when the clip is shorter than any path).
     pub cost: Option<f64>,
+    /// The threshold the class had to reach: the request's `tau`, else the
+    /// template's τ_c (0.1 when uncalibrated).
+    pub tau: f64,
+}
+
+/// A classification: the open-set label and the ranking of every class.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct Classification {
+    /// The lowest-cost class that reaches its own threshold, or null (none
+    /// of these): no class reaches it, or (competitive) another class has
+    /// a clearly lower cost.
+    pub label: Option<String>,
+    /// Its template, or null.
+    pub template_id: Option<String>,
+    /// Whether competition between classes decided (default true).
+    pub competitive: bool,
+    /// Every class, best (lowest cost) first.
+    pub ranking: Vec<ClassRank>,
 }
 
 /// Δ curves and hits of one motion against several templates.
@@ -116,7 +146,13 @@ pub struct AnnotationResult {
     pub fps: f64,
     /// Per class: Δ_C per (kept) frame; null where no path ends.
     pub curves: std::collections::BTreeMap<String, Vec<Option<f64>>>,
-    /// Hits below τ, by start frame.
+    /// The threshold of each class (the request's `tau`, else the
+    /// template's τ_c, 0.1 when uncalibrated).
+    pub taus: std::collections::BTreeMap<String, f64>,
+    /// Whether hits were kept only where no other class has a clearly
+    /// lower cost on an overlapping interval (default true).
+    pub competitive: bool,
+    /// Hits below their class's τ, by start frame.
     pub hits: Vec<TemplateHit>,
     /// A non-overlapping labelling (lowest cost first).
     pub segments: Vec<TemplateHit>,
@@ -197,6 +233,8 @@ struct Prepared {
     rec: TemplateRecord,
     template: MotionTemplate,
     matcher: Matcher,
+    /// Its own hit threshold (τ_c, or 0.1 without a calibration).
+    tau: f64,
 }
 
 /// Why a stored record cannot be matched: the error a request that uses it
@@ -260,6 +298,7 @@ impl Entry {
         };
         let matcher = Matcher::new(&t.quantize(rec.delta));
         Entry::Ready(Arc::new(Prepared {
+            tau: rec.template.tau(rec.delta),
             rec,
             template: t,
             matcher,
@@ -500,6 +539,11 @@ impl Chosen<'_> {
             .map(|p| &p.rec)
             .expect("a matcher's label")
     }
+
+    /// Each template's threshold: `tau` when given, else its own.
+    fn taus(&self, tau: Option<f64>) -> Vec<f64> {
+        self.preps.iter().map(|p| tau.unwrap_or(p.tau)).collect()
+    }
 }
 
 impl Engine {
@@ -590,6 +634,11 @@ impl Engine {
     /// inside the motion and at most `limits.max_example_s` long. Returns
     /// its frames at 30 Hz.
     fn check_example(&self, i: usize, r: &ExampleRef) -> Result<u64, Error> {
+        self.check_range(i, r, "example")
+    }
+
+    /// [`Engine::check_example`] for a range called `what` in messages.
+    fn check_range(&self, i: usize, r: &ExampleRef, what: &str) -> Result<u64, Error> {
         let rec = self.motion(&r.motion_id)?;
         let n = rec.n_frames;
         let from = r.from_frame.unwrap_or(0);
@@ -607,7 +656,7 @@ impl Engine {
             return Err(Error::LimitExceeded {
                 limit: "limits.max_example_s",
                 message: format!(
-                    "example {i} (motion {}, frames {from}..={to}) is {secs:.1} s long, more than the {max} s an example may be",
+                    "{what} {i} (motion {}, frames {from}..={to}) is {secs:.1} s long, more than the {max} s an example may be",
                     r.motion_id
                 ),
             });
@@ -660,12 +709,21 @@ impl Engine {
     /// Learns and stores a class MT from stored motion ranges (CPU work,
     /// checking `cancel`). The examples' number and lengths and the DTW
     /// cells of learning are checked against `[limits]` first.
+    ///
+    /// With `negatives` (ranges of motions of other classes), the
+    /// template's own threshold τ_c is calibrated
+    /// ([`crate::templates::calibrate`]): leave one performer out, where the
+    /// performer of an example is its motion's skeleton (an ASF is one
+    /// actor's; a BVH file is its own). Its cells are the same with or
+    /// without. The DTW cells of calibration (learning per fold, matching
+    /// every negative per fold) count against `limits.max_dp_cells` too.
     pub fn learn_template(
         &self,
         name: &str,
         examples: Vec<ExampleRef>,
         delta: Option<f64>,
         mirrored: bool,
+        negatives: Vec<ExampleRef>,
         cancel: &Cancel,
     ) -> Result<TemplateRecord, Error> {
         if name.trim().is_empty() {
@@ -697,17 +755,71 @@ impl Engine {
             add_mirrored: mirrored,
             ..LearnOptions::default()
         };
+        let groups: Vec<String> = examples
+            .iter()
+            .map(|e| {
+                let m = self.motion(&e.motion_id)?;
+                Ok(m.skeleton_id.unwrap_or(m.skeleton_name))
+            })
+            .collect::<Result<_, Error>>()?;
+        let neg_frames = negatives
+            .iter()
+            .enumerate()
+            .map(|(i, e)| self.check_range(i, e, "negative"))
+            .collect::<Result<Vec<u64>, _>>()?
+            .into_iter()
+            .fold(0u64, u64::saturating_add);
+        let learning = learning_cells(&lens, mirrored, opts.max_iterations);
+        let calibration = if negatives.is_empty() {
+            0
+        } else {
+            // per fold at most the whole learning again, and every negative
+            // against a template of at most twice the longest example's
+            // columns (its weight-expanded length)
+            let n_folds = groups.len() as u64;
+            let longest = lens.iter().copied().max().unwrap_or(0);
+            n_folds.saturating_mul(
+                learning.saturating_add(neg_frames.saturating_mul(longest.saturating_mul(2))),
+            )
+        };
         self.check_dp_cells(
-            learning_cells(&lens, mirrored, opts.max_iterations),
-            &format!("learning from {} examples", examples.len()),
+            learning.saturating_add(calibration),
+            &format!(
+                "learning from {} examples, calibrating against {} negatives",
+                examples.len(),
+                negatives.len()
+            ),
         )?;
         let mut clips = Vec::with_capacity(examples.len());
         for e in &examples {
             cancel.check()?;
             clips.push(self.rows_30(e)?.0);
         }
+        let mut negs = Vec::with_capacity(negatives.len());
+        for e in &negatives {
+            cancel.check()?;
+            negs.push(self.rows_30(e)?.0);
+        }
         let (t, _) =
             learn_template_with_cancel(name, &clips, &opts, cancel).map_err(template_err)?;
+        cancel.check()?;
+        let (calibration, calibration_reason) = match calibrate(
+            &calibrate::ClassExamples {
+                name,
+                clips: &clips,
+                groups: &groups,
+            },
+            &negs,
+            &opts,
+            delta,
+        )
+        .map_err(template_err)?
+        {
+            Ok(c) => (Some(c), None),
+            Err(why) => (None, Some(why.to_string())),
+        };
+        let mut json = t.to_json();
+        json.calibration = calibration;
         // The id derives from the class, the examples and the time: learning
         // the same thing twice in one second gives the same template.
         let created_at = now_s();
@@ -720,12 +832,29 @@ impl Engine {
             id,
             name: name.to_string(),
             delta,
-            template: t.to_json(),
+            template: json,
             examples,
             created_at,
+            calibration_reason,
         };
         self.put_template(&rec)?;
         Ok(rec)
+    }
+
+    /// Every stored labelled motion whose label is not `name` (whole), as
+    /// the negatives of [`Engine::learn_template`].
+    pub fn labelled_negatives(&self, name: &str) -> Result<Vec<ExampleRef>, Error> {
+        Ok(self
+            .store
+            .motions()?
+            .into_iter()
+            .filter(|m| m.label.as_deref().is_some_and(|l| l != name))
+            .map(|m| ExampleRef {
+                motion_id: m.id,
+                from_frame: None,
+                to_frame: None,
+            })
+            .collect())
     }
 
     /// One template (from memory).
@@ -761,11 +890,33 @@ impl Engine {
             // expand to) are bounded here, before anything is matched.
             let t = MotionTemplate::try_from(t).map_err(template_err)?;
             self.check_template_size(&t, "the template")?;
-            rec.template = t.to_json();
+            let mut json = t.to_json();
+            let stored = TemplateJson {
+                calibration: None,
+                name: json.name.clone(),
+                ..rec.template.clone()
+            };
+            // a calibration belongs to the cells it was computed on: an edit
+            // of them clears it (a client's own `calibration` is not taken)
+            if json == stored {
+                json.calibration = rec.template.calibration.take();
+            } else if rec.template.calibration.is_some() {
+                rec.calibration_reason = Some(
+                    "not calibrated: the template's cells were edited; the fixed τ = 0.1 applies"
+                        .into(),
+                );
+            }
+            rec.template = json;
         }
         if let Some(d) = delta {
             if !(0.0..0.5).contains(&d) {
                 return Err(invalid(format!("delta {d} must be in [0, 0.5)")));
+            }
+            if d != rec.delta && rec.template.calibration.take().is_some() {
+                rec.calibration_reason = Some(
+                    "not calibrated: δ was changed after calibration; the fixed τ = 0.1 applies"
+                        .into(),
+                );
             }
             rec.delta = d;
         }
@@ -861,21 +1012,26 @@ impl Engine {
         Ok(Chosen { preps, matchers })
     }
 
+    /// A hit at 30 Hz frames `start..=end` of a motion with `clock`.
     fn hit(
         rec: &TemplateRecord,
         motion_id: &str,
+        clock: &NativeFrames,
         start: usize,
         end: usize,
         cost: f64,
     ) -> TemplateHit {
+        let (start_frame, end_frame, start_s, end_s) = clock.range(start, end);
         TemplateHit {
             label: rec.name.clone(),
             template_id: rec.id.clone(),
             motion_id: motion_id.to_string(),
-            start_frame: start,
-            end_frame: end,
-            start_s: start as f64 / 30.0,
-            end_s: (end + 1) as f64 / 30.0,
+            start_frame,
+            end_frame,
+            start_s,
+            end_s,
+            start_frame_30: start,
+            end_frame_30: end,
             cost,
         }
     }
@@ -883,16 +1039,23 @@ impl Engine {
     /// Δ curves and hits of a stored motion against chosen (or all) templates;
     /// curves keep every `curve_step`-th frame. Refused beyond
     /// `limits.max_dp_cells` before any DP; checks `cancel`.
+    ///
+    /// Each class's threshold is `tau` when given, else its template's own
+    /// τ_c; with `competitive`, a hit is kept only where no other class has
+    /// a clearly lower cost on an overlapping interval ([`Competition`]).
     pub fn annotate(
         &self,
         motion_id: &str,
         ids: Option<&[String]>,
-        tau: f64,
+        tau: Option<f64>,
+        competitive: bool,
         curve_step: usize,
         cancel: &Cancel,
     ) -> Result<AnnotationResult, Error> {
         let snap = self.template_snapshot()?;
         let ts = self.choose(&snap, ids)?;
+        let motion = self.motion(motion_id)?;
+        let clock = NativeFrames::new(motion.fps, motion.n_frames);
         let (rows, _) = self.rows_30(&ExampleRef {
             motion_id: motion_id.to_string(),
             from_frame: None,
@@ -907,11 +1070,15 @@ impl Engine {
             ),
         )?;
         cancel.check()?;
-        let a = annotate_with_cancel(
+        let taus = ts.taus(tau);
+        let comp = Competition::default();
+        let a = annotate_classes(
             &ts.matchers,
+            &taus,
             rows.rows(),
             30.0,
-            &HitParams::with_tau(tau),
+            &HitParams::default(),
+            competitive.then_some(&comp),
             cancel,
         )?;
         let step = curve_step.max(1);
@@ -935,6 +1102,7 @@ impl Engine {
                     Engine::hit(
                         ts.by_name(&h.label),
                         motion_id,
+                        &clock,
                         h.start_frame,
                         h.end_frame,
                         h.cost,
@@ -945,6 +1113,13 @@ impl Engine {
         Ok(AnnotationResult {
             fps: 30.0 / step as f64,
             curves,
+            taus: ts
+                .preps
+                .iter()
+                .zip(&taus)
+                .map(|(p, &t)| (p.rec.name.clone(), t))
+                .collect(),
+            competitive,
             hits: conv(&a.hits),
             segments: conv(&a.segments),
         })
@@ -952,12 +1127,19 @@ impl Engine {
 
     /// Ranks the templates for a stored motion range (lowest min Δ first).
     /// Refused beyond `limits.max_dp_cells` before any DP; checks `cancel`.
+    ///
+    /// The label is open-set ([`open_set_label`]): the lowest-cost class
+    /// reaching its threshold (`tau` when given, else its template's τ_c),
+    /// none when no class does or (with `competitive`) another class has a
+    /// clearly lower cost.
     pub fn classify(
         &self,
         example: &ExampleRef,
         ids: Option<&[String]>,
+        tau: Option<f64>,
+        competitive: bool,
         cancel: &Cancel,
-    ) -> Result<Vec<ClassRank>, Error> {
+    ) -> Result<Classification, Error> {
         let snap = self.template_snapshot()?;
         let ts = self.choose(&snap, ids)?;
         let (rows, _) = self.rows_30(example)?;
@@ -971,17 +1153,35 @@ impl Engine {
         )?;
         cancel.check()?;
         let ranking = classify_with_cancel(&ts.matchers, rows.rows(), cancel)?;
-        Ok(ranking
-            .into_iter()
-            .map(|c| {
-                let rec = ts.by_name(&c.label);
-                ClassRank {
-                    label: c.label,
-                    template_id: rec.id.clone(),
-                    cost: c.cost.is_finite().then_some(c.cost),
-                }
-            })
-            .collect())
+        let taus = ts.taus(tau);
+        let tau_of = |label: &str| {
+            let i = ts
+                .preps
+                .iter()
+                .position(|p| p.rec.name == label)
+                .expect("a matcher's label");
+            taus[i]
+        };
+        let comp = Competition::default();
+        let label =
+            open_set_label(&ranking, tau_of, competitive.then_some(&comp)).map(|s| s.label.clone());
+        Ok(Classification {
+            template_id: label.as_deref().map(|l| ts.by_name(l).id.clone()),
+            label,
+            competitive,
+            ranking: ranking
+                .into_iter()
+                .map(|c| {
+                    let rec = ts.by_name(&c.label);
+                    ClassRank {
+                        tau: tau_of(&c.label),
+                        label: c.label,
+                        template_id: rec.id.clone(),
+                        cost: c.cost.is_finite().then_some(c.cost),
+                    }
+                })
+                .collect(),
+        })
     }
 
     /// Every hit of template `id` in every stored motion (the full
@@ -990,15 +1190,19 @@ impl Engine {
     /// [`Engine::retrieve_keyframes`]). Refused beyond `limits.max_dp_cells`
     /// (counted from the catalogue) before any DP; checks `cancel` before
     /// each motion and between blocks of cells.
+    ///
+    /// The threshold is `tau` when given, else the template's own τ_c
+    /// (returned first).
     pub fn retrieve(
         &self,
         id: &str,
-        tau: f64,
+        tau: Option<f64>,
         limit: usize,
         cancel: &Cancel,
-    ) -> Result<(Vec<TemplateHit>, u64, u64), Error> {
+    ) -> Result<(f64, Vec<TemplateHit>, u64, u64), Error> {
         let snap = self.template_snapshot()?;
         let ts = self.choose(&snap, Some(&[id.to_string()]))?;
+        let tau = ts.taus(tau)[0];
         let motions = self.store.motions()?;
         let frames = motions
             .iter()
@@ -1046,9 +1250,12 @@ impl Engine {
                     };
                     let cells = (rows.len() * matcher.len()) as u64;
                     matcher.curve_with_cancel(&rows, scratch, curve, cancel)?;
+                    let clock = NativeFrames::new(m.fps, m.n_frames);
                     let found: Vec<TemplateHit> = extract_hits(curve, &params)
                         .into_iter()
-                        .map(|h| Engine::hit(rec, &m.id, h.start_frame, h.end_frame, h.cost))
+                        .map(|h| {
+                            Engine::hit(rec, &m.id, &clock, h.start_frame, h.end_frame, h.cost)
+                        })
                         .collect();
                     Ok((found, cells))
                 },
@@ -1066,7 +1273,7 @@ impl Engine {
                 .then(a.start_frame.cmp(&b.start_frame))
         });
         hits.truncate(limit);
-        Ok((hits, cells, cells))
+        Ok((tau, hits, cells, cells))
     }
 
     /// [`Engine::retrieve`] with keyframe pre-selection through the index
@@ -1082,10 +1289,10 @@ impl Engine {
     pub fn retrieve_keyframes(
         &self,
         id: &str,
-        tau: f64,
+        tau: Option<f64>,
         limit: usize,
         cancel: &Cancel,
-    ) -> Result<(Vec<TemplateHit>, u64, u64), Error> {
+    ) -> Result<(f64, Vec<TemplateHit>, u64, u64), Error> {
         use crate::templates::keyframes::{
             keyframe_windows, retrieve_in_windows, window_cells, KeyframeParams,
         };
@@ -1097,6 +1304,7 @@ impl Engine {
             &ts.preps[0].matcher,
         );
         let searcher = self.searcher();
+        let tau = ts.taus(tau)[0];
         let params = HitParams {
             max_hits: limit,
             ..HitParams::with_tau(tau)
@@ -1117,16 +1325,24 @@ impl Engine {
             .iter()
             .filter_map(|h| {
                 let d = docs.get(&h.doc)?;
+                // the catalogue's rate, as the full retrieval's (the
+                // index keeps it to f64 too, but rounded through its codec)
+                let clock = self
+                    .motion(&d.name)
+                    .map_or(NativeFrames::new(d.fps, d.n_frames as usize), |m| {
+                        NativeFrames::new(m.fps, m.n_frames)
+                    });
                 Some(Engine::hit(
                     rec,
                     &d.name,
+                    &clock,
                     h.hit.start_frame,
                     h.hit.end_frame,
                     h.hit.cost,
                 ))
             })
             .collect();
-        Ok((hits, stats.cells_computed, stats.cells_total))
+        Ok((tau, hits, stats.cells_computed, stats.cells_total))
     }
 }
 

@@ -351,16 +351,19 @@ pub async fn annotation_picture(
         motion_id,
         template_ids,
         tau,
+        competitive,
         curve_step: _,
     } = b;
-    let tau = tau.unwrap_or(0.1);
+    let competitive = competitive.unwrap_or(true);
     let rec = engine.motion(&motion_id)?;
     let e = engine.clone();
     let bytes = engine
         .cpu_cancellable(
             super::queries::request_deadline(&engine),
             move |c| -> Result<Vec<u8>, Error> {
-                let r = e.annotate(&motion_id, template_ids.as_deref(), tau, 1, c)?;
+                let r = e.annotate(&motion_id, template_ids.as_deref(), tau, competitive, 1, c)?;
+                // the chart draws one τ line: the request's, else the largest
+                let tau = tau.unwrap_or_else(|| r.taus.values().copied().fold(0.0, f64::max));
                 let chart = CurveChart {
                     fps: r.fps,
                     series: r
@@ -377,8 +380,8 @@ pub async fn annotation_picture(
                         .iter()
                         .map(|h| CurveHit {
                             label: h.label.clone(),
-                            start_frame: h.start_frame,
-                            end_frame: h.end_frame,
+                            start_frame: h.start_frame_30,
+                            end_frame: h.end_frame_30,
                             cost: h.cost,
                         })
                         .collect(),

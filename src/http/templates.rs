@@ -11,7 +11,7 @@ use super::extract::{Json, Path, Query};
 use super::queries::request_deadline;
 use super::AppState;
 use crate::engine::templates::{
-    AnnotationResult, ClassRank, ExampleRef, TemplateHit, TemplateRecord,
+    AnnotationResult, Classification, ExampleRef, TemplateHit, TemplateRecord,
 };
 use crate::templates::TemplateJson;
 
@@ -28,6 +28,26 @@ pub struct LearnBody {
     /// Also learn from the left/right mirrored examples.
     #[serde(default)]
     pub mirrored: bool,
+    /// Negatives for calibrating the template's own hit threshold τ_c
+    /// (leave one performer out; stored as `template.calibration`):
+    /// `labelled` = every stored motion labelled with another class;
+    /// `none` (default) = no calibration, the fixed τ = 0.1 applies and
+    /// `calibration_reason` says so.
+    pub negatives: Option<String>,
+    /// Ranges of stored motions of other classes as further negatives.
+    pub negative_examples: Option<Vec<ExampleRef>>,
+}
+
+/// A field that is `none` (or absent: `false`) or `other` (`true`).
+fn none_or(field: &str, value: Option<&str>, other: &str) -> Result<bool, crate::engine::Error> {
+    match value {
+        None | Some("none") => Ok(false),
+        Some(v) if v == other => Ok(true),
+        Some(v) => Err(crate::engine::Error::BadRequest {
+            code: "invalid_field",
+            message: format!("{field} \"{v}\": expected none or {other}"),
+        }),
+    }
 }
 
 /// Learn a motion template from example ranges of stored motions (§7.2).
@@ -37,10 +57,15 @@ pub async fn learn(
     State(engine): State<AppState>,
     Json(b): Json<LearnBody>,
 ) -> ApiResult<(StatusCode, Json<TemplateRecord>)> {
+    let labelled = none_or("negatives", b.negatives.as_deref(), "labelled")?;
     let e = engine.clone();
     let rec = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
-            e.learn_template(&b.name, b.examples, b.delta, b.mirrored, c)
+            let mut negatives = b.negative_examples.unwrap_or_default();
+            if labelled {
+                negatives.extend(e.labelled_negatives(&b.name)?);
+            }
+            e.learn_template(&b.name, b.examples, b.delta, b.mirrored, negatives, c)
         })
         .await??;
     Ok((StatusCode::CREATED, Json(rec)))
@@ -104,7 +129,7 @@ pub async fn delete(
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RetrieveBody {
-    /// Cost threshold τ (default 0.1).
+    /// Cost threshold τ (default: the template's own τ_c, 0.1 when it has none).
     pub tau: Option<f64>,
     /// Most hits (default 100).
     pub limit: Option<usize>,
@@ -118,6 +143,8 @@ pub struct RetrieveBody {
 /// Hits of one template across all motions.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct RetrieveResult {
+    /// The threshold used.
+    pub tau: f64,
     /// Hits, lowest cost first.
     pub hits: Vec<TemplateHit>,
     /// Server-side time in microseconds.
@@ -137,21 +164,11 @@ pub async fn retrieve(
     Json(b): Json<RetrieveBody>,
 ) -> ApiResult<Json<RetrieveResult>> {
     let t0 = std::time::Instant::now();
-    let tau = b.tau.unwrap_or(0.1);
+    let tau = b.tau;
     let limit = b.limit.unwrap_or(100).clamp(1, 100_000);
-    let keyframes = match b.preselect.as_deref() {
-        None | Some("none") => false,
-        Some("keyframes") => true,
-        Some(other) => {
-            return Err(crate::engine::Error::BadRequest {
-                code: "invalid_field",
-                message: format!("preselect \"{other}\": expected none or keyframes"),
-            }
-            .into())
-        }
-    };
+    let keyframes = none_or("preselect", b.preselect.as_deref(), "keyframes")?;
     let e = engine.clone();
-    let (hits, cells_computed, cells_total) = engine
+    let (tau, hits, cells_computed, cells_total) = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
             if keyframes {
                 e.retrieve_keyframes(&id, tau, limit, c)
@@ -161,6 +178,7 @@ pub async fn retrieve(
         })
         .await??;
     Ok(Json(RetrieveResult {
+        tau,
         hits,
         took_us: t0.elapsed().as_micros() as u64,
         cells_computed,
@@ -176,8 +194,13 @@ pub struct AnnotateBody {
     pub motion_id: String,
     /// Templates to use (default: all).
     pub template_ids: Option<Vec<String>>,
-    /// Cost threshold τ (default 0.1).
+    /// Cost threshold τ for every class (default: each template's own τ_c,
+    /// 0.1 for an uncalibrated one).
     pub tau: Option<f64>,
+    /// Keep a hit only where no other class has a clearly lower cost (a
+    /// fifth lower) on an interval sharing half the shorter one's frames
+    /// (default true). The Δ curves are the same either way.
+    pub competitive: Option<bool>,
     /// Keep every n-th value of the curves (default 1 = every 30 Hz frame).
     pub curve_step: Option<usize>,
 }
@@ -201,13 +224,15 @@ pub async fn annotate(
     if let Some(format) = super::pictures::negotiate(&headers, pq.format.as_deref())? {
         return super::pictures::annotation_picture(engine, b, pq.width, format).await;
     }
+    let competitive = b.competitive.unwrap_or(true);
     let e = engine.clone();
     let r = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
             e.annotate(
                 &b.motion_id,
                 b.template_ids.as_deref(),
-                b.tau.unwrap_or(0.1),
+                b.tau,
+                competitive,
                 b.curve_step.unwrap_or(1),
                 c,
             )
@@ -225,27 +250,33 @@ pub struct ClassifyBody {
     pub example: ExampleRef,
     /// Templates to rank (default: all).
     pub template_ids: Option<Vec<String>>,
+    /// One threshold for every class (default: each template's own τ_c,
+    /// 0.1 for an uncalibrated one).
+    pub tau: Option<f64>,
+    /// No label when another class, reaching its threshold or not, has a
+    /// clearly lower cost (default true).
+    pub competitive: Option<bool>,
 }
 
-/// The ranking of classes for a clip.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct ClassifyResult {
-    /// Best first.
-    pub ranking: Vec<ClassRank>,
-}
-
-/// The best class for a motion (range), with the ranking of all classes.
+/// The best class for a motion (range) — null when no class reaches its own
+/// threshold — with the ranking of all classes.
 #[utoipa::path(post, path = "/v1/classifications", tag = "templates", operation_id = "classify_motion", request_body = ClassifyBody,
-    responses((status = 200, description = "Ranking, best first", body = ClassifyResult), CommonErrors))]
+    responses((status = 200, description = "The label (null: none of these) and the ranking, best first", body = Classification), CommonErrors))]
 pub async fn classify(
     State(engine): State<AppState>,
     Json(b): Json<ClassifyBody>,
-) -> ApiResult<Json<ClassifyResult>> {
+) -> ApiResult<Json<Classification>> {
     let e = engine.clone();
-    let ranking = engine
+    let r = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
-            e.classify(&b.example, b.template_ids.as_deref(), c)
+            e.classify(
+                &b.example,
+                b.template_ids.as_deref(),
+                b.tau,
+                b.competitive.unwrap_or(true),
+                c,
+            )
         })
         .await??;
-    Ok(Json(ClassifyResult { ranking }))
+    Ok(Json(r))
 }
