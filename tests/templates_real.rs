@@ -37,6 +37,26 @@ fn hdm05_clips(data: &Path) -> Vec<Clip> {
         .collect()
 }
 
+/// The stream of `actor`'s first clip of every class, classes in a
+/// shuffled but fixed order, one after the other; and per clip its label
+/// and frames in the stream.
+type Truth = Vec<(String, usize, usize)>;
+fn stream_of(clips: &[Clip], classes: &[String], actor: &str) -> (Vec<u64>, Truth) {
+    let order = [3usize, 8, 0, 5, 10, 1, 7, 2, 9, 4, 6];
+    let mut stream: Vec<u64> = Vec::new();
+    let mut truth = Vec::new();
+    for &k in &order {
+        let c = clips
+            .iter()
+            .find(|c| c.group == actor && c.label == classes[k])
+            .unwrap();
+        let s = stream.len();
+        stream.extend_from_slice(c.features.rows());
+        truth.push((c.label.clone(), s, stream.len() - 1));
+    }
+    (stream, truth)
+}
+
 #[test]
 fn held_out_actors_are_classified_mostly_right() {
     let Some(data) = common::data_dir() else {
@@ -103,20 +123,7 @@ fn a_long_stream_is_annotated_with_the_right_classes_at_the_right_places() {
     for actor in ["bd", "bk", "dg"] {
         let matchers: Vec<Matcher> =
             fold_matchers(&clips, actor, &classes, &EvalOptions::default()).unwrap();
-        // The stream: the actor's first clip of every class, classes in a
-        // shuffled but fixed order, one after the other.
-        let order = [3usize, 8, 0, 5, 10, 1, 7, 2, 9, 4, 6];
-        let mut stream: Vec<u64> = Vec::new();
-        let mut truth: Vec<(String, usize, usize)> = Vec::new();
-        for &k in &order {
-            let c = clips
-                .iter()
-                .find(|c| c.group == actor && c.label == classes[k])
-                .unwrap();
-            let s = stream.len();
-            stream.extend_from_slice(c.features.rows());
-            truth.push((c.label.clone(), s, stream.len() - 1));
-        }
+        let (stream, truth) = stream_of(&clips, &classes, actor);
         let fm = FeatureMatrix::from_rows(
             30.0,
             stream,
@@ -221,4 +228,200 @@ fn keyframe_retrieval_finds_a_clip_from_its_own_template_and_never_undercuts_the
     assert_eq!(seen.len(), 11);
     eprintln!("keyframes computed {cells} of {total} DP cells");
     assert!(cells < total, "the pre-selection skipped nothing");
+}
+
+/// The shared HDM05 clips and their classes (`None` without the data).
+fn shared_clips() -> Option<(Vec<Clip>, Vec<String>)> {
+    let clips = hdm05_clips(&common::data_dir()?);
+    let classes = classes_of(&clips);
+    Some((clips, classes))
+}
+
+fn classes_of(clips: &[Clip]) -> Vec<String> {
+    let mut classes: Vec<String> = clips.iter().map(|c| c.label.clone()).collect();
+    classes.sort();
+    classes.dedup();
+    classes
+}
+
+/// Issue 18: calibration is deterministic, and a fold's templates and
+/// thresholds never see the held-out actor's clips: replacing those clips
+/// by other data changes nothing; inside each calibration the folds'
+/// training and scored clips come from different actors.
+#[test]
+fn calibration_is_deterministic_and_never_sees_the_held_out_actor() {
+    use relmo::templates::calibrate::{fold_scores, ClassExamples};
+    use relmo::templates::eval::fold_models;
+    let Some((clips, classes)) = shared_clips() else {
+        return;
+    };
+    let opts = EvalOptions::default();
+    let key = |ms: &[relmo::templates::eval::CalibratedModel]| {
+        ms.iter()
+            .map(|m| {
+                (
+                    m.matcher.name().to_string(),
+                    m.tau.to_bits(),
+                    m.calibration.clone(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let a = fold_models(&clips, Some("bd"), &classes, &opts).unwrap();
+    let b = fold_models(&clips, Some("bd"), &classes, &opts).unwrap();
+    assert_eq!(key(&a), key(&b), "deterministic");
+    assert!(
+        a.iter().all(|m| m.calibration.is_ok()),
+        "every class calibrated"
+    );
+    // bd's clips replaced by another actor's clip of another class
+    let mut changed = clips.clone();
+    let other = clips
+        .iter()
+        .find(|c| c.group == "dg")
+        .unwrap()
+        .features
+        .clone();
+    for c in changed.iter_mut().filter(|c| c.group == "bd") {
+        c.features = other.clone();
+    }
+    let c = fold_models(&changed, Some("bd"), &classes, &opts).unwrap();
+    assert_eq!(key(&a), key(&c), "the held-out actor's clips were seen");
+    // the inner folds: positives only from actors the fold did not learn from
+    for class in &classes {
+        let own: Vec<&Clip> = clips
+            .iter()
+            .filter(|x| &x.label == class && x.group != "bd")
+            .collect();
+        let feats: Vec<FeatureMatrix> = own.iter().map(|x| x.features.clone()).collect();
+        let groups: Vec<&str> = own.iter().map(|x| x.group.as_str()).collect();
+        let examples = ClassExamples {
+            name: class,
+            clips: &feats,
+            groups: &groups,
+        };
+        let s = fold_scores(&examples, &[], &opts.learn, 0.1).unwrap();
+        assert_eq!(s.folds.len(), 2, "{class}: bk and dg held out in turn");
+        for f in &s.folds {
+            assert!(f.test.iter().all(|&i| groups[i] == f.held_out));
+            assert!(f.train.iter().all(|&i| groups[i] != f.held_out));
+            assert!(!f.train.is_empty() && !f.test.is_empty());
+        }
+        assert_eq!(s.positives.len(), own.len());
+    }
+}
+
+/// Issue 18: open set. Templates of ten classes, calibrated on all three
+/// actors with the other classes as negatives, answer "none of these" for
+/// the clips of the eleventh, each class left out in turn.
+#[test]
+fn clips_of_an_unseen_class_are_answered_none() {
+    use relmo::templates::eval::fold_models;
+    use relmo::templates::{classify, open_set_label, Competition};
+    let Some((clips, classes)) = shared_clips() else {
+        return;
+    };
+    let (mut none, mut total) = (0, 0);
+    for unseen in &classes {
+        let known: Vec<Clip> = clips
+            .iter()
+            .filter(|c| &c.label != unseen)
+            .cloned()
+            .collect();
+        let models =
+            fold_models(&known, None, &classes_of(&known), &EvalOptions::default()).unwrap();
+        let ms: Vec<Matcher> = models.iter().map(|m| m.matcher.clone()).collect();
+        let tau_of = |l: &str| models.iter().find(|m| m.matcher.name() == l).unwrap().tau;
+        for c in clips.iter().filter(|c| &c.label == unseen) {
+            total += 1;
+            let ranking = classify(&ms, c.features.rows());
+            match open_set_label(&ranking, tau_of, Some(&Competition::default())) {
+                None => none += 1,
+                Some(s) => eprintln!(
+                    "{} (unseen {unseen}) → {} at {:.4}",
+                    c.name, s.label, s.cost
+                ),
+            }
+        }
+    }
+    // Measured: 55/66.
+    eprintln!("unseen-class clips answered none: {none}/{total}");
+    assert!(none as f64 >= 0.75 * total as f64, "{none}/{total}");
+}
+
+/// Issue 18: competitive annotation. A stream of one clip of every class,
+/// annotated with templates and thresholds calibrated without its actor:
+/// hits lie at a clip of their own class (at least half of their frames;
+/// checked on the frame ranges), far more often than without competition,
+/// and most clips are found.
+#[test]
+fn competitive_annotation_puts_each_class_only_at_its_own_place() {
+    use relmo::cancel::Cancel;
+    use relmo::templates::annotate::annotate_classes;
+    use relmo::templates::eval::fold_models;
+    use relmo::templates::Competition;
+    let Some((clips, classes)) = shared_clips() else {
+        return;
+    };
+    let (mut found, mut total, mut misplaced, mut misplaced_plain) = (0, 0, 0, 0);
+    for actor in ["bd", "bk", "dg"] {
+        let models = fold_models(&clips, Some(actor), &classes, &EvalOptions::default()).unwrap();
+        let ms: Vec<Matcher> = models.iter().map(|m| m.matcher.clone()).collect();
+        let taus: Vec<f64> = models.iter().map(|m| m.tau).collect();
+        let (stream, truth) = stream_of(&clips, &classes, actor);
+        let comp = Competition::default();
+        let run = |competition: Option<&Competition>| {
+            annotate_classes(
+                &ms,
+                &taus,
+                &stream,
+                30.0,
+                &HitParams::default(),
+                competition,
+                &Cancel::never(),
+            )
+            .unwrap()
+        };
+        let (with, plain) = (run(Some(&comp)), run(None));
+        assert_eq!(with.curves, plain.curves, "the Δ curves do not change");
+        let at_home = |h: &relmo::templates::annotate::LabelledHit| {
+            truth.iter().any(|(l, s, e)| {
+                let shared = (h.end_frame.min(*e) + 1).saturating_sub(h.start_frame.max(*s));
+                l == &h.label && 2 * shared > h.end_frame - h.start_frame
+            })
+        };
+        for h in with.hits.iter().filter(|h| !at_home(h)) {
+            misplaced += 1;
+            eprintln!(
+                "{actor}: {} at {}..{} ({:.4}) not at its clip",
+                h.label, h.start_frame, h.end_frame, h.cost
+            );
+        }
+        misplaced_plain += plain.hits.iter().filter(|h| !at_home(h)).count();
+        for (l, s, e) in &truth {
+            total += 1;
+            if with
+                .hits
+                .iter()
+                .any(|h| &h.label == l && at_home(h) && h.start_frame <= *e && h.end_frame >= *s)
+            {
+                found += 1;
+            } else {
+                eprintln!("{actor}: {l} at {s}..{e} not found");
+            }
+        }
+    }
+    eprintln!("competitive: {found}/{total} clips found, {misplaced} hits misplaced (without competition: {misplaced_plain})");
+    // Measured: 33/33 found; 4 hits misplaced with competition, 48 without.
+    // The remaining ones have no competitor below them (no other class
+    // matches those frames better), which competition cannot remove.
+    assert!(
+        misplaced * 10 <= misplaced_plain,
+        "competition removed too few misplaced hits: {misplaced} of {misplaced_plain}"
+    );
+    assert!(
+        misplaced <= 6,
+        "{misplaced} hits away from their class's clip"
+    );
+    assert!(found as f64 >= 0.85 * total as f64, "{found}/{total}");
 }
