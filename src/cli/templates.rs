@@ -13,8 +13,10 @@
 //! ```
 //!
 //! Every motion is reduced to its 30 Hz boolean feature matrix (the 39
-//! features of Table 1, every k-th frame, k = round(fps / 30)). Frames in
-//! the JSON output are 0-based 30 Hz frames.
+//! features of Table 1, every k-th frame, k = round(fps / 30)). Hit frames
+//! in the JSON output are 0-based native frames of the motion, with
+//! seconds beside them and the 30 Hz frames of the Δ curves
+//! (`start_frame_30`, `end_frame_30`).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -18,8 +18,11 @@
 //!   and [`retrieve`](fn@annotate::retrieve) (one MT, many motions), over
 //!   every frame or with keyframe pre-selection through the inverted-list
 //!   index ([`keyframes`], §7.6).
+//! * Module [`calibrate`](mod@calibrate): per-class hit thresholds τ_c by
+//!   leave-one-performer-out cross-validation (issue 18).
 //! * Module [`eval`]: leave-one-actor-out classification and retrieval
-//!   figures and a 1-nearest-neighbour DTW baseline.
+//!   figures, with fixed τ and with τ_c, and a 1-nearest-neighbour DTW
+//!   baseline.
 //!
 //! ```
 //! use relmo::templates::{MotionTemplate, Quantized};
@@ -40,6 +43,10 @@
 //!   third; `relmo eval classify`): MT 64/66 correct (0.970), 1-NN classic
 //!   DTW 63/66 (0.955). Retrieval (`relmo eval retrieve`): τ = 0.1 macro
 //!   precision 0.744, recall 0.955; τ = 0.05 precision 0.909, recall 0.636.
+//!   With each template's calibrated τ_c ([`calibrate`](mod@calibrate)):
+//!   precision 0.731, recall 0.985; open-set classification 65/66 with no
+//!   clip given a wrong class; of 34 CMU/BVH clips of no HDM05 class, 27 are
+//!   given a class by each fold's templates.
 //! * `relmo bench templates`: about 1.0–1.2 × 10⁹ DP cells/s on one core
 //!   (AVX-512 kernel). Keyframe pre-selection ([`keyframes`]) on the 66
 //!   clips × 20: 23 % of the DP cells, 80 % of the full DP's hits kept;
