@@ -301,7 +301,7 @@ async fn bad_uploads_get_the_right_4xx_and_store_nothing() {
     let (s, e) = app.upload(&[("motoin", Some("x.bvh"), vec![])]).await;
     assert_eq!(
         (s, e["code"].as_str()),
-        (StatusCode::BAD_REQUEST, Some("unknown_field"))
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field"))
     );
     let (s, e) = app
         .upload(&[
@@ -338,10 +338,11 @@ async fn errors_are_json_everywhere() {
         (s, e["code"].as_str()),
         (StatusCode::METHOD_NOT_ALLOWED, Some("method_not_allowed"))
     );
+    // a query parameter's value, like a JSON field's, is a 422
     let (s, e) = app.get("/v1/motions?limit=lots").await;
     assert_eq!(
         (s, e["code"].as_str()),
-        (StatusCode::BAD_REQUEST, Some("invalid_query"))
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field"))
     );
     let (s, e) = app.get("/v1/tasks/t0000000099").await;
     assert_eq!(

@@ -275,7 +275,7 @@ async fn feature_picture_errors_are_json() {
     for q in ["width=abc", "colour=red"] {
         app.get(&format!("/v1/motions/{id}/features.png?{q}"))
             .await
-            .assert_error(StatusCode::BAD_REQUEST, "invalid_query");
+            .assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field");
     }
     app.get(&format!("/v1/motions/{id}/features.gif"))
         .await
@@ -441,7 +441,7 @@ async fn annotation_and_query_pictures_have_operations_of_their_own() {
             .assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field");
         app.post(&format!("{route}.svg?format=png"), None, body.clone())
             .await
-            .assert_error(StatusCode::BAD_REQUEST, "invalid_query");
+            .assert_error(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field");
     }
     app.post(
         "/v1/annotations.svg",

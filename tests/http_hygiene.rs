@@ -973,7 +973,12 @@ async fn trajectories_come_in_pages_of_at_most_max_response_frames() {
         );
     }
     let a = app.get(&format!("{base}?from_frame=-1")).await;
-    assert_eq!(a.status, StatusCode::BAD_REQUEST, "{}", a.text);
+    assert_eq!(
+        (a.status, a.json["code"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
+        "{}",
+        a.text
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

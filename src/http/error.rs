@@ -1,4 +1,6 @@
-//! The one place that turns errors into HTTP responses.
+//! The one place that turns errors into HTTP responses, and the one table
+//! of error codes ([`ErrorCode`]): each code has one status, whoever
+//! raises it.
 //!
 //! Every error body is `{"code", "message", "details"}` ([`ErrorBody`]) with a
 //! stable `code`. 5xx errors are logged with their cause and answered with a
@@ -7,17 +9,190 @@
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::engine::Error;
 use crate::store::StoreError;
 
+/// Every error code the API answers, with its status ([`ErrorCode::status`]).
+///
+/// 400 means the request could not be read (bad JSON syntax, a broken
+/// multipart body, a file that does not parse); 422 means it was read and a
+/// value in it is not acceptable (a field out of range, an unknown field, a
+/// query that cannot be run, a limit).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    /// 400: an uploaded file does not parse (`details` has its line or byte offset).
+    ParseError,
+    /// 400: an uploaded file cannot be read at all.
+    UnreadableFile,
+    /// 400: an uploaded file is in no format relmo reads.
+    UnsupportedFormat,
+    /// 400: an AMC file came without a skeleton (`skeleton` or `skeleton_id`).
+    MissingSkeleton,
+    /// 400: the skeleton lacks joints the features need.
+    MissingJoints,
+    /// 400: several files of an upload failed with different codes (`details.files`).
+    InvalidUpload,
+    /// 400: the multipart body is malformed.
+    InvalidMultipart,
+    /// 400: the body is not valid JSON.
+    InvalidJson,
+    /// 400: a path parameter is malformed.
+    InvalidPath,
+    /// 401: a write without the configured API key.
+    Unauthorized,
+    /// 404: no such resource or route.
+    NotFound,
+    /// 405: the route does not take this method.
+    MethodNotAllowed,
+    /// 409: the request conflicts with the store's state.
+    Conflict,
+    /// 413: the body is larger than `server.body_limit_mb`.
+    PayloadTooLarge,
+    /// 415: the body's content type is not the one the route takes.
+    UnsupportedMediaType,
+    /// 422: a field or parameter has an invalid value, or is unknown.
+    InvalidField,
+    /// 422: a query that cannot be run (e.g. a mask naming no feature).
+    InvalidQuery,
+    /// 422: a joint map that does not fit the skeleton.
+    InvalidJointMap,
+    /// 422: a size or rate beyond a configured limit (`details.limit` is its key).
+    LimitExceeded,
+    /// 500: an internal failure (logged).
+    Internal,
+    /// 500: a stored file is missing or damaged.
+    DamagedStore,
+    /// 503: at capacity; retry after `Retry-After` seconds.
+    Overloaded,
+    /// 503: the work was stopped (deadline or client gone).
+    Cancelled,
+    /// 503: the store is not open yet.
+    NotReady,
+    /// 507: the disk of the store is full; nothing was kept.
+    InsufficientStorage,
+    /// In a task's `errors` only: the server stopped before the task
+    /// finished and it could not be resumed (upload the files again).
+    Interrupted,
+}
+
+impl ErrorCode {
+    /// Every code, in table order.
+    pub const ALL: [ErrorCode; 26] = [
+        ErrorCode::ParseError,
+        ErrorCode::UnreadableFile,
+        ErrorCode::UnsupportedFormat,
+        ErrorCode::MissingSkeleton,
+        ErrorCode::MissingJoints,
+        ErrorCode::InvalidUpload,
+        ErrorCode::InvalidMultipart,
+        ErrorCode::InvalidJson,
+        ErrorCode::InvalidPath,
+        ErrorCode::Unauthorized,
+        ErrorCode::NotFound,
+        ErrorCode::MethodNotAllowed,
+        ErrorCode::Conflict,
+        ErrorCode::PayloadTooLarge,
+        ErrorCode::UnsupportedMediaType,
+        ErrorCode::InvalidField,
+        ErrorCode::InvalidQuery,
+        ErrorCode::InvalidJointMap,
+        ErrorCode::LimitExceeded,
+        ErrorCode::Internal,
+        ErrorCode::DamagedStore,
+        ErrorCode::Overloaded,
+        ErrorCode::Cancelled,
+        ErrorCode::NotReady,
+        ErrorCode::InsufficientStorage,
+        ErrorCode::Interrupted,
+    ];
+
+    /// The status every answer with this code has.
+    pub fn status(self) -> StatusCode {
+        use ErrorCode as C;
+        match self {
+            C::ParseError
+            | C::UnreadableFile
+            | C::UnsupportedFormat
+            | C::MissingSkeleton
+            | C::MissingJoints
+            | C::InvalidUpload
+            | C::InvalidMultipart
+            | C::InvalidJson
+            | C::InvalidPath => StatusCode::BAD_REQUEST,
+            C::Unauthorized => StatusCode::UNAUTHORIZED,
+            C::NotFound => StatusCode::NOT_FOUND,
+            C::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
+            C::Conflict => StatusCode::CONFLICT,
+            C::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            C::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            C::InvalidField | C::InvalidQuery | C::InvalidJointMap | C::LimitExceeded => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
+            C::Internal | C::DamagedStore => StatusCode::INTERNAL_SERVER_ERROR,
+            C::Overloaded | C::Cancelled | C::NotReady | C::Interrupted => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
+            C::InsufficientStorage => StatusCode::INSUFFICIENT_STORAGE,
+        }
+    }
+
+    /// The code as it appears on the wire (`"parse_error"`).
+    pub fn as_str(self) -> &'static str {
+        // serde's names (a unit test keeps the two equal)
+        use ErrorCode as C;
+        match self {
+            C::ParseError => "parse_error",
+            C::UnreadableFile => "unreadable_file",
+            C::UnsupportedFormat => "unsupported_format",
+            C::MissingSkeleton => "missing_skeleton",
+            C::MissingJoints => "missing_joints",
+            C::InvalidUpload => "invalid_upload",
+            C::InvalidMultipart => "invalid_multipart",
+            C::InvalidJson => "invalid_json",
+            C::InvalidPath => "invalid_path",
+            C::Unauthorized => "unauthorized",
+            C::NotFound => "not_found",
+            C::MethodNotAllowed => "method_not_allowed",
+            C::Conflict => "conflict",
+            C::PayloadTooLarge => "payload_too_large",
+            C::UnsupportedMediaType => "unsupported_media_type",
+            C::InvalidField => "invalid_field",
+            C::InvalidQuery => "invalid_query",
+            C::InvalidJointMap => "invalid_joint_map",
+            C::LimitExceeded => "limit_exceeded",
+            C::Internal => "internal",
+            C::DamagedStore => "damaged_store",
+            C::Overloaded => "overloaded",
+            C::Cancelled => "cancelled",
+            C::NotReady => "not_ready",
+            C::InsufficientStorage => "insufficient_storage",
+            C::Interrupted => "interrupted",
+        }
+    }
+
+    /// The code of a string the engine gives (a file error's code, a bad
+    /// request's). A string outside the table is a bug: it answers
+    /// `internal` (and a unit test keeps the engine's codes in the table).
+    pub fn of_engine(code: &str) -> ErrorCode {
+        ErrorCode::ALL
+            .into_iter()
+            .find(|c| c.as_str() == code)
+            .unwrap_or_else(|| {
+                tracing::error!(code, "an engine error code outside the table");
+                ErrorCode::Internal
+            })
+    }
+}
+
 /// The JSON body of every error response.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ErrorBody {
-    /// Stable machine-readable code, e.g. `parse_error`, `not_found`.
-    pub code: String,
+    /// Stable machine-readable code (one status each).
+    pub code: ErrorCode,
     /// What went wrong, for people.
     pub message: String,
     /// Structured details (e.g. per-file parse errors with line numbers), or null.
@@ -36,12 +211,12 @@ pub struct ApiError {
 }
 
 impl ApiError {
-    /// An error with no details.
-    pub fn new(status: StatusCode, code: &str, message: impl Into<String>) -> ApiError {
+    /// An error with no details; its status is the code's.
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> ApiError {
         ApiError {
-            status,
+            status: code.status(),
             body: ErrorBody {
-                code: code.into(),
+                code,
                 message: message.into(),
                 details: None,
             },
@@ -62,95 +237,74 @@ impl ApiError {
     }
 }
 
+/// The generic answer to a 5xx whose cause went to the log.
+pub(crate) fn internal() -> ApiError {
+    ApiError::new(ErrorCode::Internal, "internal error; see the server log")
+}
+
+fn disk_full() -> ApiError {
+    ApiError::new(
+        ErrorCode::InsufficientStorage,
+        "the disk of the store is full; nothing of this request was kept",
+    )
+}
+
 impl From<Error> for ApiError {
     fn from(e: Error) -> ApiError {
-        use crate::mocap::Error as M;
+        use ErrorCode as C;
         match e {
             Error::Mocap(ref m) if m.limit_key().is_some() => {
                 let fe = crate::engine::FileError::from_mocap("", m);
-                ApiError::new(
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                    "limit_exceeded",
-                    e.to_string(),
-                )
-                .with_details(serde_json::json!({ "limit": m.limit_key(), "line": fe.line }))
+                ApiError::new(C::LimitExceeded, e.to_string())
+                    .with_details(serde_json::json!({ "limit": m.limit_key(), "line": fe.line }))
             }
             Error::Mocap(ref m) => {
                 let fe = crate::engine::FileError::from_mocap("", m);
-                let status = match m {
-                    M::JointMap { .. } => StatusCode::UNPROCESSABLE_ENTITY,
-                    _ => StatusCode::BAD_REQUEST,
-                };
-                ApiError::new(status, &fe.code, e.to_string())
+                ApiError::new(ErrorCode::of_engine(&fe.code), e.to_string())
                     .with_details(serde_json::json!({ "line": fe.line }))
             }
             Error::Uploads(files) => {
                 let first = files.first().map(|f| f.message.clone()).unwrap_or_default();
-                let code = if files.iter().all(|f| f.code == files[0].code) {
-                    files[0].code.clone()
-                } else {
-                    "invalid_upload".into()
+                let code = match files.first() {
+                    Some(f0) if files.iter().all(|f| f.code == f0.code) => {
+                        ErrorCode::of_engine(&f0.code)
+                    }
+                    _ => C::InvalidUpload,
                 };
                 ApiError::new(
-                    StatusCode::BAD_REQUEST,
-                    &code,
+                    code,
                     format!("{} file(s) could not be read: {first}", files.len()),
                 )
                 .with_details(serde_json::json!({ "files": files }))
             }
             Error::BadRequest { code, message } => {
-                let status = if code == "invalid_field" {
-                    StatusCode::UNPROCESSABLE_ENTITY
-                } else {
-                    StatusCode::BAD_REQUEST
-                };
-                ApiError::new(status, code, message)
+                ApiError::new(ErrorCode::of_engine(code), message)
             }
-            Error::NotFound { .. } => {
-                ApiError::new(StatusCode::NOT_FOUND, "not_found", e.to_string())
+            Error::NotFound { .. } => ApiError::new(C::NotFound, e.to_string()),
+            Error::Conflict(m) => ApiError::new(C::Conflict, m),
+            Error::LimitExceeded { limit, ref message } => {
+                ApiError::new(C::LimitExceeded, message.clone())
+                    .with_details(serde_json::json!({ "limit": limit }))
             }
-            Error::Conflict(m) => ApiError::new(StatusCode::CONFLICT, "conflict", m),
-            Error::LimitExceeded { limit, ref message } => ApiError::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "limit_exceeded",
-                message.clone(),
-            )
-            .with_details(serde_json::json!({ "limit": limit })),
             Error::Unavailable {
                 ref message,
                 retry_after_s,
-            } => ApiError::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "overloaded",
-                message.clone(),
-            )
-            .with_retry_after(retry_after_s),
+            } => ApiError::new(C::Overloaded, message.clone()).with_retry_after(retry_after_s),
             Error::InsufficientStorage(m) => {
                 tracing::error!(error = %m, "disk full");
-                ApiError::new(
-                    StatusCode::INSUFFICIENT_STORAGE,
-                    "insufficient_storage",
-                    "the disk of the store is full; nothing of this request was kept",
-                )
+                disk_full()
             }
-            Error::Cancelled(m) => ApiError::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "cancelled",
-                format!("the request was cancelled: {m}"),
-            ),
+            Error::Cancelled(m) => {
+                ApiError::new(C::Cancelled, format!("the request was cancelled: {m}"))
+            }
             Error::Store(ref se) if se.is_no_space() => {
                 tracing::error!(error = %e, "disk full");
-                ApiError::new(
-                    StatusCode::INSUFFICIENT_STORAGE,
-                    "insufficient_storage",
-                    "the disk of the store is full; nothing of this request was kept",
-                )
+                disk_full()
             }
             Error::Store(StoreError::MissingBlob(ref h) | StoreError::DamagedBlob(ref h)) => {
                 tracing::error!(error = %e, "damaged store");
                 ApiError::new(
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    "damaged_store",
+                    C::DamagedStore,
                     format!(
                         "a stored file ({h}) is missing or damaged; restore it from a backup \
                          (relmo restore) or delete the motion"
@@ -159,11 +313,7 @@ impl From<Error> for ApiError {
             }
             Error::Store(_) | Error::Internal(_) => {
                 tracing::error!(error = %e, "internal error");
-                ApiError::new(
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    "internal",
-                    "internal error; see the server log",
-                )
+                internal()
             }
         }
     }
@@ -188,7 +338,7 @@ pub type ApiResult<T> = Result<T, ApiError>;
 pub enum CommonErrors {
     /// The request is malformed (bad JSON, a file that does not parse: see `details`).
     #[response(status = 400)]
-    BadRequest(#[to_schema] ErrorBody),
+    BadRequest(ErrorBody),
     /// A write without the configured API key.
     #[response(status = 401)]
     Unauthorized(ErrorBody),
@@ -214,4 +364,75 @@ pub enum CommonErrors {
     /// The disk of the store is full: nothing of the request was kept.
     #[response(status = 507)]
     InsufficientStorage(ErrorBody),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_names_each_code_once_as_serde_does() {
+        let mut seen = std::collections::HashSet::new();
+        for c in ErrorCode::ALL {
+            assert!(seen.insert(c.as_str()), "{c:?} twice");
+            assert_eq!(serde_json::to_value(c).unwrap(), c.as_str(), "{c:?}");
+            let back: ErrorCode = serde_json::from_value(c.as_str().into()).unwrap();
+            assert_eq!(back, c);
+            assert_eq!(ErrorCode::of_engine(c.as_str()), c);
+        }
+    }
+
+    /// Every code string the engine and its file errors give is in the
+    /// table (else it would answer `internal`): the literals of
+    /// `src/engine/`, and the codes of mocap errors.
+    #[test]
+    fn every_engine_code_is_in_the_table() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/engine");
+        let mut found = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let text = std::fs::read_to_string(entry.unwrap().path()).unwrap();
+            for part in text.split("code: \"").skip(1) {
+                let code = &part[..part.find('"').unwrap()];
+                found += 1;
+                assert!(
+                    ErrorCode::ALL.iter().any(|c| c.as_str() == code),
+                    "engine code {code:?}"
+                );
+            }
+            for pattern in ["=> (None, \"", "then_some(p.line), \""] {
+                for part in text.split(pattern).skip(1) {
+                    let code = &part[..part.find('"').unwrap()];
+                    found += 1;
+                    assert!(
+                        ErrorCode::ALL.iter().any(|c| c.as_str() == code),
+                        "file code {code:?}"
+                    );
+                }
+            }
+        }
+        assert!(found > 8, "the scan found {found} codes: the patterns are stale");
+    }
+}
+
+#[cfg(test)]
+mod readme {
+    use super::ErrorCode;
+
+    /// README.md's table gives each code under its status.
+    #[test]
+    fn the_readme_table_is_the_code_table() {
+        let readme =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+        for c in ErrorCode::ALL {
+            let row = readme
+                .lines()
+                .find(|l| l.starts_with('|') && l.contains(&format!("`{}`", c.as_str())))
+                .unwrap_or_else(|| panic!("README.md's error table lacks `{}`", c.as_str()));
+            assert!(
+                row.starts_with(&format!("| {} |", c.status().as_u16())),
+                "`{}` is under the wrong status in README.md: {row}",
+                c.as_str()
+            );
+        }
+    }
 }

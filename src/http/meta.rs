@@ -1,12 +1,12 @@
 //! The feature set, health, readiness and metrics.
 
 use axum::extract::State;
-use axum::http::{header, StatusCode};
+use axum::http::header;
 use axum::response::IntoResponse;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use super::error::{ApiError, ApiResult, CommonErrors};
+use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
 use super::extract::Json;
 use super::AppState;
 use crate::features::FeatureSet;
@@ -96,9 +96,7 @@ pub async fn readyz(State(engine): State<AppState>) -> ApiResult<Json<Health>> {
             status: "ready".into(),
         }))
     } else {
-        Err(ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "not_ready",
+        Err(ApiError::new(ErrorCode::NotReady,
             "the store is not open",
         ))
     }

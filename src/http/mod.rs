@@ -39,7 +39,7 @@ use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
 use crate::engine::Engine;
-use error::ApiError;
+use error::{ApiError, ErrorCode};
 
 /// Shared state of the handlers.
 pub type AppState = Arc<Engine>;
@@ -178,9 +178,7 @@ async fn api_key(State(engine): State<AppState>, req: Request, next: Next) -> Re
             .map(|v| v.as_bytes())
             .unwrap_or(b"");
         if !key_matches(given, key.as_bytes()) {
-            return ApiError::new(
-                StatusCode::UNAUTHORIZED,
-                "unauthorized",
+            return ApiError::new(ErrorCode::Unauthorized,
                 "this write needs the header x-api-key",
             )
             .into_response();
@@ -198,9 +196,7 @@ async fn declared_length_limit(State(limit): State<u64>, req: Request, next: Nex
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.trim().parse::<u64>().ok());
     if let Some(n) = declared.filter(|&n| n > limit) {
-        return ApiError::new(
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "payload_too_large",
+        return ApiError::new(ErrorCode::PayloadTooLarge,
             format!(
                 "the request body declares {n} bytes; at most {limit} are accepted (server.body_limit_mb)"
             ),
@@ -219,12 +215,7 @@ fn panic_response(err: Box<dyn std::any::Any + Send + 'static>) -> Response {
         .or_else(|| err.downcast_ref::<&str>().copied())
         .unwrap_or("(a panic payload that is not a string)");
     tracing::error!(panic = %msg, "a request handler panicked");
-    ApiError::new(
-        StatusCode::INTERNAL_SERVER_ERROR,
-        "internal",
-        "internal error; see the server log",
-    )
-    .into_response()
+    error::internal().into_response()
 }
 
 /// Options of [`app_with`].
@@ -304,13 +295,11 @@ async fn count_responses(State(engine): State<AppState>, req: Request, next: Nex
 }
 
 async fn not_found() -> ApiError {
-    ApiError::new(StatusCode::NOT_FOUND, "not_found", "no such route")
+    ApiError::new(ErrorCode::NotFound, "no such route")
 }
 
 async fn method_not_allowed() -> ApiError {
-    ApiError::new(
-        StatusCode::METHOD_NOT_ALLOWED,
-        "method_not_allowed",
+    ApiError::new(ErrorCode::MethodNotAllowed,
         "this route does not take that method",
     )
 }

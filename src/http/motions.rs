@@ -6,7 +6,7 @@ use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{ApiError, ApiResult, CommonErrors};
+use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
 use super::extract::{Json, Path, Query};
 use super::AppState;
 use crate::engine::{MotionPage, NamedFile, TaskView, Upload};
@@ -36,23 +36,13 @@ pub struct UploadForm {
     unit: Option<String>,
 }
 
-fn field_err(code: &str, msg: impl Into<String>) -> ApiError {
-    let status = if code == "invalid_field" {
-        StatusCode::UNPROCESSABLE_ENTITY
-    } else {
-        StatusCode::BAD_REQUEST
-    };
-    ApiError::new(status, code, msg)
-}
-
 fn multipart_err(e: axum::extract::multipart::MultipartError) -> ApiError {
-    let status = e.status();
-    let code = if status == StatusCode::PAYLOAD_TOO_LARGE {
-        "payload_too_large"
+    let code = if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        ErrorCode::PayloadTooLarge
     } else {
-        "invalid_multipart"
+        ErrorCode::InvalidMultipart
     };
-    ApiError::new(status, code, e.body_text())
+    ApiError::new(code, e.body_text())
 }
 
 /// Upload motions.
@@ -87,9 +77,7 @@ pub async fn upload_motions(
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
     if !ct.to_ascii_lowercase().starts_with("multipart/form-data") {
-        return ApiError::new(
-            StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            "unsupported_media_type",
+        return ApiError::new(ErrorCode::UnsupportedMediaType,
             "uploads are multipart/form-data with a `motion` file field",
         )
         .into_response();
@@ -97,7 +85,7 @@ pub async fn upload_motions(
     let mut multipart = match multipart {
         Ok(m) => m,
         Err(r) => {
-            return ApiError::new(r.status(), "invalid_multipart", r.body_text()).into_response()
+            return ApiError::new(ErrorCode::InvalidMultipart, r.body_text()).into_response()
         }
     };
     // The body is read only within the in-flight budget: its declared
@@ -174,7 +162,7 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
         let bytes = field.bytes().await.map_err(multipart_err)?.to_vec();
         let text = || {
             String::from_utf8(bytes.clone()).map_err(|_| {
-                field_err("invalid_field", format!("field `{name}` is not UTF-8 text"))
+                ApiError::new(ErrorCode::InvalidField, format!("field `{name}` is not UTF-8 text"))
             })
         };
         match name.as_str() {
@@ -195,8 +183,7 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
             "fps" => {
                 let t = text()?;
                 up.fps = Some(t.trim().parse().map_err(|_| {
-                    field_err(
-                        "invalid_field",
+                    ApiError::new(ErrorCode::InvalidField,
                         format!("fps \"{}\" is not a number", t.trim()),
                     )
                 })?);
@@ -206,15 +193,13 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
                 let t = t.trim();
                 let f = crate::mocap::unit_factor(t).or_else(|| t.parse::<f64>().ok());
                 up.unit = Some(f.ok_or_else(|| {
-                    field_err(
-                        "invalid_field",
+                    ApiError::new(ErrorCode::InvalidField,
                         format!("unit \"{t}\" is not m, cm, mm, in, ft or a number"),
                     )
                 })?);
             }
             other => {
-                return Err(field_err(
-                    "unknown_field",
+                return Err(ApiError::new(ErrorCode::InvalidField,
                     format!("unknown form field `{other}`"),
                 ))
             }
@@ -314,8 +299,7 @@ pub async fn get_features(
         None | Some("native") => None,
         Some("30") => Some(30.0),
         Some(other) => {
-            return Err(field_err(
-                "invalid_field",
+            return Err(ApiError::new(ErrorCode::InvalidField,
                 format!("rate \"{other}\": expected native or 30"),
             ))
         }
@@ -324,8 +308,7 @@ pub async fn get_features(
         None | Some("rows") => false,
         Some("matrix") => true,
         Some(other) => {
-            return Err(field_err(
-                "invalid_field",
+            return Err(ApiError::new(ErrorCode::InvalidField,
                 format!("format \"{other}\": expected rows or matrix"),
             ))
         }
@@ -496,8 +479,7 @@ pub async fn get_trajectories(
         None | Some("standard") => false,
         Some("all") => true,
         Some(other) => {
-            return Err(field_err(
-                "invalid_field",
+            return Err(ApiError::new(ErrorCode::InvalidField,
                 format!("joints \"{other}\": expected standard or all"),
             ))
         }
@@ -505,7 +487,7 @@ pub async fn get_trajectories(
     let cap = engine.config().limits.max_response_frames;
     let want = match p.n_frames {
         None => cap,
-        Some(0) => return Err(field_err("invalid_field", "n_frames must be at least 1")),
+        Some(0) => return Err(ApiError::new(ErrorCode::InvalidField, "n_frames must be at least 1")),
         Some(n) if n > cap => {
             return Err(crate::engine::Error::LimitExceeded {
                 limit: "limits.max_response_frames",
@@ -520,8 +502,7 @@ pub async fn get_trajectories(
     let from = p.from_frame.unwrap_or(0);
     let rec = engine.motion(&id)?;
     if from > rec.n_frames {
-        return Err(field_err(
-            "invalid_field",
+        return Err(ApiError::new(ErrorCode::InvalidField,
             format!(
                 "from_frame {from} is past the end of the motion ({} frames)",
                 rec.n_frames

@@ -19,12 +19,12 @@
 //! Rendering runs on the engine's CPU pool; errors keep the JSON error shape.
 
 use axum::extract::State;
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{header, HeaderMap};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
-use super::error::{ApiError, ApiResult, CommonErrors};
+use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
 use super::extract::{Json, Path, Query};
 use super::queries::QueryBody;
 use super::templates::AnnotateBody;
@@ -38,7 +38,7 @@ use crate::render::{
 use crate::templates::MotionTemplate;
 
 fn invalid(message: impl Into<String>) -> ApiError {
-    ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_field", message)
+    ApiError::new(ErrorCode::InvalidField, message)
 }
 
 fn render_err(e: RenderError) -> Error {

@@ -18,7 +18,7 @@ use axum::routing::get;
 use axum::Router;
 use sha2::{Digest, Sha256};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorCode};
 
 /// One embedded file.
 struct Asset {
@@ -115,9 +115,7 @@ async fn index(headers: HeaderMap) -> Response {
 async fn asset(Path(path): Path<String>, headers: HeaderMap) -> Response {
     match ASSETS.iter().position(|a| a.path == path) {
         Some(i) => respond(i, &headers),
-        None => ApiError::new(
-            StatusCode::NOT_FOUND,
-            "not_found",
+        None => ApiError::new(ErrorCode::NotFound,
             format!("no UI file \"{path}\""),
         )
         .into_response(),
