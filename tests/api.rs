@@ -864,11 +864,11 @@ async fn templates_learn_annotate_classify_retrieve() {
             serde_json::json!({"motion_id": id}),
         ))
         .await;
-    assert_eq!(
-        (s, e["code"].as_str()),
-        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
-        "no templates left"
-    );
+    // no templates left: no class matches (an answer, not an error that
+    // depends on the store's state)
+    assert_eq!(s, StatusCode::OK, "{e}");
+    assert_eq!(e["label"], Value::Null, "{e}");
+    assert_eq!(e["ranking"], serde_json::json!([]), "{e}");
 }
 
 /// Real HDM05 clips: templates learnt from two actors classify the third
@@ -1092,4 +1092,139 @@ async fn concurrent_queries_during_ingest() {
     for c in &copies {
         assert!(found.contains(c.as_str()), "copy {c} not found: {r}");
     }
+}
+
+/// What the schema refuses, the server refuses, each with its own message
+/// (issue 17): unknown fields inside `examples[]`, frames and seconds for
+/// one bound, negative times, reversed and too-long ranges, τ < 0, a curve
+/// step of 0, a limit of 0, a value outside an enum. And seconds are taken
+/// where frames are.
+#[tokio::test]
+async fn requests_the_schema_refuses_are_refused_with_their_reason() {
+    let app = TestApp::spawn();
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].as_str().unwrap().to_string();
+    let post = |uri: &str, body: Value| {
+        Request::post(uri)
+            .header("content-type", "application/json")
+            .body(Body::from(body.to_string()))
+            .unwrap()
+    };
+    let refused = |(s, e): (StatusCode, Value), says: &str| {
+        assert_eq!(
+            (s, e["code"].as_str()),
+            (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
+            "{e}"
+        );
+        let m = e["message"].as_str().unwrap();
+        assert!(m.contains(says), "{says:?} not in {m:?}");
+    };
+    use serde_json::json;
+    // a misspelt field inside an example is not dropped
+    refused(
+        app.send(post(
+            "/v1/templates",
+            json!({"name": "s", "examples": [{"motion_id": id, "form_s": 0.01}]}),
+        ))
+        .await,
+        "form_s",
+    );
+    refused(
+        app.send(post(
+            "/v1/templates",
+            json!({"name": "s", "examples": [{"motion_id": id, "from_frame": 1, "from_s": 0.01}]}),
+        ))
+        .await,
+        "not both",
+    );
+    refused(
+        app.send(post(
+            "/v1/classifications",
+            json!({"motion_id": id, "from_frame": 8, "to_frame": 3}),
+        ))
+        .await,
+        "reversed",
+    );
+    refused(
+        app.send(post(
+            "/v1/classifications",
+            json!({"motion_id": id, "to_frame": 12}),
+        ))
+        .await,
+        "beyond",
+    );
+    refused(
+        app.send(post(
+            "/v1/classifications",
+            json!({"motion_id": id, "bogus": 1}),
+        ))
+        .await,
+        "bogus",
+    );
+    refused(
+        app.send(post(
+            "/v1/queries",
+            json!({"example": {"motion_id": id, "from_s": -0.5}}),
+        ))
+        .await,
+        "not a time",
+    );
+    // seconds select the frames they cover: 12 frames at 120 Hz, the
+    // template of frames 0..=5 is 2 columns at 30 Hz
+    let (s, tpl) = app
+        .send(post(
+            "/v1/templates",
+            json!({"name": "half", "examples": [{"motion_id": id, "to_s": 0.05}]}),
+        ))
+        .await;
+    assert_eq!(s, StatusCode::CREATED, "{tpl}");
+    assert_eq!(tpl["examples"][0]["to_s"], 0.05, "{tpl}");
+    assert_eq!(tpl["template"]["matrix"].as_array().unwrap().len(), 2, "{tpl}");
+    let tid = tpl["id"].as_str().unwrap();
+    refused(
+        app.send(post(
+            "/v1/annotations",
+            json!({"motion_id": id, "tau": -1.0}),
+        ))
+        .await,
+        "tau -1",
+    );
+    refused(
+        app.send(post(
+            "/v1/annotations",
+            json!({"motion_id": id, "curve_step": 0}),
+        ))
+        .await,
+        "curve_step 0",
+    );
+    refused(
+        app.send(post(
+            "/v1/annotations.png",
+            json!({"motion_id": id, "tau": -1.0}),
+        ))
+        .await,
+        "tau -1",
+    );
+    refused(
+        app.send(post(&format!("/v1/templates/{tid}/retrieve"), json!({"limit": 0})))
+            .await,
+        "limit 0",
+    );
+    refused(
+        app.send(post(
+            &format!("/v1/templates/{tid}/retrieve"),
+            json!({"preselect": "keyframe"}),
+        ))
+        .await,
+        "keyframe",
+    );
+    refused(
+        app.send(post(
+            "/v1/templates",
+            json!({"name": "s", "examples": [{"motion_id": id}], "negatives": "all"}),
+        ))
+        .await,
+        "all",
+    );
 }

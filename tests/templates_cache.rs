@@ -309,11 +309,7 @@ fn check_keyframe_retrieval(e: &Engine, id: &str, tau: f64, limit: usize) -> Val
 }
 
 fn whole(motion: &str) -> ExampleRef {
-    ExampleRef {
-        motion_id: motion.to_string(),
-        from_frame: None,
-        to_frame: None,
-    }
+    ExampleRef::whole(motion.to_string())
 }
 
 fn learn(e: &Engine, name: &str, examples: &[&str]) -> TemplateRecord {
@@ -487,11 +483,8 @@ async fn changes_are_seen_by_the_next_request() {
     let (s, v) = app
         .post_json("/v1/annotations", json!({"motion_id": a}))
         .await;
-    assert_eq!(
-        (s, v["code"].as_str()),
-        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
-        "no templates left: {v}"
-    );
+    assert_eq!(s, StatusCode::OK, "no templates left: {v}");
+    assert_eq!((v["hits"].clone(), v["curves"].clone()), (json!([]), json!({})), "{v}");
     assert_eq!(app.get("/v1/templates").await.1, json!([]));
 
     // A new motion is retrieved at once (from the index snapshot, or the
@@ -689,11 +682,7 @@ fn real_answers(e: &Engine, clips: &[String], ids: &[String]) -> Vec<Value> {
         out.push(check_annotation(e, m, 0.1));
         out.push(check_classification(e, &whole(m)));
         let n = e.motion(m).unwrap().n_frames;
-        let range = ExampleRef {
-            motion_id: m.clone(),
-            from_frame: Some(n / 3 + 1),
-            to_frame: Some(n - 2),
-        };
+        let range = ExampleRef::frames(m.clone(), Some(n / 3 + 1), Some(n - 2));
         out.push(check_classification(e, &range));
     }
     for id in ids.iter().step_by(3) {

@@ -12,6 +12,7 @@ pub mod faults;
 mod ingest;
 pub mod metrics;
 pub mod query;
+pub mod range;
 mod rebuild;
 pub mod tasks;
 pub mod templates;

@@ -17,6 +17,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use super::range::FrameRange;
 use super::{faults, Engine, Error};
 use crate::cancel::{Cancel, Cancelled};
 use crate::features::{decimated_span, FeatureMatrix};
@@ -769,22 +770,15 @@ fn keep_best<T, K: Ord>(v: &mut Vec<T>, limit: usize, key: impl Fn(&T) -> K + Co
     v.sort_unstable_by_key(key);
 }
 
-fn range_error(from: usize, to: usize, n: usize) -> Error {
-    Error::BadRequest {
-        code: "invalid_field",
-        message: format!("frame range {from}..={to} is outside the example's {n} frames"),
-    }
-}
-
-/// The native frame range `from..=to` (defaults: the whole motion) checked
-/// against `n` frames.
-fn native_range(from: Option<usize>, to: Option<usize>, n: usize) -> Result<(usize, usize), Error> {
-    let from = from.unwrap_or(0);
-    let to = to.unwrap_or(n.saturating_sub(1));
-    if n == 0 || from > to || to >= n {
-        return Err(range_error(from, to, n));
-    }
-    Ok((from, to))
+/// The native frame range `from..=to` (defaults: the whole example) of an
+/// example of `n` frames at `fps`, checked ([`FrameRange::resolve`]).
+fn native_range(
+    from: Option<usize>,
+    to: Option<usize>,
+    n: usize,
+    fps: f64,
+) -> Result<(usize, usize), Error> {
+    FrameRange::frames(from, to).resolve("the example", n, fps)
 }
 
 /// The 30 Hz rows of an example's native frames `from..=to`, decimated in
@@ -797,7 +791,7 @@ fn example_rows_30hz(
     from: Option<usize>,
     to: Option<usize>,
 ) -> Result<Vec<u64>, Error> {
-    let (from, to) = native_range(from, to, fm.n_frames())?;
+    let (from, to) = native_range(from, to, fm.n_frames(), fm.fps())?;
     Ok(fm.decimated_rows(from, to, 30.0))
 }
 
@@ -813,7 +807,7 @@ fn indexed_example(
         .documents()
         .get(&doc)
         .ok_or_else(|| Error::Internal(format!("index document {doc} is missing")))?;
-    let (from, to) = native_range(from, to, info.n_frames as usize)?;
+    let (from, to) = native_range(from, to, info.n_frames as usize, info.fps)?;
     let (first, last) = decimated_span(from, to, info.step as usize);
     Ok(searcher.frame_rows(doc, first as u32, last as u32))
 }

@@ -36,6 +36,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use super::range::FrameRange;
 use super::{Engine, Error};
 use crate::cancel::Cancel;
 use crate::features::FeatureMatrix;
@@ -74,15 +75,59 @@ pub struct TemplateRecord {
     pub calibration_reason: Option<String>,
 }
 
-/// A range of a stored motion.
+/// A range of a stored motion: native frames or seconds (not both for one
+/// bound), the whole motion by default ([`FrameRange`] resolves it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ExampleRef {
     /// The motion.
     pub motion_id: String,
     /// First native frame (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub from_frame: Option<usize>,
     /// Last native frame, inclusive (default: the last).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub to_frame: Option<usize>,
+    /// Or the start in seconds (≥ 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0)]
+    pub from_s: Option<f64>,
+    /// Or the end in seconds (≥ 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0)]
+    pub to_s: Option<f64>,
+}
+
+impl ExampleRef {
+    /// The whole of a motion.
+    pub fn whole(motion_id: impl Into<String>) -> ExampleRef {
+        ExampleRef::frames(motion_id, None, None)
+    }
+
+    /// Native frames `from..=to` of a motion.
+    pub fn frames(
+        motion_id: impl Into<String>,
+        from_frame: Option<usize>,
+        to_frame: Option<usize>,
+    ) -> ExampleRef {
+        ExampleRef {
+            motion_id: motion_id.into(),
+            from_frame,
+            to_frame,
+            from_s: None,
+            to_s: None,
+        }
+    }
+
+    /// Its range.
+    pub fn range(&self) -> FrameRange {
+        FrameRange {
+            from_frame: self.from_frame,
+            to_frame: self.to_frame,
+            from_s: self.from_s,
+            to_s: self.to_s,
+        }
+    }
 }
 
 /// One hit of a template in a motion.
@@ -640,15 +685,9 @@ impl Engine {
     /// [`Engine::check_example`] for a range called `what` in messages.
     fn check_range(&self, i: usize, r: &ExampleRef, what: &str) -> Result<u64, Error> {
         let rec = self.motion(&r.motion_id)?;
-        let n = rec.n_frames;
-        let from = r.from_frame.unwrap_or(0);
-        let to = r.to_frame.unwrap_or(n.saturating_sub(1));
-        if n == 0 || from > to || to >= n {
-            return Err(invalid(format!(
-                "frames {from}..={to} are outside motion {}'s {n} frames",
-                r.motion_id
-            )));
-        }
+        let (from, to) =
+            r.range()
+                .resolve(&format!("motion {}", r.motion_id), rec.n_frames, rec.fps)?;
         let len = to - from + 1;
         let secs = len as f64 / rec.fps;
         let max = self.config.limits.max_example_s;
@@ -667,15 +706,9 @@ impl Engine {
     /// A stored motion's 30 Hz rows, native frames `from..=to`.
     fn rows_30(&self, r: &ExampleRef) -> Result<(FeatureMatrix, f64), Error> {
         let fm = self.features(&r.motion_id, None)?;
-        let n = fm.n_frames();
-        let from = r.from_frame.unwrap_or(0);
-        let to = r.to_frame.unwrap_or(n.saturating_sub(1));
-        if n == 0 || from > to || to >= n {
-            return Err(invalid(format!(
-                "frames {from}..={to} are outside motion {}'s {n} frames",
-                r.motion_id
-            )));
-        }
+        let (from, to) =
+            r.range()
+                .resolve(&format!("motion {}", r.motion_id), fm.n_frames(), fm.fps())?;
         let clip = fm.frames(from, to);
         Ok((clip.decimate_to(30.0), fm.fps()))
     }
@@ -849,11 +882,7 @@ impl Engine {
             .motions()?
             .into_iter()
             .filter(|m| m.label.as_deref().is_some_and(|l| l != name))
-            .map(|m| ExampleRef {
-                motion_id: m.id,
-                from_frame: None,
-                to_frame: None,
-            })
+            .map(|m| ExampleRef::whole(m.id))
             .collect())
     }
 
@@ -963,19 +992,16 @@ impl Engine {
     /// The chosen (or all) templates of `snap`, with the errors (and their
     /// order) of reading, parsing and checking them against
     /// [`Engine::max_template_columns`] from the store: a missing or
-    /// undecodable template first, then none to match, then one that cannot
-    /// be matched.
+    /// undecodable template first, then an empty list of ids, then one that
+    /// cannot be matched. All of none (an empty store) is no error: the
+    /// answer is that no class matches, whatever the store holds.
     fn choose<'a>(
         &self,
         snap: &'a TemplateSnapshot,
         ids: Option<&[String]>,
     ) -> Result<Chosen<'a>, Error> {
-        let none = || invalid("no templates to match (learn one with POST /v1/templates)");
         let Some(ids) = ids else {
             if let Some((ps, ms)) = &snap.all {
-                if ps.is_empty() {
-                    return Err(none());
-                }
                 return Ok(Chosen {
                     preps: ps.iter().map(|p| &**p).collect(),
                     matchers: Cow::Borrowed(ms),
@@ -999,7 +1025,9 @@ impl Engine {
             })
             .collect::<Result<Vec<&Entry>, Error>>()?;
         if entries.is_empty() {
-            return Err(none());
+            return Err(invalid(
+                "template_ids is empty: name at least one template, or leave it out for all",
+            ));
         }
         let preps = entries
             .into_iter()
@@ -1056,11 +1084,7 @@ impl Engine {
         let ts = self.choose(&snap, ids)?;
         let motion = self.motion(motion_id)?;
         let clock = NativeFrames::new(motion.fps, motion.n_frames);
-        let (rows, _) = self.rows_30(&ExampleRef {
-            motion_id: motion_id.to_string(),
-            from_frame: None,
-            to_frame: None,
-        })?;
+        let (rows, _) = self.rows_30(&ExampleRef::whole(motion_id.to_string()))?;
         self.check_dp_cells(
             ts.cells(rows.n_frames() as u64),
             &format!(
@@ -1238,14 +1262,10 @@ impl Engine {
                         },
                         // not in the snapshot yet (just stored): from the store
                         _ => Cow::Owned(
-                            self.rows_30(&ExampleRef {
-                                motion_id: m.id.clone(),
-                                from_frame: None,
-                                to_frame: None,
-                            })?
-                            .0
-                            .rows()
-                            .to_vec(),
+                            self.rows_30(&ExampleRef::whole(m.id.clone()))?
+                                .0
+                                .rows()
+                                .to_vec(),
                         ),
                     };
                     let cells = (rows.len() * matcher.len()) as u64;

@@ -237,6 +237,11 @@ impl ApiError {
     }
 }
 
+/// 422 `invalid_field`: a value the request gives is not acceptable.
+pub fn invalid_field(message: impl Into<String>) -> ApiError {
+    ApiError::new(ErrorCode::InvalidField, message)
+}
+
 /// The generic answer to a 5xx whose cause went to the log.
 pub(crate) fn internal() -> ApiError {
     ApiError::new(ErrorCode::Internal, "internal error; see the server log")
@@ -410,7 +415,10 @@ mod tests {
                 }
             }
         }
-        assert!(found > 8, "the scan found {found} codes: the patterns are stale");
+        assert!(
+            found > 8,
+            "the scan found {found} codes: the patterns are stale"
+        );
     }
 }
 

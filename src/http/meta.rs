@@ -96,9 +96,7 @@ pub async fn readyz(State(engine): State<AppState>) -> ApiResult<Json<Health>> {
             status: "ready".into(),
         }))
     } else {
-        Err(ApiError::new(ErrorCode::NotReady,
-            "the store is not open",
-        ))
+        Err(ApiError::new(ErrorCode::NotReady, "the store is not open"))
     }
 }
 

@@ -178,7 +178,8 @@ async fn api_key(State(engine): State<AppState>, req: Request, next: Next) -> Re
             .map(|v| v.as_bytes())
             .unwrap_or(b"");
         if !key_matches(given, key.as_bytes()) {
-            return ApiError::new(ErrorCode::Unauthorized,
+            return ApiError::new(
+                ErrorCode::Unauthorized,
                 "this write needs the header x-api-key",
             )
             .into_response();
@@ -299,7 +300,8 @@ async fn not_found() -> ApiError {
 }
 
 async fn method_not_allowed() -> ApiError {
-    ApiError::new(ErrorCode::MethodNotAllowed,
+    ApiError::new(
+        ErrorCode::MethodNotAllowed,
         "this route does not take that method",
     )
 }

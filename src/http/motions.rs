@@ -77,16 +77,15 @@ pub async fn upload_motions(
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
     if !ct.to_ascii_lowercase().starts_with("multipart/form-data") {
-        return ApiError::new(ErrorCode::UnsupportedMediaType,
+        return ApiError::new(
+            ErrorCode::UnsupportedMediaType,
             "uploads are multipart/form-data with a `motion` file field",
         )
         .into_response();
     }
     let mut multipart = match multipart {
         Ok(m) => m,
-        Err(r) => {
-            return ApiError::new(ErrorCode::InvalidMultipart, r.body_text()).into_response()
-        }
+        Err(r) => return ApiError::new(ErrorCode::InvalidMultipart, r.body_text()).into_response(),
     };
     // The body is read only within the in-flight budget: its declared
     // length, or the body limit when it declares none.
@@ -162,7 +161,10 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
         let bytes = field.bytes().await.map_err(multipart_err)?.to_vec();
         let text = || {
             String::from_utf8(bytes.clone()).map_err(|_| {
-                ApiError::new(ErrorCode::InvalidField, format!("field `{name}` is not UTF-8 text"))
+                ApiError::new(
+                    ErrorCode::InvalidField,
+                    format!("field `{name}` is not UTF-8 text"),
+                )
             })
         };
         match name.as_str() {
@@ -183,7 +185,8 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
             "fps" => {
                 let t = text()?;
                 up.fps = Some(t.trim().parse().map_err(|_| {
-                    ApiError::new(ErrorCode::InvalidField,
+                    ApiError::new(
+                        ErrorCode::InvalidField,
                         format!("fps \"{}\" is not a number", t.trim()),
                     )
                 })?);
@@ -193,13 +196,15 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
                 let t = t.trim();
                 let f = crate::mocap::unit_factor(t).or_else(|| t.parse::<f64>().ok());
                 up.unit = Some(f.ok_or_else(|| {
-                    ApiError::new(ErrorCode::InvalidField,
+                    ApiError::new(
+                        ErrorCode::InvalidField,
                         format!("unit \"{t}\" is not m, cm, mm, in, ft or a number"),
                     )
                 })?);
             }
             other => {
-                return Err(ApiError::new(ErrorCode::InvalidField,
+                return Err(ApiError::new(
+                    ErrorCode::InvalidField,
                     format!("unknown form field `{other}`"),
                 ))
             }
@@ -299,7 +304,8 @@ pub async fn get_features(
         None | Some("native") => None,
         Some("30") => Some(30.0),
         Some(other) => {
-            return Err(ApiError::new(ErrorCode::InvalidField,
+            return Err(ApiError::new(
+                ErrorCode::InvalidField,
                 format!("rate \"{other}\": expected native or 30"),
             ))
         }
@@ -308,7 +314,8 @@ pub async fn get_features(
         None | Some("rows") => false,
         Some("matrix") => true,
         Some(other) => {
-            return Err(ApiError::new(ErrorCode::InvalidField,
+            return Err(ApiError::new(
+                ErrorCode::InvalidField,
                 format!("format \"{other}\": expected rows or matrix"),
             ))
         }
@@ -479,7 +486,8 @@ pub async fn get_trajectories(
         None | Some("standard") => false,
         Some("all") => true,
         Some(other) => {
-            return Err(ApiError::new(ErrorCode::InvalidField,
+            return Err(ApiError::new(
+                ErrorCode::InvalidField,
                 format!("joints \"{other}\": expected standard or all"),
             ))
         }
@@ -502,7 +510,8 @@ pub async fn get_trajectories(
     let from = p.from_frame.unwrap_or(0);
     let rec = engine.motion(&id)?;
     if from > rec.n_frames {
-        return Err(ApiError::new(ErrorCode::InvalidField,
+        return Err(ApiError::new(
+            ErrorCode::InvalidField,
             format!(
                 "from_frame {from} is past the end of the motion ({} frames)",
                 rec.n_frames

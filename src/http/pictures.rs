@@ -24,7 +24,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
-use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
+use super::error::{ApiResult, CommonErrors};
 use super::extract::{Json, Path, Query};
 use super::queries::QueryBody;
 use super::templates::AnnotateBody;
@@ -37,9 +37,7 @@ use crate::render::{
 };
 use crate::templates::MotionTemplate;
 
-fn invalid(message: impl Into<String>) -> ApiError {
-    ApiError::new(ErrorCode::InvalidField, message)
-}
+use super::error::invalid_field as invalid;
 
 fn render_err(e: RenderError) -> Error {
     match e {
@@ -186,30 +184,13 @@ fn frame_range(p: &FeaturePictureParams, n: usize, fps: f64) -> ApiResult<(usize
             "give frames (from_frame, to_frame) or seconds (from_s, to_s), not both",
         ));
     }
-    for (name, v) in [("from_s", p.from_s), ("to_s", p.to_s)] {
-        if let Some(s) = v {
-            if !(s.is_finite() && s >= 0.0) {
-                return Err(invalid(format!("{name} {s} is not a time ≥ 0")));
-            }
-        }
-    }
-    let last = n.saturating_sub(1);
-    let from = p
-        .from_frame
-        .or(p.from_s.map(|s| (s * fps).floor() as usize))
-        .unwrap_or(0);
-    let to = p
-        .to_frame
-        .or(p
-            .to_s
-            .map(|s| ((s * fps).ceil() as usize).saturating_sub(1)))
-        .unwrap_or(last);
-    if n == 0 || from > to || to > last {
-        return Err(invalid(format!(
-            "frames {from}..={to} are outside the motion's {n} frames"
-        )));
-    }
-    Ok((from, to))
+    let range = crate::engine::range::FrameRange {
+        from_frame: p.from_frame,
+        to_frame: p.to_frame,
+        from_s: p.from_s,
+        to_s: p.to_s,
+    };
+    Ok(range.resolve("the motion", n, fps)?)
 }
 
 async fn features_picture(
@@ -347,6 +328,7 @@ pub async fn annotation_picture(
     width: Option<u32>,
     format: Format,
 ) -> ApiResult<Response> {
+    b.check()?;
     let AnnotateBody {
         motion_id,
         template_ids,

@@ -6,7 +6,7 @@ use base64::Engine as _;
 use serde::Deserialize;
 use utoipa::ToSchema;
 
-use super::error::{ApiError, ApiResult, CommonErrors};
+use super::error::{ApiResult, CommonErrors};
 use super::extract::{Json, Query};
 use super::AppState;
 use crate::cancel::Cancel;
@@ -89,12 +89,7 @@ enum Stage {
     Pool(PreparedQuery),
 }
 
-fn invalid(msg: impl Into<String>) -> ApiError {
-    ApiError::from(Error::BadRequest {
-        code: "invalid_field",
-        message: msg.into(),
-    })
-}
+use super::error::invalid_field as invalid;
 
 /// Run a query.
 ///
@@ -209,10 +204,12 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
         (None, Some(_)) => (0.0, 0),
         _ => return Err(invalid("an example is either a `motion_id` or a `clip`")),
     };
-    let _ = n;
-    let mut from = ex.from_frame;
-    let mut to = ex.to_frame;
-    let secs = |s: f64, fps: f64| (s * fps).floor().max(0.0) as usize;
+    let range = crate::engine::range::FrameRange {
+        from_frame: ex.from_frame,
+        to_frame: ex.to_frame,
+        from_s: ex.from_s,
+        to_s: ex.to_s,
+    };
     let clip_features = match ex.clip {
         None => None,
         Some(c) => {
@@ -267,13 +264,11 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
             Some(fm)
         }
     };
-    let fps = clip_features.as_ref().map(|f| f.fps()).unwrap_or(fps);
-    if let Some(s) = ex.from_s {
-        from = Some(secs(s, fps));
-    }
-    if let Some(s) = ex.to_s {
-        to = Some(((s * fps).ceil() as usize).saturating_sub(1));
-    }
+    let (n, fps) = clip_features
+        .as_ref()
+        .map_or((n, fps), |f| (f.n_frames(), f.fps()));
+    let (from, to) = range.resolve("the example", n, fps)?;
+    let (from, to) = (Some(from), Some(to));
     Ok(match (ex.motion_id, clip_features) {
         (Some(motion_id), _) => Example::Stored {
             motion_id,

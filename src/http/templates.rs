@@ -6,7 +6,7 @@ use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::error::{ApiResult, CommonErrors};
+use super::error::{invalid_field, ApiResult, CommonErrors};
 use super::extract::{Json, Path, Query};
 use super::queries::request_deadline;
 use super::AppState;
@@ -19,11 +19,14 @@ use crate::templates::TemplateJson;
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LearnBody {
-    /// Class name.
+    /// Class name (not blank).
+    #[schema(min_length = 1, pattern = "\\S")]
     pub name: String,
     /// Example ranges of stored motions (two or more make a real template).
+    #[schema(min_items = 1)]
     pub examples: Vec<ExampleRef>,
-    /// Quantisation δ for matching (default 0.1).
+    /// Quantisation δ for matching, in [0, 0.5) (default 0.1).
+    #[schema(minimum = 0.0, exclusive_maximum = 0.5)]
     pub delta: Option<f64>,
     /// Also learn from the left/right mirrored examples.
     #[serde(default)]
@@ -33,20 +36,40 @@ pub struct LearnBody {
     /// `labelled` = every stored motion labelled with another class;
     /// `none` (default) = no calibration, the fixed τ = 0.1 applies and
     /// `calibration_reason` says so.
-    pub negatives: Option<String>,
+    pub negatives: Option<Negatives>,
     /// Ranges of stored motions of other classes as further negatives.
     pub negative_examples: Option<Vec<ExampleRef>>,
 }
 
-/// A field that is `none` (or absent: `false`) or `other` (`true`).
-fn none_or(field: &str, value: Option<&str>, other: &str) -> Result<bool, crate::engine::Error> {
-    match value {
-        None | Some("none") => Ok(false),
-        Some(v) if v == other => Ok(true),
-        Some(v) => Err(crate::engine::Error::BadRequest {
-            code: "invalid_field",
-            message: format!("{field} \"{v}\": expected none or {other}"),
-        }),
+/// Which stored motions calibrate a new template's τ_c.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Negatives {
+    /// No calibration.
+    #[default]
+    None,
+    /// Every stored motion labelled with another class.
+    Labelled,
+}
+
+/// How retrieval chooses the frames it aligns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Preselect {
+    /// Every stored frame (exact).
+    #[default]
+    None,
+    /// Around ordered chains of the template's keyframes (§7.6).
+    Keyframes,
+}
+
+/// A threshold τ given by a request: finite and ≥ 0 (the schema says so too).
+pub(super) fn check_tau(tau: Option<f64>) -> ApiResult<Option<f64>> {
+    match tau {
+        Some(t) if !(t.is_finite() && t >= 0.0) => Err(invalid_field(format!(
+            "tau {t} is not a cost threshold ≥ 0"
+        ))),
+        _ => Ok(tau),
     }
 }
 
@@ -57,7 +80,7 @@ pub async fn learn(
     State(engine): State<AppState>,
     Json(b): Json<LearnBody>,
 ) -> ApiResult<(StatusCode, Json<TemplateRecord>)> {
-    let labelled = none_or("negatives", b.negatives.as_deref(), "labelled")?;
+    let labelled = b.negatives.unwrap_or_default() == Negatives::Labelled;
     let e = engine.clone();
     let rec = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
@@ -129,15 +152,17 @@ pub async fn delete(
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RetrieveBody {
-    /// Cost threshold τ (default: the template's own τ_c, 0.1 when it has none).
+    /// Cost threshold τ ≥ 0 (default: the template's own τ_c, 0.1 when it has none).
+    #[schema(minimum = 0.0)]
     pub tau: Option<f64>,
-    /// Most hits (default 100).
+    /// Most hits, 1–100000 (default 100).
+    #[schema(minimum = 1, maximum = 100_000)]
     pub limit: Option<usize>,
     /// `none` (default): the subsequence DTW over every stored frame, exact.
     /// `keyframes`: only around ordered chains of the template's keyframes
     /// found through the index (algorithms.md §7.6) — much less work on a
     /// large store, but a performance lacking a keyframe can be missed.
-    pub preselect: Option<String>,
+    pub preselect: Option<Preselect>,
 }
 
 /// Hits of one template across all motions.
@@ -164,9 +189,13 @@ pub async fn retrieve(
     Json(b): Json<RetrieveBody>,
 ) -> ApiResult<Json<RetrieveResult>> {
     let t0 = std::time::Instant::now();
-    let tau = b.tau;
-    let limit = b.limit.unwrap_or(100).clamp(1, 100_000);
-    let keyframes = none_or("preselect", b.preselect.as_deref(), "keyframes")?;
+    let tau = check_tau(b.tau)?;
+    let limit = match b.limit {
+        None => 100,
+        Some(l @ 1..=100_000) => l,
+        Some(l) => return Err(invalid_field(format!("limit {l} is not in 1..=100000"))),
+    };
+    let keyframes = b.preselect.unwrap_or_default() == Preselect::Keyframes;
     let e = engine.clone();
     let (tau, hits, cells_computed, cells_total) = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
@@ -192,17 +221,32 @@ pub async fn retrieve(
 pub struct AnnotateBody {
     /// The motion.
     pub motion_id: String,
-    /// Templates to use (default: all).
+    /// Templates to use (default: all; none stored: no curves, no hits).
+    #[schema(min_items = 1)]
     pub template_ids: Option<Vec<String>>,
-    /// Cost threshold τ for every class (default: each template's own τ_c,
-    /// 0.1 for an uncalibrated one).
+    /// Cost threshold τ ≥ 0 for every class (default: each template's own
+    /// τ_c, 0.1 for an uncalibrated one).
+    #[schema(minimum = 0.0)]
     pub tau: Option<f64>,
     /// Keep a hit only where no other class has a clearly lower cost (a
     /// fifth lower) on an interval sharing half the shorter one's frames
     /// (default true). The Δ curves are the same either way.
     pub competitive: Option<bool>,
-    /// Keep every n-th value of the curves (default 1 = every 30 Hz frame).
+    /// Keep every n-th value of the curves, n ≥ 1 (default 1 = every 30 Hz
+    /// frame).
+    #[schema(minimum = 1)]
     pub curve_step: Option<usize>,
+}
+
+impl AnnotateBody {
+    /// Refuses what the schema refuses: τ < 0, a curve step of 0.
+    pub(super) fn check(&self) -> ApiResult<()> {
+        check_tau(self.tau)?;
+        if self.curve_step == Some(0) {
+            return Err(invalid_field("curve_step 0: keep every n-th value, n ≥ 1"));
+        }
+        Ok(())
+    }
 }
 
 /// Δ curves (JSON arrays) and hits of a motion against chosen or all templates.
@@ -219,6 +263,7 @@ pub async fn annotate(
     Json(b): Json<AnnotateBody>,
 ) -> ApiResult<axum::response::Response> {
     use axum::response::IntoResponse;
+    b.check()?;
     // `?format=png|svg` or `Accept: image/…` still answer the picture here
     // (curl); the spec has the picture operations for that.
     if let Some(format) = super::pictures::negotiate(&headers, pq.format.as_deref())? {
@@ -245,13 +290,25 @@ pub async fn annotate(
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ClassifyBody {
-    /// The motion and frame range.
-    #[serde(flatten)]
-    pub example: ExampleRef,
-    /// Templates to rank (default: all).
+    /// The motion.
+    pub motion_id: String,
+    /// First native frame (default 0).
+    pub from_frame: Option<usize>,
+    /// Last native frame, inclusive (default: the last).
+    pub to_frame: Option<usize>,
+    /// Or the start in seconds (≥ 0).
+    #[schema(minimum = 0.0)]
+    pub from_s: Option<f64>,
+    /// Or the end in seconds (≥ 0).
+    #[schema(minimum = 0.0)]
+    pub to_s: Option<f64>,
+    /// Templates to rank (default: all; none stored: an empty ranking and
+    /// no label).
+    #[schema(min_items = 1)]
     pub template_ids: Option<Vec<String>>,
-    /// One threshold for every class (default: each template's own τ_c,
-    /// 0.1 for an uncalibrated one).
+    /// One threshold ≥ 0 for every class (default: each template's own
+    /// τ_c, 0.1 for an uncalibrated one).
+    #[schema(minimum = 0.0)]
     pub tau: Option<f64>,
     /// No label when another class, reaching its threshold or not, has a
     /// clearly lower cost (default true).
@@ -266,13 +323,21 @@ pub async fn classify(
     State(engine): State<AppState>,
     Json(b): Json<ClassifyBody>,
 ) -> ApiResult<Json<Classification>> {
+    let tau = check_tau(b.tau)?;
+    let example = ExampleRef {
+        motion_id: b.motion_id,
+        from_frame: b.from_frame,
+        to_frame: b.to_frame,
+        from_s: b.from_s,
+        to_s: b.to_s,
+    };
     let e = engine.clone();
     let r = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
             e.classify(
-                &b.example,
+                &example,
                 b.template_ids.as_deref(),
-                b.tau,
+                tau,
                 b.competitive.unwrap_or(true),
                 c,
             )

@@ -115,10 +115,9 @@ async fn index(headers: HeaderMap) -> Response {
 async fn asset(Path(path): Path<String>, headers: HeaderMap) -> Response {
     match ASSETS.iter().position(|a| a.path == path) {
         Some(i) => respond(i, &headers),
-        None => ApiError::new(ErrorCode::NotFound,
-            format!("no UI file \"{path}\""),
-        )
-        .into_response(),
+        None => {
+            ApiError::new(ErrorCode::NotFound, format!("no UI file \"{path}\"")).into_response()
+        }
     }
 }
 

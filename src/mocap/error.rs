@@ -172,7 +172,7 @@ pub enum Error {
         missing: String,
     },
     /// An AMC motion was given without its ASF skeleton.
-    #[error("{file}: an AMC motion needs its ASF skeleton (give --skeleton FILE.asf)")]
+    #[error("{file}: an AMC motion needs its ASF skeleton, and none was given (upload: a `skeleton` file part or a stored `skeleton_id`; command line: --skeleton FILE.asf)")]
     MissingSkeleton {
         /// The AMC file.
         file: String,

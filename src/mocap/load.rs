@@ -110,7 +110,7 @@ pub fn load_motion(
         Format::Asf => return Err(Error::Format {
             file: motion.name.to_string(),
             message:
-                "an ASF file holds a skeleton only; give the AMC motion with --skeleton FILE.asf"
+                "an ASF file holds a skeleton only; give it as the AMC motion's skeleton (upload: the `skeleton` part; command line: --skeleton FILE.asf)"
                     .into(),
         }),
         Format::Amc => {

@@ -365,7 +365,8 @@ async function classify() {
   const [a, b] = currentRange();
   const res = await api.classify({ motion_id: state.motion.id, from_frame: a, to_frame: b });
   $('#classes').replaceChildren(...res.ranking.map((r) => el('li', { text: `${r.label} · ${r.cost === null ? 'too short' : `Δ ${r.cost.toFixed(3)}`}` })));
-  status(res.ranking.length ? `best class: ${res.ranking[0].label}` : 'no templates to classify with', !res.ranking.length);
+  if (!res.ranking.length) status('no templates to classify with: learn one first', true);
+  else status(res.label === null ? `none of these (best: ${res.ranking[0].label}, above its τ ${res.ranking[0].tau})` : `class: ${res.label}`);
 }
 
 function setupTemplates() {
