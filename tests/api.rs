@@ -1121,55 +1121,41 @@ async fn requests_the_schema_refuses_are_refused_with_their_reason() {
         assert!(m.contains(says), "{says:?} not in {m:?}");
     };
     use serde_json::json;
-    // a misspelt field inside an example is not dropped
-    refused(
-        app.send(post(
-            "/v1/templates",
+    // a misspelt field inside an example is not dropped, and so on
+    for (uri, body, says) in [
+        (
+            "/v1/templates".to_string(),
             json!({"name": "s", "examples": [{"motion_id": id, "form_s": 0.01}]}),
-        ))
-        .await,
-        "form_s",
-    );
-    refused(
-        app.send(post(
-            "/v1/templates",
+            "form_s",
+        ),
+        (
+            "/v1/templates".to_string(),
             json!({"name": "s", "examples": [{"motion_id": id, "from_frame": 1, "from_s": 0.01}]}),
-        ))
-        .await,
-        "not both",
-    );
-    refused(
-        app.send(post(
-            "/v1/classifications",
+            "not both",
+        ),
+        (
+            "/v1/classifications".to_string(),
             json!({"motion_id": id, "from_frame": 8, "to_frame": 3}),
-        ))
-        .await,
-        "reversed",
-    );
-    refused(
-        app.send(post(
-            "/v1/classifications",
+            "reversed",
+        ),
+        (
+            "/v1/classifications".to_string(),
             json!({"motion_id": id, "to_frame": 12}),
-        ))
-        .await,
-        "beyond",
-    );
-    refused(
-        app.send(post(
-            "/v1/classifications",
+            "beyond",
+        ),
+        (
+            "/v1/classifications".to_string(),
             json!({"motion_id": id, "bogus": 1}),
-        ))
-        .await,
-        "bogus",
-    );
-    refused(
-        app.send(post(
-            "/v1/queries",
+            "bogus",
+        ),
+        (
+            "/v1/queries".to_string(),
             json!({"example": {"motion_id": id, "from_s": -0.5}}),
-        ))
-        .await,
-        "not a time",
-    );
+            "not a time",
+        ),
+    ] {
+        refused(app.send(post(&uri, body)).await, says);
+    }
     // seconds select the frames they cover: 12 frames at 120 Hz, the
     // template of frames 0..=5 is 2 columns at 30 Hz
     let (s, tpl) = app
@@ -1180,51 +1166,40 @@ async fn requests_the_schema_refuses_are_refused_with_their_reason() {
         .await;
     assert_eq!(s, StatusCode::CREATED, "{tpl}");
     assert_eq!(tpl["examples"][0]["to_s"], 0.05, "{tpl}");
-    assert_eq!(tpl["template"]["matrix"].as_array().unwrap().len(), 2, "{tpl}");
-    let tid = tpl["id"].as_str().unwrap();
-    refused(
-        app.send(post(
-            "/v1/annotations",
-            json!({"motion_id": id, "tau": -1.0}),
-        ))
-        .await,
-        "tau -1",
+    assert_eq!(
+        tpl["template"]["matrix"].as_array().unwrap().len(),
+        2,
+        "{tpl}"
     );
-    refused(
-        app.send(post(
-            "/v1/annotations",
+    let retrieve = format!("/v1/templates/{}/retrieve", tpl["id"].as_str().unwrap());
+    for (uri, body, says) in [
+        (
+            "/v1/annotations".to_string(),
+            json!({"motion_id": id, "tau": -1.0}),
+            "tau -1",
+        ),
+        (
+            "/v1/annotations".to_string(),
             json!({"motion_id": id, "curve_step": 0}),
-        ))
-        .await,
-        "curve_step 0",
-    );
-    refused(
-        app.send(post(
-            "/v1/annotations.png",
+            "curve_step 0",
+        ),
+        (
+            "/v1/annotations.png".to_string(),
             json!({"motion_id": id, "tau": -1.0}),
-        ))
-        .await,
-        "tau -1",
-    );
-    refused(
-        app.send(post(&format!("/v1/templates/{tid}/retrieve"), json!({"limit": 0})))
-            .await,
-        "limit 0",
-    );
-    refused(
-        app.send(post(
-            &format!("/v1/templates/{tid}/retrieve"),
+            "tau -1",
+        ),
+        (retrieve.clone(), json!({"limit": 0}), "limit 0"),
+        (
+            retrieve.clone(),
             json!({"preselect": "keyframe"}),
-        ))
-        .await,
-        "keyframe",
-    );
-    refused(
-        app.send(post(
-            "/v1/templates",
+            "keyframe",
+        ),
+        (
+            "/v1/templates".to_string(),
             json!({"name": "s", "examples": [{"motion_id": id}], "negatives": "all"}),
-        ))
-        .await,
-        "all",
-    );
+            "all",
+        ),
+    ] {
+        refused(app.send(post(&uri, body)).await, says);
+    }
 }
