@@ -1203,3 +1203,78 @@ async fn requests_the_schema_refuses_are_refused_with_their_reason() {
         refused(app.send(post(&uri, body)).await, says);
     }
 }
+
+/// `GET /v1/features` is structured data (no Rust debug text), and it says
+/// what `config/features/table1.toml` says, read here as plain TOML: each
+/// feature's test, thresholds, unit, joints by role and window.
+#[tokio::test]
+async fn the_feature_set_is_structured_as_its_file_says() {
+    let app = TestApp::spawn();
+    let (s, f) = app.get("/v1/features").await;
+    assert_eq!(s, StatusCode::OK);
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/features/table1.toml"
+    ))
+    .unwrap();
+    let file: toml::Value = toml::from_str(&text).unwrap();
+    let defs = file["feature"].as_array().unwrap();
+    assert_eq!(defs.len(), 39);
+    let body = f.to_string();
+    for debug in ["Gt(", "Within(", "Body {", "Plane {"] {
+        assert!(!body.contains(debug), "{debug} in {body}");
+    }
+    let num = |v: &toml::Value| v.as_float().or(v.as_integer().map(|i| i as f64)).unwrap();
+    for d in defs {
+        let id = d["id"].as_integer().unwrap();
+        let v = f["features"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["id"] == id)
+            .unwrap_or_else(|| panic!("F{id} missing"));
+        assert_eq!(v["unit"], d["unit"].as_str().unwrap(), "F{id}");
+        assert_eq!(v["kind"], d["kind"].as_str().unwrap(), "F{id}");
+        let op = match d["test"].as_str().unwrap() {
+            ">" => "gt",
+            ">=" => "ge",
+            "<" => "lt",
+            "<=" => "le",
+            "in" => "within",
+            t => panic!("F{id}: test {t}"),
+        };
+        for key in ["on", "stay"] {
+            let test = &v[key];
+            assert_eq!(test["op"], op, "F{id} {key}");
+            match d[key].as_array() {
+                Some(range) => {
+                    assert_eq!(test["low"].as_f64().unwrap(), num(&range[0]), "F{id}");
+                    assert_eq!(test["high"].as_f64().unwrap(), num(&range[1]), "F{id}");
+                    assert_eq!(test["threshold"], Value::Null);
+                }
+                None => assert_eq!(test["threshold"].as_f64().unwrap(), num(&d[key]), "F{id}"),
+            }
+        }
+        let q = &v["quantity"];
+        for role in [
+            "plane", "point", "origin", "joints", "normal", "segment", "joint",
+        ] {
+            let Some(want) = d.get(role) else { continue };
+            let want: Vec<&str> = match want.as_array() {
+                Some(a) => a.iter().map(|j| j.as_str().unwrap()).collect(),
+                None => vec![want.as_str().unwrap()],
+            };
+            let got: Vec<&str> = q["joints"][role]
+                .as_array()
+                .unwrap_or_else(|| panic!("F{id}: no {role} in {q}"))
+                .iter()
+                .map(|j| j.as_str().unwrap())
+                .collect();
+            assert_eq!(got, want, "F{id} {role}");
+        }
+        match d.get("window_ms") {
+            Some(w) => assert_eq!(q["window_ms"].as_f64().unwrap(), num(w), "F{id}"),
+            None => assert_eq!(q["window_ms"], Value::Null, "F{id}"),
+        }
+    }
+}
