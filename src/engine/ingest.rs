@@ -333,19 +333,19 @@ impl Engine {
     ) -> Result<(Option<SkeletonRecord>, Vec<String>, ComputedTask), Error> {
         if up.motions.is_empty() {
             return Err(bad(
-                "missing_motion",
-                "the upload has no `motion` file".into(),
+                "invalid_field",
+                "the upload has no `motion` file part".into(),
             ));
         }
         let max = self.config.ingest.max_files_per_request;
         if up.motions.len() > max {
-            return Err(bad(
-                "too_many_files",
-                format!(
+            return Err(Error::LimitExceeded {
+                limit: "ingest.max_files_per_request",
+                message: format!(
                     "{} motion files, at most {max} per request",
                     up.motions.len()
                 ),
-            ));
+            });
         }
         if up.name.is_some() && up.motions.len() > 1 {
             return Err(bad(

@@ -396,7 +396,14 @@ mod tests {
         let mut found = 0;
         for entry in std::fs::read_dir(dir).unwrap() {
             let text = std::fs::read_to_string(entry.unwrap().path()).unwrap();
-            for part in text.split("code: \"").skip(1) {
+            // `code: "…"` and `bad("…", …)` (the first argument may be on
+            // the next line)
+            let literals = text.split("code: \"").skip(1).chain(
+                text.split("bad(")
+                    .skip(1)
+                    .filter_map(|p| p.trim_start().strip_prefix('"')),
+            );
+            for part in literals {
                 let code = &part[..part.find('"').unwrap()];
                 found += 1;
                 assert!(

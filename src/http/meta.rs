@@ -194,12 +194,7 @@ impl From<&Quantity> for QuantityView {
             }
             Q::AngleToVector { segment, vector } => {
                 role("segment", names(segment));
-                (
-                    QuantityKind::AngleToVector,
-                    None,
-                    Some(*vector),
-                    None,
-                )
+                (QuantityKind::AngleToVector, None, Some(*vector), None)
             }
             Q::Move {
                 plane,

@@ -17,23 +17,33 @@ use crate::store::MotionRecord;
 #[allow(dead_code)]
 pub struct UploadForm {
     /// One or more motion files (.amc or .bvh); repeat the field for several.
-    #[schema(value_type = Vec<String>, format = Binary)]
+    #[schema(value_type = Vec<String>, format = Binary, min_items = 1)]
     motion: Vec<Vec<u8>>,
     /// The ASF skeleton of the AMC files.
-    #[schema(value_type = Option<String>, format = Binary)]
-    skeleton: Option<Vec<u8>>,
+    #[schema(value_type = String, format = Binary, required = false)]
+    skeleton: Vec<u8>,
     /// Or the id of a stored skeleton.
-    skeleton_id: Option<String>,
+    #[schema(required = false)]
+    skeleton_id: String,
     /// Display name (single-motion uploads only; default: the file name).
-    name: Option<String>,
+    #[schema(required = false)]
+    name: String,
     /// Class label for every motion of the upload.
-    label: Option<String>,
-    /// Frame rate override (AMC files carry none; default 120 Hz).
-    fps: Option<f64>,
+    #[schema(required = false)]
+    label: String,
+    /// Frame rate override (AMC files carry none; default 120 Hz), at most
+    /// `limits.max_fps`.
+    #[schema(required = false, exclusive_minimum = 0.0)]
+    fps: f64,
     /// A joint map (TOML or JSON) naming the standard joints of a BVH skeleton.
-    joint_map: Option<String>,
+    #[schema(required = false)]
+    joint_map: String,
     /// BVH length unit: m, cm, mm, in, ft or metres per unit (default: guessed).
-    unit: Option<String>,
+    #[schema(
+        required = false,
+        pattern = "^\\s*(m|cm|mm|in|ft|[0-9]*\\.?[0-9]+([eE][-+]?[0-9]+)?)\\s*$"
+    )]
+    unit: String,
 }
 
 fn multipart_err(e: axum::extract::multipart::MultipartError) -> ApiError {
@@ -267,9 +277,45 @@ pub async fn delete_motion(
 #[into_params(parameter_in = Query)]
 pub struct FeatureParams {
     /// `native` (the file's rate, default) or `30` (the 30 Hz matrix of the index and templates).
-    rate: Option<String>,
+    #[param(inline)]
+    rate: Option<Rate>,
     /// `rows` (default: one integer per frame, bit i − 1 = Fi) or `matrix` (0/1 per feature per frame).
-    format: Option<String>,
+    #[param(inline)]
+    format: Option<FeatureLayout>,
+}
+
+/// The frame rate of feature rows.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+pub enum Rate {
+    /// The file's own rate.
+    #[default]
+    #[serde(rename = "native")]
+    Native,
+    /// 30 Hz, the rate of the index and the templates.
+    #[serde(rename = "30")]
+    Hz30,
+}
+
+/// How feature rows are written.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureLayout {
+    /// One integer per frame, bit i − 1 = Fi.
+    #[default]
+    Rows,
+    /// One 0/1 array per frame.
+    Matrix,
+}
+
+/// Which points trajectories give.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum JointChoice {
+    /// The 22 standard joints.
+    #[default]
+    Standard,
+    /// The standard joints and every bone or joint of the file.
+    All,
 }
 
 /// A motion's relational features.
@@ -300,26 +346,8 @@ pub async fn get_features(
     Path(id): Path<String>,
     Query(p): Query<FeatureParams>,
 ) -> ApiResult<Json<FeaturesView>> {
-    let rate = match p.rate.as_deref() {
-        None | Some("native") => None,
-        Some("30") => Some(30.0),
-        Some(other) => {
-            return Err(ApiError::new(
-                ErrorCode::InvalidField,
-                format!("rate \"{other}\": expected native or 30"),
-            ))
-        }
-    };
-    let matrix = match p.format.as_deref() {
-        None | Some("rows") => false,
-        Some("matrix") => true,
-        Some(other) => {
-            return Err(ApiError::new(
-                ErrorCode::InvalidField,
-                format!("format \"{other}\": expected rows or matrix"),
-            ))
-        }
-    };
+    let rate = (p.rate.unwrap_or_default() == Rate::Hz30).then_some(30.0);
+    let matrix = p.format.unwrap_or_default() == FeatureLayout::Matrix;
     let e = engine.clone();
     let id2 = id.clone();
     let m = engine.blocking(move || e.features(&id2, rate)).await??;
@@ -352,7 +380,8 @@ pub async fn get_features(
 #[into_params(parameter_in = Query)]
 pub struct TrajectoryParams {
     /// `standard` (the 22 standard joints, default) or `all` (plus every bone / joint).
-    joints: Option<String>,
+    #[param(inline)]
+    joints: Option<JointChoice>,
     /// First frame of the page (the file's own rate, 0-based; default 0).
     /// At most `total_frames`.
     from_frame: Option<usize>,
@@ -482,16 +511,7 @@ pub async fn get_trajectories(
     Query(p): Query<TrajectoryParams>,
     fault: Option<axum::Extension<super::Fault>>,
 ) -> ApiResult<axum::response::Response> {
-    let all = match p.joints.as_deref() {
-        None | Some("standard") => false,
-        Some("all") => true,
-        Some(other) => {
-            return Err(ApiError::new(
-                ErrorCode::InvalidField,
-                format!("joints \"{other}\": expected standard or all"),
-            ))
-        }
-    };
+    let all = p.joints.unwrap_or_default() == JointChoice::All;
     let cap = engine.config().limits.max_response_frames;
     let want = match p.n_frames {
         None => cap,

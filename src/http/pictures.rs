@@ -162,7 +162,8 @@ pub fn negotiate(headers: &HeaderMap, format: Option<&str>) -> ApiResult<Option<
 #[serde(deny_unknown_fields)]
 pub struct FeaturePictureParams {
     /// `native` (the file's rate, default) or `30`.
-    pub rate: Option<String>,
+    #[param(inline)]
+    pub rate: Option<super::motions::Rate>,
     /// First native frame (default 0).
     pub from_frame: Option<usize>,
     /// Last native frame, inclusive (default: the last).
@@ -199,11 +200,7 @@ async fn features_picture(
     p: FeaturePictureParams,
     format: Format,
 ) -> ApiResult<Response> {
-    let rate30 = match p.rate.as_deref() {
-        None | Some("native") => false,
-        Some("30") => true,
-        Some(other) => return Err(invalid(format!("rate \"{other}\": expected native or 30"))),
-    };
+    let rate30 = p.rate.unwrap_or_default() == super::motions::Rate::Hz30;
     let rec = engine.motion(&id)?;
     let e = engine.clone();
     let id2 = id.clone();

@@ -57,19 +57,52 @@ pub struct QueryBody {
     /// …or by an explicit progression of partial feature vectors, each like
     /// `"F17=1,F20=0"` (unlisted features are don't-care).
     pub progression: Option<Vec<String>>,
-    /// Features compared (Table 1 ids); default all 39.
+    /// Features compared (Table 1 ids, 1–39); default all 39.
+    #[schema(min_items = 1, inline, value_type = Option<Vec<FeatureId>>)]
     pub features: Option<Vec<u32>>,
     /// Or a body part / sub-index: left-arm, right-arm, arms, left-leg,
     /// right-leg, legs, torso, upper, lower, mix, all (joined with `+`).
     pub body_part: Option<String>,
     /// `exact`, `fuzzy` or `adaptive` (default).
-    pub mode: Option<String>,
+    pub mode: Option<QueryMode>,
     /// Query positions allowed to fail (exact and fuzzy modes).
     pub mismatches: Option<usize>,
     /// `length` (segment-length agreement, default) or `dtw` (frame-level DTW on the selected features).
-    pub rank: Option<String>,
-    /// Most hits returned (default 50, at most 10000).
+    pub rank: Option<Rank>,
+    /// Most hits returned, 1–10000 (default 50).
+    #[schema(minimum = 1, maximum = 10_000)]
     pub limit: Option<usize>,
+}
+
+/// A feature id of Table 1.
+#[derive(ToSchema)]
+#[schema(minimum = 1, maximum = 39)]
+#[allow(dead_code)]
+pub struct FeatureId(u32);
+
+/// How hits must match (§5–§6).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum QueryMode {
+    /// The query's feature sequence exactly (§5).
+    Exact,
+    /// Each position among a set of allowed vectors (§6.1).
+    Fuzzy,
+    /// Fuzzy with the database's segments merged where the mask makes them
+    /// equal (§6.3–6.4).
+    #[default]
+    Adaptive,
+}
+
+/// How hits are ranked.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Rank {
+    /// Segment-length agreement.
+    #[default]
+    Length,
+    /// Frame-level DTW on the selected features.
+    Dtw,
 }
 
 /// The deadline of CPU work started by a request: `server.request_timeout_s`
@@ -127,28 +160,23 @@ pub(crate) async fn answer(engine: &AppState, body: QueryBody) -> ApiResult<Quer
         (None, None) => FeatureMask::ALL,
     };
     let k = body.mismatches.unwrap_or(0);
-    let mode = match (body.mode.as_deref().unwrap_or("adaptive"), k) {
-        ("exact", 0) => Mode::Exact,
-        ("fuzzy", 0) => Mode::Fuzzy,
-        ("exact" | "fuzzy", k) => Mode::Mismatch { k },
-        ("adaptive", 0) => Mode::Adaptive,
-        ("adaptive", _) => {
+    let mode = match (body.mode.unwrap_or_default(), k) {
+        (QueryMode::Exact, 0) => Mode::Exact,
+        (QueryMode::Fuzzy, 0) => Mode::Fuzzy,
+        (QueryMode::Exact | QueryMode::Fuzzy, k) => Mode::Mismatch { k },
+        (QueryMode::Adaptive, 0) => Mode::Adaptive,
+        (QueryMode::Adaptive, _) => {
             return Err(invalid(
                 "mismatches apply to exact and fuzzy queries, not adaptive ones",
             ))
         }
-        (other, _) => {
-            return Err(invalid(format!(
-                "mode \"{other}\": expected exact, fuzzy or adaptive"
-            )))
-        }
     };
-    let dtw_rerank = match body.rank.as_deref() {
-        None | Some("length") => false,
-        Some("dtw") => true,
-        Some(other) => return Err(invalid(format!("rank \"{other}\": expected length or dtw"))),
+    let dtw_rerank = body.rank.unwrap_or_default() == Rank::Dtw;
+    let limit = match body.limit {
+        None => 50,
+        Some(l @ 1..=10_000) => l,
+        Some(l) => return Err(invalid(format!("limit {l} is not in 1..=10000"))),
     };
-    let limit = body.limit.unwrap_or(50).clamp(1, 10_000);
     let progression = match &body.progression {
         Some(steps) => steps
             .iter()
