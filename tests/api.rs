@@ -297,6 +297,13 @@ async fn bad_uploads_get_the_right_4xx_and_store_nothing() {
     assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE, "{e}");
     assert_eq!(e["code"], "payload_too_large");
 
+    // No motion part: a 422 from the code table (was a 500).
+    let (s, e) = app.upload(&[("label", None, b"walk".to_vec())]).await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
+        "{e}"
+    );
     // Unknown field, invalid value.
     let (s, e) = app.upload(&[("motoin", Some("x.bvh"), vec![])]).await;
     assert_eq!(
