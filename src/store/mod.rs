@@ -615,6 +615,71 @@ impl Store {
         })
     }
 
+    /// Changes a motion's catalogue record with `edit` (its name and label:
+    /// the fields the blobs do not give) the way a group commit stores one:
+    /// the changed sidecar goes to a group file of its own (synced), which
+    /// supersedes the motion's earlier sidecars (the files list a motion
+    /// from its latest group), then the record and its group are one
+    /// transaction, flushed. A crash between the two leaves the old record
+    /// in sled and the new one in the files: the change was not
+    /// acknowledged, and sending it again (or a rebuild) completes it.
+    /// The caller serialises it with deletes and uploads of the motion.
+    /// Returns the record as it is now, `None` when absent; an edit that
+    /// changes nothing writes nothing.
+    pub fn update_motion(
+        &self,
+        id: &str,
+        edit: impl FnOnce(&mut MotionRecord),
+    ) -> Result<Option<MotionRecord>, StoreError> {
+        let Some(old) = self.motion(id)? else {
+            return Ok(None);
+        };
+        let mut rec = old.clone();
+        edit(&mut rec);
+        rec.id = old.id.clone();
+        if rec == old {
+            return Ok(Some(rec));
+        }
+        let _g = self.files.lock(&rec.motion_blob);
+        let content_key = self
+            .trees
+            .keys
+            .get(id)?
+            .map(|k| String::from_utf8_lossy(&k).into_owned())
+            .ok_or_else(|| StoreError::Corrupt(format!("motion {id} has no content key")))?;
+        // The task that stored it: in `groups`, or in a format-2 sidecar.
+        let task = match self.motion_origin(id)? {
+            (_, Some(t)) => Some(t),
+            _ => match self.files.record(id) {
+                Ok(Some(Sidecar::Motion { task, .. })) => task,
+                _ => None,
+            },
+        };
+        let skeleton_blob = match &rec.skeleton_id {
+            Some(s) => self.skeleton(s)?.map(|s| s.blob),
+            None => None,
+        };
+        let sidecar = Sidecar::Motion {
+            record: Box::new(rec.clone()),
+            content_key,
+            skeleton_blob,
+            task: task.clone(),
+        };
+        let group = self.files.put_group(std::iter::once(&sidecar))?;
+        let mut gbytes = group.to_be_bytes().to_vec();
+        gbytes.extend_from_slice(task.as_deref().unwrap_or("").as_bytes());
+        let rbytes = json(&rec);
+        (&self.trees.motions, &self.trees.groups)
+            .transaction(|(m, g)| {
+                m.insert(id.as_bytes(), rbytes.as_slice())?;
+                g.insert(id.as_bytes(), gbytes.as_slice())?;
+                Ok::<(), ConflictableTransactionError<()>>(())
+            })
+            .map_err(storage)?;
+        self.flush()?;
+        Ok(Some(rec))
+    }
+
     /// Every motion's index document: `(motion id, the engine's bytes)`.
     pub fn index_docs(&self) -> Result<Vec<(String, Vec<u8>)>, StoreError> {
         self.trees
@@ -1118,6 +1183,54 @@ mod tests {
         assert_eq!(ids(&s), ["m1", "m2"]);
         assert!(from_group_2(&s));
         assert!(s.motion("m1").unwrap().is_some());
+    }
+
+    #[test]
+    fn an_updated_record_supersedes_its_sidecar_and_a_delete_hides_both() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open(dir.path()).unwrap();
+        let blob = s.put_blob(b"bytes").unwrap();
+        s.insert_motion(&rec("m1", &blob), "k1", None, Some("t1"), &feats())
+            .unwrap();
+        let labels = |s: &Store| -> Vec<(String, Option<String>, String, Option<String>)> {
+            s.files()
+                .records()
+                .unwrap()
+                .into_iter()
+                .filter_map(|(_, r)| match r {
+                    Ok(Sidecar::Motion {
+                        record,
+                        content_key,
+                        task,
+                        ..
+                    }) => Some((record.name, record.label, content_key, task)),
+                    _ => None,
+                })
+                .collect()
+        };
+        let changed = s
+            .update_motion("m1", |r| {
+                r.label = None;
+                r.name = "renamed".into();
+                r.id = "other".into();
+            })
+            .unwrap()
+            .unwrap();
+        assert_eq!((changed.id.as_str(), changed.label.as_deref()), ("m1", None));
+        assert_eq!(s.motion("m1").unwrap().unwrap(), changed);
+        assert_eq!(s.motion_origin("m1").unwrap(), (2, Some("t1".into())));
+        let want = vec![("renamed".to_string(), None, "k1".to_string(), Some("t1".to_string()))];
+        assert_eq!(labels(&s), want);
+        // Nothing changed: no group written.
+        s.update_motion("m1", |_| {}).unwrap();
+        assert_eq!(s.files().next_group(), 3);
+        assert!(s.update_motion("m2", |_| {}).unwrap().is_none());
+        drop(s);
+        let s = Store::open(dir.path()).unwrap();
+        assert_eq!(s.motion("m1").unwrap().unwrap(), changed);
+        assert_eq!(labels(&s), want);
+        assert!(s.delete_motion("m1", |_| false).unwrap());
+        assert_eq!(labels(&s), vec![]);
     }
 
     #[test]
