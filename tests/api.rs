@@ -38,11 +38,20 @@ impl TestApp {
     }
 
     async fn send(&self, req: Request<Body>) -> (StatusCode, Value) {
+        let (status, _, v) = self.send_with_headers(req).await;
+        (status, v)
+    }
+
+    /// [`TestApp::send`] with the answer's headers.
+    async fn send_with_headers(
+        &self,
+        req: Request<Body>,
+    ) -> (StatusCode, axum::http::HeaderMap, Value) {
         let res = relmo::http::app(self.engine.clone())
             .oneshot(req)
             .await
             .unwrap();
-        let status = res.status();
+        let (status, headers) = (res.status(), res.headers().clone());
         let bytes = axum::body::to_bytes(res.into_body(), usize::MAX)
             .await
             .unwrap();
@@ -52,7 +61,11 @@ impl TestApp {
             serde_json::from_slice(&bytes)
                 .unwrap_or(Value::String(String::from_utf8_lossy(&bytes).into_owned()))
         };
-        (status, v)
+        (status, headers, v)
+    }
+
+    async fn patch(&self, uri: &str, body: &str) -> (StatusCode, Value) {
+        self.send(json_request("PATCH", uri, body)).await
     }
 
     async fn get(&self, uri: &str) -> (StatusCode, Value) {
@@ -95,6 +108,16 @@ impl TestApp {
     async fn n_motions(&self) -> u64 {
         self.get("/v1/motions").await.1["total"].as_u64().unwrap()
     }
+}
+
+/// A request with a JSON body.
+fn json_request(method: &str, uri: &str, body: &str) -> Request<Body> {
+    Request::builder()
+        .method(method)
+        .uri(uri)
+        .header("content-type", "application/json")
+        .body(Body::from(body.to_string()))
+        .unwrap()
 }
 
 fn stick_parts() -> Vec<(&'static str, Option<&'static str>, Vec<u8>)> {
@@ -324,7 +347,7 @@ async fn bad_uploads_get_the_right_4xx_and_store_nothing() {
 
     assert_eq!(app.n_motions().await, 0);
     assert_eq!(
-        app.get("/v1/tasks").await.1.as_array().unwrap().len(),
+        app.get("/v1/tasks").await.1["total"],
         0,
         "no task was started"
     );
@@ -1018,32 +1041,9 @@ async fn concurrent_queries_during_ingest() {
     // Eight BVH copies of the stick motion at units 0.01·2^k m: distinct
     // uploads whose features are bit-identical (power-of-two scaling is exact,
     // and the features are scale-free), ingested while 40 queries run.
-    let bvh = relmo::mocap::bvh::write_bvh(&local_stick())
-        .unwrap()
-        .into_bytes();
-    let map = std::fs::read(common::fixture("stick-bvh.jointmap.toml")).unwrap();
     let uploader = {
         let app = app.clone();
-        tokio::spawn(async move {
-            let mut ids = Vec::new();
-            for k in 0..8 {
-                let parts = vec![
-                    ("motion", Some("stick.bvh"), bvh.clone()),
-                    ("joint_map", None, map.clone()),
-                    (
-                        "unit",
-                        None,
-                        format!("{}", 0.01 * f64::powi(2.0, k)).into_bytes(),
-                    ),
-                ];
-                let (s, t) = app.upload(&parts).await;
-                assert_eq!(s, StatusCode::ACCEPTED, "{t}");
-                let t = app.wait_task(t["id"].as_str().unwrap()).await;
-                assert_eq!(t["state"], "succeeded", "{t}");
-                ids.push(t["motion_ids"][0].as_str().unwrap().to_string());
-            }
-            ids
-        })
+        tokio::spawn(async move { distinct_sticks(&app, 8).await.1 })
     };
     let mut queriers = Vec::new();
     for _ in 0..4 {
@@ -1284,4 +1284,316 @@ async fn the_feature_set_is_structured_as_its_file_says() {
             None => assert_eq!(q["window_ms"], Value::Null, "F{id}"),
         }
     }
+}
+
+/// `n` distinct uploads of the stick motion (BVH copies at units
+/// 0.01·2^k m, with bit-identical features), one after the other, each its
+/// own task: their task ids and motion ids, in upload order.
+async fn distinct_sticks(app: &TestApp, n: i32) -> (Vec<String>, Vec<String>) {
+    let bvh = relmo::mocap::bvh::write_bvh(&local_stick())
+        .unwrap()
+        .into_bytes();
+    let map = std::fs::read(common::fixture("stick-bvh.jointmap.toml")).unwrap();
+    let (mut tasks, mut motions) = (Vec::new(), Vec::new());
+    for k in 0..n {
+        let parts = vec![
+            ("motion", Some("stick.bvh"), bvh.clone()),
+            ("joint_map", None, map.clone()),
+            (
+                "unit",
+                None,
+                format!("{}", 0.01 * f64::powi(2.0, k)).into_bytes(),
+            ),
+        ];
+        let (s, t) = app.upload(&parts).await;
+        assert_eq!(s, StatusCode::ACCEPTED, "{t}");
+        let t = app.wait_task(t["id"].as_str().unwrap()).await;
+        assert_eq!(t["state"], "succeeded", "{t}");
+        tasks.push(t["id"].as_str().unwrap().to_string());
+        motions.push(t["motion_ids"][0].as_str().unwrap().to_string());
+    }
+    (tasks, motions)
+}
+
+fn ids_of(page: &Value) -> Vec<String> {
+    page["results"]
+        .as_array()
+        .unwrap_or_else(|| panic!("not a page: {page}"))
+        .iter()
+        .map(|r| r["id"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// Every list answers `{results, offset, limit, total}`, honours `offset`
+/// and `limit` (default 50, 1 to 1000, else 422 `invalid_field`), in its
+/// documented order.
+#[tokio::test]
+async fn every_list_answers_one_paged_shape() {
+    let app = TestApp::spawn();
+    let (tasks, motions) = distinct_sticks(&app, 3).await;
+    let (_, t) = app.upload(&stick_parts()).await;
+    let amc = app.wait_task(t["id"].as_str().unwrap()).await;
+    let amc_id = amc["motion_ids"][0].as_str().unwrap().to_string();
+    let tasks: Vec<String> = tasks
+        .into_iter()
+        .chain([amc["id"].as_str().unwrap().to_string()])
+        .collect();
+    // three templates: two named "a" (different examples), one "b", learnt b, a, a
+    let mut learnt = Vec::new();
+    for (name, to) in [("b", None), ("a", Some(7)), ("a", None)] {
+        let body = serde_json::json!({"name": name, "examples": [{"motion_id": amc_id, "to_frame": to}]});
+        let (s, t) = app
+            .send(json_request("POST", "/v1/templates", &body.to_string()))
+            .await;
+        assert_eq!(s, StatusCode::CREATED, "{t}");
+        learnt.push((name, t["id"].as_str().unwrap().to_string()));
+    }
+
+    // Tasks: newest first, offset honoured.
+    let newest_first: Vec<String> = tasks.iter().rev().cloned().collect();
+    let (s, all) = app.get("/v1/tasks").await;
+    assert_eq!(s, StatusCode::OK, "{all}");
+    assert_eq!((all["offset"].as_u64(), all["limit"].as_u64(), all["total"].as_u64()), (Some(0), Some(50), Some(4)));
+    assert_eq!(ids_of(&all), newest_first);
+    let (_, p) = app.get("/v1/tasks?offset=1&limit=2").await;
+    assert_eq!(ids_of(&p), newest_first[1..3]);
+    assert_eq!((p["offset"].as_u64(), p["limit"].as_u64(), p["total"].as_u64()), (Some(1), Some(2), Some(4)));
+    let (_, p) = app.get("/v1/tasks?offset=3&limit=2").await;
+    assert_eq!(ids_of(&p), newest_first[3..]);
+    assert_eq!(ids_of(&app.get("/v1/tasks?offset=9").await.1), Vec::<String>::new());
+
+    // Motions: id order.
+    let mut by_id: Vec<String> = motions.iter().cloned().chain([amc_id.clone()]).collect();
+    by_id.sort();
+    let (_, p) = app.get("/v1/motions?offset=1&limit=2").await;
+    assert_eq!(ids_of(&p), by_id[1..3]);
+    assert_eq!((p["limit"].as_u64(), p["total"].as_u64()), (Some(2), Some(4)));
+
+    // Templates: by name, then id.
+    let mut by_name: Vec<(&str, String)> = learnt.clone();
+    by_name.sort();
+    let by_name: Vec<String> = by_name.into_iter().map(|(_, id)| id).collect();
+    let (_, all) = app.get("/v1/templates").await;
+    assert_eq!(ids_of(&all), by_name);
+    assert_eq!((all["offset"].as_u64(), all["limit"].as_u64(), all["total"].as_u64()), (Some(0), Some(50), Some(3)));
+    let (_, p) = app.get("/v1/templates?offset=1&limit=1").await;
+    assert_eq!(ids_of(&p), by_name[1..2]);
+    assert_eq!(p["total"], 3);
+
+    // Skeletons: the one ASF.
+    let (_, p) = app.get("/v1/skeletons?limit=1000").await;
+    assert_eq!((p["limit"].as_u64(), p["total"].as_u64()), (Some(1000), Some(1)), "{p}");
+
+    // Bounds: 1 to 1000, on every list.
+    for list in ["/v1/motions", "/v1/tasks", "/v1/templates", "/v1/skeletons"] {
+        for bad in ["0", "1001"] {
+            let (s, e) = app.get(&format!("{list}?limit={bad}")).await;
+            assert_eq!(
+                (s, e["code"].as_str()),
+                (StatusCode::UNPROCESSABLE_ENTITY, Some("invalid_field")),
+                "{list}?limit={bad}: {e}"
+            );
+        }
+        let (s, p) = app.get(&format!("{list}?limit=1")).await;
+        assert_eq!(s, StatusCode::OK, "{list}: {p}");
+        assert_eq!(p["results"].as_array().unwrap().len(), 1, "{list}: {p}");
+    }
+}
+
+/// 201 and 202 answers say where the new resource is.
+#[tokio::test]
+async fn created_and_accepted_answers_have_a_location() {
+    let app = TestApp::spawn();
+    let (ct, body) = common::multipart(&stick_parts());
+    let (s, h, task) = app
+        .send_with_headers(
+            Request::post("/v1/motions")
+                .header("content-type", ct)
+                .body(Body::from(body))
+                .unwrap(),
+        )
+        .await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{task}");
+    let at = h.get("location").expect("a Location header").to_str().unwrap();
+    assert_eq!(at, format!("/v1/tasks/{}", task["id"].as_str().unwrap()));
+    let task = app.wait_task(task["id"].as_str().unwrap()).await;
+    assert_eq!(app.get(at).await.1["id"], task["id"]);
+    let id = task["motion_ids"][0].as_str().unwrap();
+
+    let body = serde_json::json!({"name": "stick", "examples": [{"motion_id": id}]});
+    let (s, h, tpl) = app
+        .send_with_headers(json_request("POST", "/v1/templates", &body.to_string()))
+        .await;
+    assert_eq!(s, StatusCode::CREATED, "{tpl}");
+    let at = h.get("location").expect("a Location header").to_str().unwrap();
+    assert_eq!(at, format!("/v1/templates/{}", tpl["id"].as_str().unwrap()));
+    let (s, got) = app.get(at).await;
+    assert_eq!((s, &got), (StatusCode::OK, &tpl));
+}
+
+/// The stored ASF skeletons, listed and one by one, with what a user
+/// needs to upload AMC files against them.
+#[tokio::test]
+async fn stored_skeletons_are_listed_and_read() {
+    let app = TestApp::spawn();
+    let (s, p) = app.get("/v1/skeletons").await;
+    assert_eq!((s, p["total"].as_u64()), (StatusCode::OK, Some(0)), "{p}");
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let m = app
+        .get(&format!("/v1/motions/{}", t["motion_ids"][0].as_str().unwrap()))
+        .await
+        .1;
+    let sid = m["skeleton_id"].as_str().expect("an AMC motion has a skeleton");
+    let (_, p) = app.get("/v1/skeletons").await;
+    assert_eq!(p["total"], 1, "{p}");
+    let sk = &p["results"][0];
+    assert_eq!(sk["id"], sid);
+    assert_eq!(sk["name"], m["skeleton_name"]);
+    assert_eq!(sk["format"], "asf");
+    assert_eq!(sk["file_name"], "stick.asf");
+    assert_eq!(sk["n_motions"], 1);
+    assert_eq!(sk["n_standard_joints"], 22);
+    assert_eq!(sk["missing_standard_joints"], serde_json::json!([]));
+    let local = relmo::mocap::io::load_files(
+        &common::fixture("stick.amc"),
+        Some(&common::fixture("stick.asf")),
+        &Default::default(),
+    )
+    .unwrap()
+    .value;
+    assert_eq!(sk["n_joints"], local.skeleton().joints.len());
+    assert!(sk["created_at"].as_u64().unwrap() > 0);
+    assert!(sk.get("blob").is_none(), "no storage details: {sk}");
+    let (s, one) = app.get(&format!("/v1/skeletons/{sid}")).await;
+    assert_eq!((s, &one), (StatusCode::OK, sk));
+    let (s, e) = app.get("/v1/skeletons/nope").await;
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::NOT_FOUND, Some("not_found"))
+    );
+    // Its motion deleted, the skeleton stays, used by none.
+    app.delete(&format!("/v1/motions/{}", m["id"].as_str().unwrap()))
+        .await;
+    assert_eq!(app.get(&format!("/v1/skeletons/{sid}")).await.1["n_motions"], 0);
+}
+
+/// The segments of a motion at the native rate, with the 30 Hz frames
+/// (`*_30`) and seconds beside: contiguous, covering the motion, each code
+/// the 30 Hz feature vector of its frames.
+#[tokio::test]
+async fn segments_give_native_and_30_hz_frames() {
+    let app = TestApp::spawn();
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].as_str().unwrap();
+    let (s, seg) = app.get(&format!("/v1/motions/{id}/segments")).await;
+    assert_eq!(s, StatusCode::OK, "{seg}");
+    // 12 frames at 120 Hz: decimation step 4, 3 frames at 30 Hz.
+    assert_eq!((seg["fps"].as_f64(), seg["n_frames"].as_u64()), (Some(120.0), Some(12)));
+    assert_eq!((seg["fps_30"].as_f64(), seg["n_frames_30"].as_u64()), (Some(30.0), Some(3)));
+    let f30 = app.get(&format!("/v1/motions/{id}/features?rate=30")).await.1;
+    let rows: Vec<u64> = f30["rows"].as_array().unwrap().iter().map(|r| r.as_u64().unwrap()).collect();
+    assert_eq!(rows.len(), 3);
+    for sub in seg["sub_indices"].as_array().unwrap() {
+        let features: Vec<u64> = sub["features"].as_array().unwrap().iter().map(|f| f.as_u64().unwrap()).collect();
+        let (mut next, mut next_30) = (0u64, 0u64);
+        for g in sub["segments"].as_array().unwrap() {
+            let n = |k: &str| g[k].as_u64().unwrap_or_else(|| panic!("{k} in {g}"));
+            assert_eq!((n("start_frame"), n("start_frame_30")), (next, next_30), "{g}");
+            assert_eq!(n("start_frame"), 4 * n("start_frame_30"), "{g}");
+            assert_eq!(n("end_frame"), (4 * n("end_frame_30") + 3).min(11), "{g}");
+            assert_eq!(g["start_s"].as_f64().unwrap(), n("start_frame") as f64 / 120.0);
+            assert_eq!(g["end_s"].as_f64().unwrap(), (n("end_frame") + 1) as f64 / 120.0);
+            for t in n("start_frame_30")..=n("end_frame_30") {
+                let code = features
+                    .iter()
+                    .enumerate()
+                    .fold(0u64, |c, (i, f)| c | ((rows[t as usize] >> (f - 1)) & 1) << i);
+                assert_eq!(n("code"), code, "30 Hz frame {t} of {g}");
+            }
+            (next, next_30) = (n("end_frame") + 1, n("end_frame_30") + 1);
+        }
+        assert_eq!((next, next_30), (12, 3), "{sub}");
+    }
+}
+
+/// `PATCH /v1/motions/{id}` renames and relabels durably: label filters and
+/// query hits see it at once, a restart and a rebuild from the stored files
+/// keep it; bad bodies are refused.
+#[tokio::test]
+async fn a_patched_label_and_name_survive_restart_and_rebuild() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = Config::defaults();
+    cfg.store.data_dir = dir.path().to_path_buf();
+    let open = |cfg: &Config| TestApp {
+        engine: Engine::open(cfg.clone()).unwrap(),
+        _dir: tempfile::tempdir().unwrap(),
+    };
+    let app = open(&cfg);
+    let (_, t) = app.upload(&stick_parts()).await;
+    let t = app.wait_task(t["id"].as_str().unwrap()).await;
+    let id = t["motion_ids"][0].as_str().unwrap().to_string();
+    let uri = format!("/v1/motions/{id}");
+    let (s, m) = app.patch(&uri, r#"{"label": " jump ", "name": "first jump"}"#).await;
+    assert_eq!(s, StatusCode::OK, "{m}");
+    assert_eq!((m["label"].as_str(), m["name"].as_str()), (Some("jump"), Some("first jump")));
+    assert_eq!(app.get(&uri).await.1, m);
+    assert_eq!(ids_of(&app.get("/v1/motions?label=jump").await.1), [id.clone()]);
+    assert_eq!(app.get("/v1/motions?label=synthetic").await.1["total"], 0);
+    // Query hits carry the new name.
+    let q = serde_json::json!({"example": {"motion_id": id}, "mode": "fuzzy"});
+    let (s, r) = app
+        .send(json_request("POST", "/v1/queries", &q.to_string()))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert_eq!(r["hits"][0]["name"], "first jump", "{r}");
+    // Refused, changing nothing.
+    for (body, status, code) in [
+        (r#"{"name": ""}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+        (r#"{"name": "   "}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+        (r#"{"name": null}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+        (r#"{"label": ""}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+        (r#"{"lable": "x"}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+        (r#"{"label": 3}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+    ] {
+        let (s, e) = app.patch(&uri, body).await;
+        assert_eq!((s, e["code"].as_str()), (status, Some(code)), "{body}: {e}");
+    }
+    let long = format!(r#"{{"name": "{}"}}"#, "n".repeat(1025));
+    assert_eq!(app.patch(&uri, &long).await.0, StatusCode::UNPROCESSABLE_ENTITY);
+    let (s, e) = app.patch("/v1/motions/m-none", r#"{"name": "x"}"#).await;
+    assert_eq!((s, e["code"].as_str()), (StatusCode::NOT_FOUND, Some("not_found")));
+    assert_eq!(app.get(&uri).await.1, m, "a refused patch changes nothing");
+    // `{}` changes nothing; `null` removes the label.
+    assert_eq!(app.patch(&uri, "{}").await.1, m);
+    let (_, m) = app.patch(&uri, r#"{"label": null}"#).await;
+    assert_eq!((m["label"].clone(), m["name"].as_str()), (Value::Null, Some("first jump")));
+    let (s, m) = app.patch(&uri, r#"{"label": "hop"}"#).await;
+    assert_eq!(s, StatusCode::OK, "{m}");
+
+    // A restart keeps it.
+    app.engine.shutdown().unwrap();
+    drop(app);
+    let app = open(&cfg);
+    assert_eq!(app.get(&uri).await.1, m);
+    assert_eq!(ids_of(&app.get("/v1/motions?label=hop").await.1), [id.clone()]);
+    app.engine.shutdown().unwrap();
+    drop(app);
+
+    // A rebuild from the stored files alone keeps it.
+    let report = relmo::engine::rebuild(&cfg).unwrap();
+    assert_eq!((report.motions, report.skipped.len()), (1, 0), "{report:?}");
+    let app = open(&cfg);
+    let (s, after) = app.get(&uri).await;
+    assert_eq!(s, StatusCode::OK, "{after}");
+    assert_eq!((after["label"].as_str(), after["name"].as_str()), (Some("hop"), Some("first jump")));
+    assert_eq!(ids_of(&app.get("/v1/motions?label=hop").await.1), [id.clone()]);
+    // Patched again after the rebuild, deleted: gone from the files too.
+    assert_eq!(app.patch(&uri, r#"{"name": "again"}"#).await.0, StatusCode::OK);
+    assert_eq!(app.delete(&uri).await.0, StatusCode::NO_CONTENT);
+    app.engine.shutdown().unwrap();
+    drop(app);
+    let report = relmo::engine::rebuild(&cfg).unwrap();
+    assert_eq!(report.motions, 0, "{report:?}");
 }

@@ -53,7 +53,7 @@ impl Server {
     }
 
     fn n_tasks(&self) -> usize {
-        self.get("/v1/tasks?limit=1000").as_array().unwrap().len()
+        self.get("/v1/tasks?limit=1000")["total"].as_u64().unwrap() as usize
     }
 }
 

@@ -394,7 +394,7 @@ async fn backup_and_restore_give_back_the_same_store() {
     assert_eq!(catalogue(&app.motions().await), before);
     assert_eq!(features_of(&app, &before).await, before_features);
     assert_eq!(
-        app.get("/v1/templates").await.1.as_array().map(|a| a.len()),
+        app.get("/v1/templates").await.1["total"].as_u64(),
         Some(1)
     );
     app.close().await;

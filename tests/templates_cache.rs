@@ -485,7 +485,7 @@ async fn changes_are_seen_by_the_next_request() {
         .await;
     assert_eq!(s, StatusCode::OK, "no templates left: {v}");
     assert_eq!((v["hits"].clone(), v["curves"].clone()), (json!([]), json!({})), "{v}");
-    assert_eq!(app.get("/v1/templates").await.1, json!([]));
+    assert_eq!(app.get("/v1/templates").await.1["results"], json!([]));
 
     // A new motion is retrieved at once (from the index snapshot, or the
     // store while the snapshot does not have it yet).

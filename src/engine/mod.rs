@@ -106,17 +106,50 @@ impl std::fmt::Debug for Engine {
     }
 }
 
-/// A page of motions.
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
-pub struct MotionPage {
-    /// The motions of this page, in id order.
-    pub results: Vec<MotionRecord>,
-    /// Offset of the first result.
-    pub offset: usize,
-    /// Page size asked for.
-    pub limit: usize,
-    /// Matching motions in all.
+/// One page of a list: the items from an offset on, and how many the
+/// whole list has.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Listing<T> {
+    /// The items of the page, in the list's order.
+    pub items: Vec<T>,
+    /// Items of the whole list.
     pub total: usize,
+}
+
+impl<T> Listing<T> {
+    /// Items `offset..offset + limit` of `all` (the whole list, in order).
+    pub fn of<I: ExactSizeIterator<Item = T>>(
+        all: impl IntoIterator<IntoIter = I>,
+        offset: usize,
+        limit: usize,
+    ) -> Listing<T> {
+        let all = all.into_iter();
+        let total = all.len();
+        Listing {
+            items: all.skip(offset).take(limit).collect(),
+            total,
+        }
+    }
+
+    /// The same page with every item changed by `f`.
+    pub fn map<U>(self, f: impl FnMut(T) -> U) -> Listing<U> {
+        Listing {
+            items: self.items.into_iter().map(f).collect(),
+            total: self.total,
+        }
+    }
+}
+
+/// A stored skeleton as the engine lists it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkeletonInfo {
+    /// Its record.
+    pub record: crate::store::SkeletonRecord,
+    /// Catalogued motions that use it.
+    pub n_motions: usize,
+    /// The standard joints its bones do not give (empty: every one), or
+    /// `None` when its file does not read.
+    pub missing_standard_joints: Option<Vec<String>>,
 }
 
 impl Engine {
@@ -377,27 +410,20 @@ impl Engine {
         })
     }
 
-    /// A page of motions, optionally only those with `label`.
+    /// A page of motions in id order, optionally only those with `label`.
     pub fn list_motions(
         &self,
         offset: usize,
         limit: usize,
         label: Option<&str>,
-    ) -> Result<MotionPage, Error> {
+    ) -> Result<Listing<MotionRecord>, Error> {
         let all: Vec<MotionRecord> = self
             .store
             .motions()?
             .into_iter()
             .filter(|m| label.is_none_or(|l| m.label.as_deref() == Some(l)))
             .collect();
-        let total = all.len();
-        let results = all.into_iter().skip(offset).take(limit).collect();
-        Ok(MotionPage {
-            results,
-            offset,
-            limit,
-            total,
-        })
+        Ok(Listing::of(all, offset, limit))
     }
 
     /// One motion.
@@ -445,6 +471,54 @@ impl Engine {
         Ok(())
     }
 
+    /// Changes a motion's display name and label (`Some(None)` removes the
+    /// label): the store first ([`Store::update_motion`]), then the index's
+    /// name table, under the catalogue lock. Everything else reads labels
+    /// from the catalogue. `name` and `label` are checked by the caller.
+    pub fn update_motion(
+        &self,
+        id: &str,
+        name: Option<String>,
+        label: Option<Option<String>>,
+    ) -> Result<MotionRecord, Error> {
+        let _g = self.catalog.lock();
+        let before = self.motion(id)?;
+        let rec = self
+            .store
+            .update_motion(id, |r| {
+                if let Some(n) = name {
+                    r.name = n;
+                }
+                if let Some(l) = label {
+                    r.label = l;
+                }
+            })?
+            .ok_or_else(|| Error::NotFound {
+                what: "motion",
+                id: id.to_string(),
+            })?;
+        if rec.name != before.name {
+            self.index_rename(id, &rec.name);
+        }
+        Ok(rec)
+    }
+
+    /// [`Engine::update_motion`] off the async workers, answered once a
+    /// query snapshot with the new name is published.
+    pub async fn patch_motion(
+        self: &Arc<Self>,
+        id: &str,
+        name: Option<String>,
+        label: Option<Option<String>>,
+    ) -> Result<MotionRecord, Error> {
+        let (e, id) = (self.clone(), id.to_string());
+        let rec = self
+            .blocking(move || e.update_motion(&id, name, label))
+            .await??;
+        self.wait_published(self.index_generation()).await;
+        Ok(rec)
+    }
+
     /// A stored ASF skeleton: its record and the parsed skeleton.
     pub fn stored_skeleton(
         &self,
@@ -464,6 +538,64 @@ impl Engine {
         )?
         .value;
         Ok((rec, skel))
+    }
+
+    /// Stored skeletons `offset..offset + limit` by name, then id, each with
+    /// the motions that use it and the standard joints it lacks.
+    pub fn list_skeletons(
+        &self,
+        offset: usize,
+        limit: usize,
+    ) -> Result<Listing<SkeletonInfo>, Error> {
+        let mut all = self.store.skeletons()?;
+        all.sort_by(|a, b| (&a.name, &a.id).cmp(&(&b.name, &b.id)));
+        let page = Listing::of(all, offset, limit);
+        let uses = self.skeleton_uses()?;
+        Ok(page.map(|rec| self.skeleton_info(rec, &uses)))
+    }
+
+    /// One stored skeleton, as [`Engine::list_skeletons`] lists it.
+    pub fn skeleton(&self, id: &str) -> Result<SkeletonInfo, Error> {
+        let rec = self.store.skeleton(id)?.ok_or_else(|| Error::NotFound {
+            what: "skeleton",
+            id: id.to_string(),
+        })?;
+        Ok(self.skeleton_info(rec, &self.skeleton_uses()?))
+    }
+
+    /// Skeleton id → the number of catalogued motions that use it.
+    fn skeleton_uses(&self) -> Result<std::collections::HashMap<String, usize>, Error> {
+        let mut uses = std::collections::HashMap::new();
+        for m in self.store.motions()? {
+            if let Some(s) = m.skeleton_id {
+                *uses.entry(s).or_insert(0) += 1;
+            }
+        }
+        Ok(uses)
+    }
+
+    fn skeleton_info(
+        &self,
+        record: crate::store::SkeletonRecord,
+        uses: &std::collections::HashMap<String, usize>,
+    ) -> SkeletonInfo {
+        // Parsed again from its blob (an ASF of a few KiB): the standard
+        // joints are not in the record.
+        let missing = match self.stored_skeleton(&record.id) {
+            Ok((_, skel)) => Some(match JointMap::asf().resolve(&skel) {
+                Ok(_) => Vec::new(),
+                Err(missing) => missing.iter().map(|j| j.name().to_string()).collect(),
+            }),
+            Err(e) => {
+                tracing::warn!(skeleton = %record.id, error = %e, "a stored skeleton does not read");
+                None
+            }
+        };
+        SkeletonInfo {
+            n_motions: uses.get(&record.id).copied().unwrap_or(0),
+            missing_standard_joints: missing,
+            record,
+        }
     }
 
     /// Re-reads a stored motion from its blobs (for trajectories and

@@ -408,6 +408,19 @@ impl Engine {
         self.changed();
     }
 
+    /// Gives an indexed motion a new display name (hits carry it).
+    pub(super) fn index_rename(&self, motion_id: &str, name: &str) {
+        {
+            let mut st = self.write_index();
+            if !st.doc_of.contains_key(motion_id) {
+                return;
+            }
+            st.names.insert(motion_id.to_string(), name.to_string());
+            st.generation += 1;
+        }
+        self.changed();
+    }
+
     /// Builds and publishes the snapshot of the current index state unless
     /// the published one is up to date (CPU work). Under the writer lock it
     /// only takes what changed since the published snapshot

@@ -328,14 +328,10 @@ impl Registry {
             })
     }
 
-    /// The newest `limit` tasks, newest first.
-    pub fn list(&self, limit: usize) -> Vec<TaskView> {
-        self.map
-            .lock()
-            .values()
-            .rev()
-            .take(limit)
-            .map(|t| t.view.clone())
-            .collect()
+    /// Tasks `offset..offset + limit`, newest first (task ids grow with
+    /// every task).
+    pub fn list(&self, offset: usize, limit: usize) -> super::Listing<TaskView> {
+        let map = self.map.lock();
+        super::Listing::of(map.values().rev(), offset, limit).map(|t| t.view.clone())
     }
 }

@@ -901,6 +901,22 @@ impl Engine {
         Ok(snap.entries.values().map(|e| e.record().clone()).collect())
     }
 
+    /// Templates `offset..offset + limit` by name, then id (from memory;
+    /// only the page's records are copied).
+    pub fn list_templates(
+        &self,
+        offset: usize,
+        limit: usize,
+    ) -> Result<super::Listing<TemplateRecord>, Error> {
+        let snap = self.template_snapshot()?;
+        if let Some(e) = snap.corrupt.first() {
+            return Err(Error::Store(StoreError::Corrupt(format!("template: {e}"))));
+        }
+        let mut all: Vec<&TemplateRecord> = snap.entries.values().map(|e| e.record()).collect();
+        all.sort_by(|a, b| (&a.name, &a.id).cmp(&(&b.name, &b.id)));
+        Ok(super::Listing::of(all, offset, limit).map(TemplateRecord::clone))
+    }
+
     /// Replaces a template's name, δ or matrix (validated).
     pub fn update_template(
         &self,

@@ -1,8 +1,9 @@
 //! The HTTP API (axum): [`app`] builds the router that tests call in-process
 //! and [`serve`] runs it on a socket with graceful shutdown.
 //!
-//! One module per resource: [`motions`], [`tasks`], [`meta`] (feature set,
-//! health, metrics). Routes are declared with utoipa-axum, so every route is
+//! One module per resource: [`motions`], [`tasks`], [`skeletons`],
+//! [`templates`], [`queries`], [`pictures`], [`meta`] (feature set, health,
+//! metrics); every list answers the paged shape of [`page`]. Routes are declared with utoipa-axum, so every route is
 //! in the OpenAPI spec ([`openapi`]); [`error`] alone picks status codes.
 
 mod conn;
@@ -10,8 +11,10 @@ pub mod error;
 mod extract;
 pub mod meta;
 pub mod motions;
+pub mod page;
 pub mod pictures;
 pub mod queries;
+pub mod skeletons;
 pub mod tasks;
 pub mod templates;
 pub mod ui;
@@ -52,8 +55,9 @@ pub type AppState = Arc<Engine>;
     ),
     modifiers(&NoLicenseObject),
     tags(
-        (name = "motions", description = "Upload, list, read and delete motions"),
+        (name = "motions", description = "Upload, list, read, rename or relabel, and delete motions"),
         (name = "tasks", description = "Long-running work started by uploads"),
+        (name = "skeletons", description = "The stored ASF skeletons, for `skeleton_id` in AMC uploads"),
         (name = "queries", description = "Query by example or by feature progression (inverted-list index)"),
         (name = "templates", description = "Class motion templates: learn, edit, annotate, classify, retrieve"),
         (name = "pictures", description = "PNG and SVG pictures of a motion's features, a template, an annotation and a query's hits: one operation per picture and format, answering the image's bytes"),
@@ -79,7 +83,7 @@ impl utoipa::Modify for NoLicenseObject {
 fn api_routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(motions::upload_motions, motions::list_motions))
-        .routes(routes!(motions::get_motion, motions::delete_motion))
+        .routes(routes!(motions::get_motion, motions::update_motion, motions::delete_motion))
         .routes(routes!(motions::get_features))
         .routes(routes!(motions::get_trajectories))
         .routes(routes!(motions::get_segments))
@@ -99,6 +103,8 @@ fn api_routes() -> OpenApiRouter<AppState> {
         .routes(routes!(pictures::render_query_hits_svg))
         .routes(routes!(tasks::get_task))
         .routes(routes!(tasks::list_tasks))
+        .routes(routes!(skeletons::list_skeletons))
+        .routes(routes!(skeletons::get_skeleton))
         .routes(routes!(meta::feature_set))
         .routes(routes!(meta::healthz))
         .routes(routes!(meta::readyz))
@@ -113,6 +119,17 @@ pub fn router(engine: AppState) -> (Router, utoipa::openapi::OpenApi) {
 /// The OpenAPI document (what `openapi/openapi.json` holds).
 pub fn openapi() -> utoipa::openapi::OpenApi {
     api_routes().into_openapi()
+}
+
+/// The `Location` header of a resource created or accepted at
+/// `{collection}/{id}` (ids are ASCII letters and digits; one that could not
+/// be a header value gets no header rather than a panic).
+pub(crate) fn location(
+    collection: &str,
+    id: &str,
+) -> axum::response::AppendHeaders<Option<(HeaderName, HeaderValue)>> {
+    let v = HeaderValue::from_str(&format!("{collection}/{id}")).ok();
+    axum::response::AppendHeaders(v.map(|v| (axum::http::header::LOCATION, v)))
 }
 
 #[derive(Clone, Default)]
@@ -342,7 +359,13 @@ pub fn app_with(engine: AppState, opts: AppOptions) -> Router {
             .collect();
         CorsLayer::new()
             .allow_origin(origins)
-            .allow_methods([Method::GET, Method::POST, Method::PUT, Method::DELETE])
+            .allow_methods([
+                Method::GET,
+                Method::POST,
+                Method::PUT,
+                Method::PATCH,
+                Method::DELETE,
+            ])
             .allow_headers([
                 axum::http::header::CONTENT_TYPE,
                 HeaderName::from_static("x-api-key"),

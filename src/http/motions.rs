@@ -9,7 +9,8 @@ use utoipa::{IntoParams, ToSchema};
 use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
 use super::extract::{Json, Path, Query};
 use super::AppState;
-use crate::engine::{MotionPage, NamedFile, TaskView, Upload};
+use super::page::{MotionPage, PageParams};
+use crate::engine::{NamedFile, TaskView, Upload};
 use crate::store::MotionRecord;
 
 /// The multipart form of `POST /v1/motions`.
@@ -73,7 +74,8 @@ fn multipart_err(e: axum::extract::multipart::MultipartError) -> ApiError {
     tag = "motions",
     request_body(content = UploadForm, content_type = "multipart/form-data"),
     responses(
-        (status = 202, description = "Accepted: the task storing the motions", body = TaskView),
+        (status = 202, description = "Accepted: the task storing the motions", body = TaskView,
+            headers(("Location" = String, description = "The task: `/v1/tasks/{id}`"))),
         CommonErrors
     )
 )]
@@ -119,7 +121,10 @@ pub async fn upload_motions(
         Err(e) => return refuse(e, multipart).await,
     };
     match engine.ingest(up).await {
-        Ok(task) => (StatusCode::ACCEPTED, Json(task)).into_response(),
+        Ok(task) => {
+            let at = super::location("/v1/tasks", &task.id);
+            (StatusCode::ACCEPTED, at, Json(task)).into_response()
+        }
         Err(e) => ApiError::from(e).into_response(),
     }
 }
@@ -223,32 +228,28 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
     Ok(up)
 }
 
-/// Paging and filtering of `GET /v1/motions`.
+/// Filtering of `GET /v1/motions` (paged with [`PageParams`]).
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct ListParams {
-    /// Skip this many motions (default 0).
-    #[serde(default)]
-    offset: usize,
-    /// Page size (default 50, at most 1000).
-    limit: Option<usize>,
     /// Only motions with this label.
     label: Option<String>,
 }
 
-/// List motions (paged, optionally by label).
-#[utoipa::path(get, path = "/v1/motions", tag = "motions", params(ListParams),
-    responses((status = 200, description = "A page of motions", body = MotionPage), CommonErrors))]
+/// List motions (paged, in id order, optionally by label).
+#[utoipa::path(get, path = "/v1/motions", tag = "motions", params(PageParams, ListParams),
+    responses((status = 200, description = "A page of motions, in id order", body = MotionPage), CommonErrors))]
 pub async fn list_motions(
     State(engine): State<AppState>,
+    Query(page): Query<PageParams>,
     Query(p): Query<ListParams>,
 ) -> ApiResult<Json<MotionPage>> {
-    let limit = p.limit.unwrap_or(50).clamp(1, 1000);
+    let page = page.checked()?;
     let e = engine.clone();
-    let page = engine
-        .blocking(move || e.list_motions(p.offset, limit, p.label.as_deref()))
+    let listing = engine
+        .blocking(move || e.list_motions(page.offset, page.limit, p.label.as_deref()))
         .await??;
-    Ok(Json(page))
+    Ok(Json(MotionPage::new(listing, page)))
 }
 
 /// One motion's catalogue record.
@@ -259,6 +260,78 @@ pub async fn get_motion(
     Path(id): Path<String>,
 ) -> ApiResult<Json<MotionRecord>> {
     Ok(Json(engine.motion(&id)?))
+}
+
+/// Most bytes of a motion's name or label.
+pub const MAX_TEXT_BYTES: usize = 1024;
+
+/// The changes of `PATCH /v1/motions/{id}`: a field left out stays as it is.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MotionPatch {
+    /// New class label (trimmed, not empty, at most 1024 bytes); `null`
+    /// removes the label.
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Option<String>)]
+    pub label: Option<Option<String>>,
+    /// New display name (trimmed, not empty, at most 1024 bytes).
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = String)]
+    pub name: Option<String>,
+}
+
+/// A field that is present, whatever its value (`null` included): so
+/// `Option<Option<T>>` tells a `null` from an absent field, and a plain
+/// `Option<T>` refuses `null`.
+fn present<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    T::deserialize(d).map(Some)
+}
+
+/// `text` trimmed, or 422 `invalid_field` when empty or too long.
+fn checked_text(field: &str, text: &str) -> ApiResult<String> {
+    let t = text.trim();
+    if t.is_empty() {
+        return Err(ApiError::new(
+            ErrorCode::InvalidField,
+            format!("{field} must not be empty"),
+        ));
+    }
+    if t.len() > MAX_TEXT_BYTES {
+        return Err(ApiError::new(
+            ErrorCode::InvalidField,
+            format!(
+                "{field} has {} bytes; at most {MAX_TEXT_BYTES} are kept",
+                t.len()
+            ),
+        ));
+    }
+    Ok(t.to_string())
+}
+
+/// Rename or relabel a motion.
+///
+/// The change is on disk (the motion's sidecar record, then the catalogue)
+/// before the answer, and kept by restarts and rebuilds from the stored
+/// files; label filters and query hits (which carry the name) see it from
+/// the answer on. A `label` of `null` removes the label; an empty name or
+/// label is 422 `invalid_field`.
+#[utoipa::path(patch, path = "/v1/motions/{id}", tag = "motions", params(("id" = String, Path, description = "Motion id")),
+    request_body = MotionPatch,
+    responses((status = 200, description = "The motion as changed", body = MotionRecord), CommonErrors))]
+pub async fn update_motion(
+    State(engine): State<AppState>,
+    Path(id): Path<String>,
+    Json(b): Json<MotionPatch>,
+) -> ApiResult<Json<MotionRecord>> {
+    let name = b.name.as_deref().map(|n| checked_text("name", n)).transpose()?;
+    let label = match b.label {
+        None => None,
+        Some(None) => Some(None),
+        Some(Some(l)) => Some(Some(checked_text("label", &l)?)),
+    };
+    Ok(Json(engine.patch_motion(&id, name, label).await?))
 }
 
 /// Delete a motion (its record, features and, unless shared, its file).
@@ -586,6 +659,28 @@ pub async fn get_trajectories(
     Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 
+/// One F-segment: a maximal run of 30 Hz frames with one feature vector of
+/// the sub-index, as native frames, 30 Hz frames (`*_30`) and seconds.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Segment {
+    /// The run's feature vector: bit i is the i-th feature of the
+    /// sub-index's `features`.
+    pub code: u32,
+    /// First frame at the motion's native rate.
+    pub start_frame: usize,
+    /// Last frame (inclusive) at the native rate: the frame before the next
+    /// segment's first, or the motion's last.
+    pub end_frame: usize,
+    /// First 30 Hz frame (an index into the 30 Hz features, curves and segments).
+    pub start_frame_30: usize,
+    /// Last 30 Hz frame (inclusive).
+    pub end_frame_30: usize,
+    /// Start in seconds (`start_frame / fps`).
+    pub start_s: f64,
+    /// End in seconds: the end of the last frame (`(end_frame + 1) / fps`).
+    pub end_s: f64,
+}
+
 /// One sub-index's segmentation of a motion.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct SubIndexSegments {
@@ -593,8 +688,8 @@ pub struct SubIndexSegments {
     pub sub_index: String,
     /// Feature ids of the sub-index; bit i of a code is the i-th of these.
     pub features: Vec<u8>,
-    /// `[code, start_frame, length]` per segment, 30 Hz frames.
-    pub segments: Vec<[u32; 3]>,
+    /// The segments, in time order; together they cover every frame.
+    pub segments: Vec<Segment>,
 }
 
 /// A motion's F-segmentation per sub-index (§5.1).
@@ -602,13 +697,22 @@ pub struct SubIndexSegments {
 pub struct SegmentsView {
     /// The motion.
     pub motion_id: String,
-    /// Frames per second of the segmentation (30).
+    /// Native frame rate: the rate of `start_frame` and `end_frame`.
     pub fps: f64,
+    /// Frames at the native rate.
+    pub n_frames: usize,
+    /// Rate of the `*_30` frames: the native rate over the decimation step
+    /// round(fps / 30) (30 for 120 Hz motions).
+    pub fps_30: f64,
+    /// Frames at that rate.
+    pub n_frames_30: usize,
     /// One entry per sub-index.
     pub sub_indices: Vec<SubIndexSegments>,
 }
 
-/// The F-segments of a motion in each sub-index (30 Hz): maximal runs of equal feature vectors.
+/// The F-segments of a motion in each sub-index: maximal runs of equal
+/// feature vectors at 30 Hz (the index's segmentation), each with its
+/// native frames, its 30 Hz frames and its times.
 #[utoipa::path(get, path = "/v1/motions/{id}/segments", tag = "motions",
     params(("id" = String, Path, description = "Motion id")),
     responses((status = 200, description = "Segments per sub-index", body = SegmentsView), CommonErrors))]
@@ -619,9 +723,25 @@ pub async fn get_segments(
     use crate::features::SubIndex;
     let e = engine.clone();
     let id2 = id.clone();
-    let m = engine
-        .blocking(move || e.features(&id2, Some(30.0)))
-        .await??;
+    let native = engine.blocking(move || e.features(&id2, None)).await??;
+    let step = native.decimation_step(30.0);
+    let m = native.decimate_to(30.0);
+    let (fps, n) = (native.fps(), native.n_frames());
+    let segment = |g: &crate::segment::Segment| {
+        let (s30, len) = (g.start as usize, g.len as usize);
+        let e30 = s30 + len.max(1) - 1;
+        let start_frame = (s30 * step).min(n.saturating_sub(1));
+        let end_frame = ((e30 + 1) * step - 1).min(n.saturating_sub(1));
+        Segment {
+            code: g.code,
+            start_frame,
+            end_frame,
+            start_frame_30: s30,
+            end_frame_30: e30,
+            start_s: start_frame as f64 / fps,
+            end_s: (end_frame + 1) as f64 / fps,
+        }
+    };
     let sub_indices = SubIndex::ALL
         .iter()
         .map(|s| {
@@ -633,13 +753,16 @@ pub async fn get_segments(
                     .filter(|b| p.mask() >> b & 1 == 1)
                     .map(|b| b + 1)
                     .collect(),
-                segments: segs.iter().map(|g| [g.code, g.start, g.len]).collect(),
+                segments: segs.iter().map(&segment).collect(),
             }
         })
         .collect();
     Ok(Json(SegmentsView {
         motion_id: id,
-        fps: m.fps(),
+        fps,
+        n_frames: n,
+        fps_30: m.fps(),
+        n_frames_30: m.n_frames(),
         sub_indices,
     }))
 }

@@ -1,11 +1,10 @@
 //! `/v1/tasks`: the state and progress of uploads.
 
 use axum::extract::State;
-use serde::Deserialize;
-use utoipa::IntoParams;
 
 use super::error::{ApiResult, CommonErrors};
 use super::extract::{Json, Path, Query};
+use super::page::{PageParams, TaskPage};
 use super::AppState;
 use crate::engine::TaskView;
 
@@ -19,22 +18,14 @@ pub async fn get_task(
     Ok(Json(engine.tasks().get(&id)?))
 }
 
-/// Options of `GET /v1/tasks`.
-#[derive(Debug, Deserialize, IntoParams)]
-#[into_params(parameter_in = Query)]
-pub struct TaskListParams {
-    /// How many of the newest tasks (default 50, at most 1000).
-    limit: Option<usize>,
-}
-
-/// The newest tasks, newest first.
-#[utoipa::path(get, path = "/v1/tasks", tag = "tasks", params(TaskListParams),
-    responses((status = 200, description = "Tasks", body = Vec<TaskView>), CommonErrors))]
+/// List tasks (paged), newest first.
+#[utoipa::path(get, path = "/v1/tasks", tag = "tasks", params(PageParams),
+    responses((status = 200, description = "A page of tasks, newest first", body = TaskPage), CommonErrors))]
 pub async fn list_tasks(
     State(engine): State<AppState>,
-    Query(p): Query<TaskListParams>,
-) -> ApiResult<Json<Vec<TaskView>>> {
-    Ok(Json(
-        engine.tasks().list(p.limit.unwrap_or(50).clamp(1, 1000)),
-    ))
+    Query(page): Query<PageParams>,
+) -> ApiResult<Json<TaskPage>> {
+    let page = page.checked()?;
+    let listing = engine.tasks().list(page.offset, page.limit);
+    Ok(Json(TaskPage::new(listing, page)))
 }

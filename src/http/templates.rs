@@ -3,11 +3,13 @@
 
 use axum::extract::State;
 use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::error::{invalid_field, ApiResult, CommonErrors};
 use super::extract::{Json, Path, Query};
+use super::page::{PageParams, TemplatePage};
 use super::queries::request_deadline;
 use super::AppState;
 use crate::engine::templates::{
@@ -75,11 +77,12 @@ pub(super) fn check_tau(tau: Option<f64>) -> ApiResult<Option<f64>> {
 
 /// Learn a motion template from example ranges of stored motions (§7.2).
 #[utoipa::path(post, path = "/v1/templates", tag = "templates", operation_id = "learn_template", request_body = LearnBody,
-    responses((status = 201, description = "The learnt template", body = TemplateRecord), CommonErrors))]
+    responses((status = 201, description = "The learnt template", body = TemplateRecord,
+        headers(("Location" = String, description = "The template: `/v1/templates/{id}`"))), CommonErrors))]
 pub async fn learn(
     State(engine): State<AppState>,
     Json(b): Json<LearnBody>,
-) -> ApiResult<(StatusCode, Json<TemplateRecord>)> {
+) -> ApiResult<Response> {
     let labelled = b.negatives.unwrap_or_default() == Negatives::Labelled;
     let e = engine.clone();
     let rec = engine
@@ -91,14 +94,20 @@ pub async fn learn(
             e.learn_template(&b.name, b.examples, b.delta, b.mirrored, negatives, c)
         })
         .await??;
-    Ok((StatusCode::CREATED, Json(rec)))
+    let at = super::location("/v1/templates", &rec.id);
+    Ok((StatusCode::CREATED, at, Json(rec)).into_response())
 }
 
-/// Every template.
-#[utoipa::path(get, path = "/v1/templates", tag = "templates", operation_id = "list_templates",
-    responses((status = 200, description = "Templates", body = Vec<TemplateRecord>), CommonErrors))]
-pub async fn list(State(engine): State<AppState>) -> ApiResult<Json<Vec<TemplateRecord>>> {
-    Ok(Json(engine.templates()?))
+/// List templates (paged), by name, then id.
+#[utoipa::path(get, path = "/v1/templates", tag = "templates", operation_id = "list_templates", params(PageParams),
+    responses((status = 200, description = "A page of templates, by name, then id", body = TemplatePage), CommonErrors))]
+pub async fn list(
+    State(engine): State<AppState>,
+    Query(page): Query<PageParams>,
+) -> ApiResult<Json<TemplatePage>> {
+    let page = page.checked()?;
+    let listing = engine.list_templates(page.offset, page.limit)?;
+    Ok(Json(TemplatePage::new(listing, page)))
 }
 
 /// One template.
@@ -262,7 +271,6 @@ pub async fn annotate(
     Query(pq): Query<super::pictures::PictureQuery>,
     Json(b): Json<AnnotateBody>,
 ) -> ApiResult<axum::response::Response> {
-    use axum::response::IntoResponse;
     b.check()?;
     // `?format=png|svg` or `Accept: image/…` still answer the picture here
     // (curl); the spec has the picture operations for that.

@@ -1,0 +1,118 @@
+//! The one paging shape of every list (`GET /v1/motions`, `/v1/tasks`,
+//! `/v1/templates`, `/v1/skeletons`): the query parameters `offset` and
+//! `limit` ([`PageParams`]), and an answer object `{results, offset, limit,
+//! total}` declared once ([`page_type!`]) and named per item type
+//! ([`MotionPage`], [`TaskPage`], [`TemplatePage`], [`SkeletonPage`]), so
+//! that generated SDKs get one named model per list with the same fields.
+
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+
+use super::error::{ApiError, ApiResult, ErrorCode};
+use super::skeletons::SkeletonView;
+use crate::engine::templates::TemplateRecord;
+use crate::engine::{Listing, TaskView};
+use crate::store::MotionRecord;
+
+/// The page size when `limit` is not given.
+pub const DEFAULT_LIMIT: usize = 50;
+
+/// The largest page (`limit`).
+pub const MAX_LIMIT: usize = 1000;
+
+/// Paging of a list.
+#[derive(Debug, Clone, Copy, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct PageParams {
+    /// Skip this many items (default 0).
+    #[serde(default)]
+    offset: usize,
+    /// Page size: 1 to 1000 (default 50); 0 or more than 1000 is 422
+    /// `invalid_field`.
+    #[param(minimum = 1, maximum = 1000)]
+    limit: Option<usize>,
+}
+
+/// A checked [`PageParams`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Paging {
+    /// Items skipped.
+    pub offset: usize,
+    /// Page size, `1..=MAX_LIMIT`.
+    pub limit: usize,
+}
+
+impl PageParams {
+    /// The paging asked for, or 422 `invalid_field` for a `limit` outside
+    /// `1..=1000`.
+    pub fn checked(self) -> ApiResult<Paging> {
+        let limit = self.limit.unwrap_or(DEFAULT_LIMIT);
+        if !(1..=MAX_LIMIT).contains(&limit) {
+            return Err(ApiError::new(
+                ErrorCode::InvalidField,
+                format!("limit {limit}: a page holds 1 to {MAX_LIMIT} items"),
+            ));
+        }
+        Ok(Paging {
+            offset: self.offset,
+            limit,
+        })
+    }
+}
+
+/// Declares a page type: the items of one page of a list, with the offset
+/// and limit asked for and the number of matching items in all.
+macro_rules! page_type {
+    ($(#[$doc:meta])* $page:ident of $item:ty, $results:literal) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Serialize, ToSchema)]
+        pub struct $page {
+            #[doc = $results]
+            pub results: Vec<$item>,
+            /// Offset of the first result (as asked for).
+            pub offset: usize,
+            /// Page size asked for (the last page may hold fewer).
+            #[schema(minimum = 1, maximum = 1000)]
+            pub limit: usize,
+            /// Matching items in all; the next page starts at `offset + limit`
+            /// while that is less than `total`.
+            pub total: usize,
+        }
+
+        impl $page {
+            /// The page of `listing` asked for with `paging`.
+            pub fn new(listing: Listing<$item>, paging: Paging) -> $page {
+                $page {
+                    results: listing.items,
+                    offset: paging.offset,
+                    limit: paging.limit,
+                    total: listing.total,
+                }
+            }
+        }
+    };
+}
+
+page_type!(
+    /// A page of motions.
+    MotionPage of MotionRecord,
+    "The motions of this page, in id order."
+);
+
+page_type!(
+    /// A page of upload tasks.
+    TaskPage of TaskView,
+    "The tasks of this page, newest first."
+);
+
+page_type!(
+    /// A page of motion templates.
+    TemplatePage of TemplateRecord,
+    "The templates of this page, by name, then id."
+);
+
+page_type!(
+    /// A page of stored skeletons.
+    SkeletonPage of SkeletonView,
+    "The skeletons of this page, by name, then id."
+);
