@@ -1,8 +1,8 @@
 """A user's session with relmo through the Python client that openapi-generator
 makes from the committed openapi/openapi.json, and nothing else: upload real
-HDM05 (ASF/AMC) and Bandai Namco (BVH) clips, follow the tasks, list, query
-by example, learn templates, annotate, classify, retrieve, fetch pictures,
-delete. Each step checks what a user would rely on.
+HDM05 (ASF/AMC) and Bandai Namco (BVH) clips, follow the tasks, pick the
+stored skeleton, list, relabel, read segments, query by example, learn
+templates, annotate, classify, retrieve, fetch pictures, delete. Each step checks what a user would rely on.
 
     RELMO_URL=http://127.0.0.1:8080 RELMO_DATA_DIR=../shared/data \
     PYTHONPATH=GENERATED_CLIENT_DIR python3 tests/sdk/scenario.py
@@ -67,6 +67,7 @@ def main():
     api = rc.ApiClient(rc.Configuration(host=URL))
     motions = rc.MotionsApi(api)
     tasks = rc.TasksApi(api)
+    skeletons = rc.SkeletonsApi(api)
     queries = rc.QueriesApi(api)
     templates = rc.TemplatesApi(api)
     pictures = rc.PicturesApi(api)
@@ -84,11 +85,18 @@ def main():
     step("upload an arm rotation against the stored skeleton (skeleton_id)")
     hop = motions.get_motion(hops[0])
     assert hop.format == "amc" and hop.fps == 120.0 and hop.skeleton_id, hop
+    stored = skeletons.list_skeletons()
+    assert stored.total == 1 and stored.results[0].id == hop.skeleton_id, stored
+    skel = skeletons.get_skeleton(hop.skeleton_id)
+    assert skel.format == "asf" and skel.n_motions == 2, skel
+    assert skel.n_standard_joints == 22 and skel.missing_standard_joints == [], skel
     rotate_task = motions.upload_motions(
-        motion=[file_part(ROTATE)], skeleton_id=hop.skeleton_id, label="rotateArmsBothBackward1Reps"
+        motion=[file_part(ROTATE)], skeleton_id=skel.id, label="rotateArmsBothBackward1Reps"
     )
     (rotate_id,) = wait_for(tasks, rotate_task).motion_ids
     assert tasks.get_task(rotate_task.id).progress.done == 1
+    recent = tasks.list_tasks(limit=2)
+    assert recent.total == 3 and [t.id for t in recent.results] == [rotate_task.id, bvh_task.id], recent
 
     step("list: all, then by label")
     page = motions.list_motions()
@@ -98,6 +106,23 @@ def main():
     assert by_label.total == 2 and len(by_label.results) == 1, by_label
     run = motions.get_motion(run_id)
     assert run.format == "bvh" and run.label == "run" and run.n_frames == 24, run
+
+    step("relabel and rename the run, read its segments")
+    run = motions.update_motion(run_id, rc.MotionPatch(label="jog", name="a jog"))
+    assert run.label == "jog" and run.name == "a jog", run
+    assert [m.id for m in motions.list_motions(label="jog").results] == [run_id]
+    try:
+        motions.update_motion(run_id, rc.MotionPatch(name=""))
+        raise AssertionError("an empty name was accepted")
+    except rc.ApiException as e:
+        assert e.status == 422 and '"code":"invalid_field"' in e.body.replace(" ", ""), e
+    segs = motions.get_segments(hops[0])
+    assert segs.fps == 120.0 and segs.fps_30 == 30.0, segs.fps
+    lower = next(s for s in segs.sub_indices if s.sub_index == "lower")
+    first, last = lower.segments[0], lower.segments[-1]
+    assert first.start_frame == 0 and first.start_frame_30 == 0, first
+    assert last.end_frame == segs.n_frames - 1 and last.end_frame_30 == segs.n_frames_30 - 1, last
+    assert last.end_s == segs.n_frames / segs.fps, last
 
     step("query by example: the first half second of a hop, legs only")
     body = rc.QueryBody(
@@ -122,7 +147,7 @@ def main():
     )
     assert hop_t.name == "hop" and len(hop_t.examples) == 2, hop_t
     listed = templates.list_templates()
-    assert {t.id for t in listed} == {hop_t.id, rotate_t.id}, listed
+    assert [t.id for t in listed.results] == [hop_t.id, rotate_t.id], listed
 
     step("annotate a hop with every template")
     ann = templates.annotate_motion(rc.AnnotateBody(motion_id=hops[1]))
@@ -162,7 +187,7 @@ def main():
     for m in [*hops, run_id, rotate_id]:
         motions.delete_motion(m)
     assert motions.list_motions().total == 0
-    assert templates.list_templates() == []
+    assert templates.list_templates().total == 0
     print("sdk scenario: passed")
 
 

@@ -8,8 +8,8 @@
 import { readFileSync } from 'fs';
 import * as path from 'path';
 import {
-  Configuration, MotionsApi, TasksApi, QueriesApi, TemplatesApi, PicturesApi,
-  TaskState, TaskView, QueryBody,
+  Configuration, MotionsApi, TasksApi, QueriesApi, TemplatesApi, PicturesApi, SkeletonsApi,
+  TaskState, TaskView, QueryBody, Segment,
 } from './index';
 
 const url = process.env.RELMO_URL!;
@@ -49,6 +49,13 @@ async function main(): Promise<void> {
   check(ids.length === 2, `stored ${ids}`);
   const page = await motions.listMotions({ label: 'hop' });
   check(page.total === 2, `listed ${page.total}`);
+  const skeletons = await new SkeletonsApi(config).listSkeletons({});
+  check(skeletons.total === 1 && skeletons.results[0].nMotions === 2, `skeletons ${JSON.stringify(skeletons)}`);
+  check((await tasks.listTasks({ limit: 1 })).results[0].id === task.id, 'the newest task first');
+  const renamed = await motions.updateMotion({ id: ids[1], motionPatch: { name: 'second hop' } });
+  check(renamed.name === 'second hop' && renamed.label === 'hop', `renamed ${renamed.name}`);
+  const lower: Segment[] = (await motions.getSegments({ id: ids[0] })).subIndices[1].segments;
+  check(lower[0].startFrame === 0 && lower[0].startFrame30 === 0 && lower[0].endS > 0, `segment ${JSON.stringify(lower[0])}`);
 
   const queryBody: QueryBody = { example: { motionId: ids[0], fromS: 0, toS: 0.5 }, bodyPart: 'legs' };
   const result = await new QueriesApi(config).runQuery({ queryBody });
@@ -61,6 +68,7 @@ async function main(): Promise<void> {
   check(ranking[0].label === 'hop', `classified as ${ranking[0].label}`);
   const got = await templates.retrieveTemplateHits({ id: t.id, retrieveBody: { tau: 0.1 } });
   check(got.hits.length > 0, 'retrieval finds hits');
+  check((await templates.listTemplates({})).results[0].id === t.id, 'the template is listed');
 
   const png: Blob = await pictures.renderFeatureMatrixPng({ id: ids[0], rate: '30' });
   const magic = new Uint8Array(await png.arrayBuffer()).slice(0, 4);

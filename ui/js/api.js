@@ -42,18 +42,23 @@ async function call(method, path, body, retried = false) {
 
 const enc = encodeURIComponent;
 
-/** Every motion (all pages), optionally of one label. */
-export async function listMotions(label) {
+/**
+ * Every item of a list (`GET /v1/motions`, `/v1/templates`, …): the server
+ * answers pages `{results, offset, limit, total}`, followed here by offset.
+ */
+async function listAll(path, params = {}) {
   const out = [];
   for (let offset = 0; ; ) {
-    const q = new URLSearchParams({ offset: String(offset), limit: '1000' });
-    if (label) q.set('label', label);
-    const page = await call('GET', `/v1/motions?${q}`);
+    const q = new URLSearchParams({ ...params, offset: String(offset), limit: '1000' });
+    const page = await call('GET', `${path}?${q}`);
     out.push(...page.results);
     offset += page.results.length;
     if (page.results.length === 0 || offset >= page.total) return out;
   }
 }
+
+/** Every motion (all pages, in id order), optionally of one label. */
+export const listMotions = (label) => listAll('/v1/motions', label ? { label } : {});
 
 export const getMotion = (id) => call('GET', `/v1/motions/${enc(id)}`);
 export const deleteMotion = (id) => call('DELETE', `/v1/motions/${enc(id)}`);
@@ -83,7 +88,8 @@ export const segments = (id) => call('GET', `/v1/motions/${enc(id)}/segments`);
 export const featureSet = () => call('GET', '/v1/features');
 export const query = (body) => call('POST', '/v1/queries', body);
 export const learnTemplate = (body) => call('POST', '/v1/templates', body);
-export const listTemplates = () => call('GET', '/v1/templates');
+/** Every template (all pages), by name, then id. */
+export const listTemplates = () => listAll('/v1/templates');
 export const getTemplate = (id) => call('GET', `/v1/templates/${enc(id)}`);
 export const deleteTemplate = (id) => call('DELETE', `/v1/templates/${enc(id)}`);
 export const annotate = (body) => call('POST', '/v1/annotations', body);

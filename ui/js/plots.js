@@ -64,7 +64,7 @@ export class Timeline {
     const groups = groupFeatures(features.features, featureSet);
     const names = new Map(featureSet.features.map((f) => [f.id, f]));
     const segs = new Map(segments.sub_indices.map((s) => [s.sub_index, s.segments]));
-    this.data = { features, segments, groups, names, segs, n: features.n_frames, fps: features.fps, segFps: segments.fps };
+    this.data = { features, segments, groups, names, segs, n: features.n_frames, fps: features.fps };
     this._image = this._render();
     this.draw();
   }
@@ -147,9 +147,10 @@ export class Timeline {
     for (const g of d.groups) {
       // Segment strip: alternating shades per F-segment of this sub-index.
       const segs = d.segs.get(g.name) || [];
-      segs.forEach(([, start, len], i) => {
-        const a = GUTTER + ((start / d.segFps) * d.fps / d.n) * pw;
-        const b = GUTTER + (((start + len) / d.segFps) * d.fps / d.n) * pw;
+      // Native frames, the rate of the feature rows drawn below.
+      segs.forEach(({ start_frame: first, end_frame: last }, i) => {
+        const a = GUTTER + (first / d.n) * pw;
+        const b = GUTTER + ((last + 1) / d.n) * pw;
         ctx.fillStyle = i % 2 ? '#7a8fb0' : '#c5d0e3';
         ctx.fillRect(a, top + 1, Math.max(1, b - a), SEG - 2);
       });
