@@ -2559,7 +2559,7 @@ fn an_upload_refused_at_its_first_field_is_answered_to_a_client_still_sending() 
                 ("evil", None, b"1".to_vec()),
                 ("motion", Some("x.bvh"), small.clone()),
             ],
-            400,
+            422,
         ),
         (
             "larger than the in-flight budget",
