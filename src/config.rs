@@ -96,6 +96,10 @@ pub struct LimitsConfig {
     pub max_joints: usize,
     /// Deepest joint chain.
     pub max_depth: usize,
+    /// Most 3D points a C3D file may declare.
+    pub max_c3d_points: usize,
+    /// Largest C3D parameter section, bytes.
+    pub max_c3d_parameter_bytes: usize,
     /// Longest template example, seconds.
     pub max_example_s: f64,
     /// Most examples per template.
@@ -191,6 +195,8 @@ impl Config {
             ("limits.max_values", l.max_values),
             ("limits.max_joints", l.max_joints),
             ("limits.max_depth", l.max_depth),
+            ("limits.max_c3d_points", l.max_c3d_points),
+            ("limits.max_c3d_parameter_bytes", l.max_c3d_parameter_bytes),
             (
                 "limits.max_examples_per_template",
                 l.max_examples_per_template,
@@ -228,6 +234,8 @@ impl From<&LimitsConfig> for crate::mocap::Limits {
             max_values: l.max_values,
             max_joints: l.max_joints,
             max_depth: l.max_depth,
+            max_c3d_points: l.max_c3d_points,
+            max_c3d_parameter_bytes: l.max_c3d_parameter_bytes,
         }
     }
 }

@@ -94,6 +94,16 @@ pub enum ErrorKind {
         /// 1e300 Hz, above limits.max_fps = 2000`.
         message: String,
     },
+    /// A binary file (C3D) that is not what it should be at a byte offset.
+    #[error("byte {offset}: expected {expected}, found {found}")]
+    AtByte {
+        /// Offset from the start of the file, 0-based.
+        offset: u64,
+        /// What the reader was looking for.
+        expected: String,
+        /// What it found instead.
+        found: String,
+    },
     /// Anything else, described in words.
     #[error("{0}")]
     Invalid(String),

@@ -21,6 +21,10 @@ pub const MAX_VALUES_KEY: &str = "limits.max_values";
 pub const MAX_JOINTS_KEY: &str = "limits.max_joints";
 /// Config key of [`Limits::max_depth`].
 pub const MAX_DEPTH_KEY: &str = "limits.max_depth";
+/// Config key of [`Limits::max_c3d_points`].
+pub const MAX_C3D_POINTS_KEY: &str = "limits.max_c3d_points";
+/// Config key of [`Limits::max_c3d_parameter_bytes`].
+pub const MAX_C3D_PARAMETER_BYTES_KEY: &str = "limits.max_c3d_parameter_bytes";
 
 /// Relative slack of the frame-rate bounds, so that a file written at
 /// exactly the bound (`Frame Time: 0.0005` = 2000 Hz, which 1/dt gives as
@@ -44,6 +48,10 @@ pub struct Limits {
     /// Longest chain of joints from the root, the root included (a root
     /// alone has depth 1).
     pub max_depth: usize,
+    /// Most 3D points (markers) a C3D file may declare.
+    pub max_c3d_points: usize,
+    /// Largest C3D parameter section (header block to data start), bytes.
+    pub max_c3d_parameter_bytes: usize,
 }
 
 impl Default for Limits {
@@ -56,6 +64,8 @@ impl Default for Limits {
             max_values: 120_000_000,
             max_joints: 1000,
             max_depth: 200,
+            max_c3d_points: 10_000,
+            max_c3d_parameter_bytes: 4 << 20,
         }
     }
 }
@@ -70,6 +80,8 @@ impl Limits {
             max_values: usize::MAX,
             max_joints: usize::MAX,
             max_depth: usize::MAX,
+            max_c3d_points: usize::MAX,
+            max_c3d_parameter_bytes: usize::MAX,
         }
     }
 
@@ -234,6 +246,14 @@ mod tests {
         assert_eq!(l["max_values"].as_integer(), Some(d.max_values as i64));
         assert_eq!(l["max_joints"].as_integer(), Some(d.max_joints as i64));
         assert_eq!(l["max_depth"].as_integer(), Some(d.max_depth as i64));
+        assert_eq!(
+            l["max_c3d_points"].as_integer(),
+            Some(d.max_c3d_points as i64)
+        );
+        assert_eq!(
+            l["max_c3d_parameter_bytes"].as_integer(),
+            Some(d.max_c3d_parameter_bytes as i64)
+        );
         for key in [
             MIN_FPS_KEY,
             MAX_FPS_KEY,
@@ -241,6 +261,8 @@ mod tests {
             MAX_VALUES_KEY,
             MAX_JOINTS_KEY,
             MAX_DEPTH_KEY,
+            MAX_C3D_POINTS_KEY,
+            MAX_C3D_PARAMETER_BYTES_KEY,
         ] {
             let k = key.strip_prefix("limits.").unwrap();
             assert!(l.contains_key(k), "{key}");

@@ -6,6 +6,7 @@
 //! - [`Skeleton`] / [`Joint`]: named joints, parents, rest offsets, axes,
 //!   channels, rotation orders, units ([`asf`], [`bvh`]).
 //! - [`Motion`]: a skeleton, a frame rate and per-frame channel values ([`amc`], [`bvh`]).
+//! - [`c3d::MarkerMotion`]: labelled markers over time from C3D files ([`c3d`]).
 //! - [`Limits`]: the sizes and rates the readers accept, checked before
 //!   anything is allocated.
 //! - [`Trajectories`]: world positions from [`kinematics::forward`], metres, Y up.
@@ -15,6 +16,7 @@
 pub mod amc;
 pub mod asf;
 pub mod bvh;
+pub mod c3d;
 mod error;
 pub mod io;
 mod jointmap;
