@@ -208,3 +208,49 @@ fn the_shared_qualisys_file_reads() {
         r.warnings
     );
 }
+
+/// Against ezc3d (`scripts/c3d_oracle.py`): runs when `RELMO_C3D_ORACLE`
+/// names the script's JSON dump of a file in the shared corpus.
+#[test]
+fn oracle_ezc3d_agrees() {
+    let Ok(json) = std::env::var("RELMO_C3D_ORACLE") else {
+        eprintln!("notice: RELMO_C3D_ORACLE not set; skipping the ezc3d comparison");
+        return;
+    };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let dump: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let name = dump["file"].as_str().unwrap();
+    let bytes = std::fs::read(data.join("c3d").join(name)).unwrap();
+    let m = parse_c3d(&bytes, name).unwrap().value;
+    assert_eq!(dump["rate"].as_f64(), Some(m.fps()));
+    assert_eq!(dump["units"].as_str(), Some(m.units()));
+    let labels: Vec<&str> = dump["labels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l.as_str().unwrap().trim())
+        .collect();
+    assert_eq!(labels, m.labels());
+    let frames = dump["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), m.n_frames());
+    let (mut max_diff, mut both, mut validity_differs) = (0.0f64, 0usize, 0usize);
+    for (t, f) in frames.iter().enumerate() {
+        for (k, p) in f.as_array().unwrap().iter().enumerate() {
+            match (p.as_array(), m.get(t, k)) {
+                (Some(e), Some(r)) => {
+                    both += 1;
+                    for i in 0..3 {
+                        max_diff = max_diff.max((e[i].as_f64().unwrap() - r[i] as f64).abs());
+                    }
+                }
+                (None, None) => {}
+                _ => validity_differs += 1,
+            }
+        }
+    }
+    eprintln!("ezc3d vs relmo on {name}: {both} samples valid in both, max |difference| {max_diff:e} {}, validity differs in {validity_differs}", m.units());
+    assert_eq!(validity_differs, 0);
+    assert!(max_diff <= 1e-3, "{max_diff}");
+}
