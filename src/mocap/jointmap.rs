@@ -47,18 +47,30 @@ struct MapFile {
     joints: BTreeMap<String, OneOrMany>,
 }
 
+/// A unit in a map file: a name or metres per unit (also [`super::MarkerMap`]'s).
 #[derive(Deserialize)]
 #[serde(untagged)]
-enum UnitSpec {
+pub(super) enum UnitSpec {
     Name(String),
     Factor(f64),
 }
 
+/// One name or a list of names (also [`super::MarkerMap`]'s).
 #[derive(Deserialize)]
 #[serde(untagged)]
-enum OneOrMany {
+pub(super) enum OneOrMany {
     One(String),
     Many(Vec<String>),
+}
+
+impl OneOrMany {
+    /// The names, in order.
+    pub(super) fn names(self) -> Vec<String> {
+        match self {
+            OneOrMany::One(s) => vec![s],
+            OneOrMany::Many(v) => v,
+        }
+    }
 }
 
 /// The 1-based line where `key` first appears in `text` (1 when it cannot
@@ -285,10 +297,7 @@ impl JointMap {
                     ),
                 )
             })?;
-            let names = match v {
-                OneOrMany::One(s) => vec![s],
-                OneOrMany::Many(v) => v,
-            };
+            let names = v.names();
             if names.is_empty() || names.iter().any(|n| n.trim().is_empty()) {
                 return Err(at(&k, format!("standard joint \"{k}\" has an empty name")));
             }

@@ -7,6 +7,8 @@
 //!   channels, rotation orders, units ([`asf`], [`bvh`]).
 //! - [`Motion`]: a skeleton, a frame rate and per-frame channel values ([`amc`], [`bvh`]).
 //! - [`c3d::MarkerMotion`]: labelled markers over time from C3D files ([`c3d`]).
+//! - [`MarkerMap`] / [`MarkerJoints`]: the standard joints from markers
+//!   (`config/markermaps/`), with a known bit per frame and joint.
 //! - [`Limits`]: the sizes and rates the readers accept, checked before
 //!   anything is allocated.
 //! - [`Trajectories`]: world positions from [`kinematics::forward`], metres, Y up.
@@ -23,6 +25,7 @@ mod jointmap;
 pub mod kinematics;
 pub mod limits;
 pub mod load;
+pub mod markermap;
 mod motion;
 mod skeleton;
 mod standard;
@@ -34,6 +37,7 @@ pub use error::{Error, ErrorKind, ParseError, Warning};
 pub use jointmap::{resolve_standard, unit_factor, JointMap};
 pub use limits::Limits;
 pub use load::{Format, LoadOptions, Source};
+pub use markermap::{MarkerJoints, MarkerMap};
 pub use motion::Motion;
 pub use skeleton::{AngleUnit, Axis, Channel, Joint, Skeleton, SkeletonFormat};
 pub use standard::{standard_names, StandardJoint, StandardTrajectories};
