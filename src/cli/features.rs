@@ -16,7 +16,6 @@ use anyhow::{bail, Context};
 use super::MotionInput;
 use crate::features::learn::{learn_threshold, Side};
 use crate::features::{BodyUnits, FeatureSet, Test};
-use crate::mocap::load::standard_trajectories;
 use crate::mocap::StandardTrajectories;
 
 /// Output frame rate.
@@ -90,8 +89,7 @@ fn load_feature_set(path: Option<&Path>) -> anyhow::Result<std::borrow::Cow<'sta
 /// Runs `relmo features`: prints the features of one motion as CSV `frame,F1,…` to stdout.
 pub fn run(args: &FeaturesArgs) -> anyhow::Result<()> {
     let set = load_feature_set(args.feature_set.as_deref())?;
-    let (motion, opts) = args.input.load()?;
-    let traj = standard_trajectories(&motion, opts.joint_map.as_ref())?;
+    let traj = args.input.load_standard()?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout.lock());
     write_csv(&set, &traj, args.rate, args.raw, &mut out)?;

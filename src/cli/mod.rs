@@ -121,7 +121,7 @@ pub fn main() -> std::process::ExitCode {
 /// Options shared by every command that reads one motion.
 #[derive(Debug, Clone, clap::Args)]
 pub struct MotionInput {
-    /// The motion file (.amc with --skeleton, or .bvh).
+    /// The motion file (.amc with --skeleton, .bvh, or .c3d markers).
     pub motion: std::path::PathBuf,
     /// The ASF skeleton of an AMC motion.
     #[arg(long, short = 's')]
@@ -132,9 +132,17 @@ pub struct MotionInput {
     /// Frame rate to use instead of the file's (AMC files carry none; default 120).
     #[arg(long)]
     pub fps: Option<f64>,
-    /// BVH length unit: m, cm, mm, in, ft or metres per unit (default: guessed from the skeleton).
+    /// BVH length unit: m, cm, mm, in, ft or metres per unit (default: guessed from the skeleton;
+    /// for C3D: the file's POINT:UNITS).
     #[arg(long)]
     pub unit: Option<String>,
+    /// C3D: the marker map, a built-in name (plug-in-gait, hdm05) or a TOML file
+    /// (default: the built-in map that fits the labels).
+    #[arg(long)]
+    pub marker_map: Option<std::path::PathBuf>,
+    /// C3D: longest marker gap filled by linear interpolation, seconds.
+    #[arg(long, default_value_t = 0.1)]
+    pub max_gap: f64,
 }
 
 impl MotionInput {
@@ -166,6 +174,60 @@ impl MotionInput {
             joint_map,
             limits: Default::default(),
         })
+    }
+
+    /// Whether the motion file is C3D (by its extension or first bytes).
+    pub fn is_c3d(&self) -> anyhow::Result<bool> {
+        use std::io::Read;
+        if self
+            .motion
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("c3d"))
+        {
+            return Ok(true);
+        }
+        let mut head = Vec::with_capacity(512);
+        std::fs::File::open(&self.motion)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.motion.display()))?
+            .take(512)
+            .read_to_end(&mut head)?;
+        Ok(head.len() == 512 && relmo_mocap::c3d::is_c3d(&head))
+    }
+
+    /// The standard joints of the motion (skeleton files through forward
+    /// kinematics and the joint map, C3D through the marker map, with a
+    /// summary of gaps on stderr), printing warnings to stderr.
+    pub fn load_standard(&self) -> anyhow::Result<relmo_mocap::StandardTrajectories> {
+        if !self.is_c3d()? {
+            let (motion, opts) = self.load()?;
+            return Ok(relmo_mocap::load::standard_trajectories(
+                &motion,
+                opts.joint_map.as_ref(),
+            )?);
+        }
+        let opts = self.options()?;
+        let c3d = relmo_mocap::C3dOptions {
+            marker_map: self
+                .marker_map
+                .as_deref()
+                .map(relmo_mocap::io::read_marker_map)
+                .transpose()?,
+            max_gap_s: self.max_gap,
+        };
+        let parsed = relmo_mocap::io::load_c3d_file(&self.motion, &opts, &c3d)?;
+        for w in &parsed.warnings {
+            eprintln!("{w}");
+        }
+        let j = parsed.value;
+        eprintln!(
+            "{}: marker map {}, {} marker samples filled, {} of {} joint samples unknown",
+            self.motion.display(),
+            j.map,
+            j.filled,
+            j.n_unknown(),
+            j.known.len()
+        );
+        Ok(j.trajectories)
     }
 
     /// Reads the motion, printing the parser's warnings to stderr.

@@ -3,7 +3,7 @@
 use std::io::Write;
 
 use super::MotionInput;
-use crate::mocap::load::{all_trajectories, standard_trajectories};
+use crate::mocap::load::all_trajectories;
 
 /// Arguments of `relmo positions`.
 #[derive(Debug, clap::Args)]
@@ -17,11 +17,14 @@ pub struct PositionsArgs {
 
 /// Prints `{"fps": f, "joints": [names], "positions": [[[x, y, z] per joint] per frame]}` (metres).
 pub fn run(args: &PositionsArgs) -> anyhow::Result<()> {
-    let (motion, opts) = args.input.load()?;
     let tr = if args.all {
+        if args.input.is_c3d()? {
+            anyhow::bail!("--all lists a skeleton's joints; a C3D file has markers only");
+        }
+        let (motion, opts) = args.input.load()?;
         all_trajectories(&motion, opts.joint_map.as_ref())?
     } else {
-        standard_trajectories(&motion, opts.joint_map.as_ref())?.into_trajectories()
+        args.input.load_standard()?.into_trajectories()
     };
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout.lock());

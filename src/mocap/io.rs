@@ -3,8 +3,10 @@
 
 use std::path::Path;
 
-use super::load::{load_motion, standard_trajectories, LoadOptions, Source};
-use super::{Error, JointMap, Motion, Parsed, StandardTrajectories};
+use super::load::{
+    load_c3d, load_motion, standard_trajectories, C3dOptions, Format, LoadOptions, Source,
+};
+use super::{Error, JointMap, MarkerJoints, MarkerMap, Motion, Parsed, StandardTrajectories};
 
 /// Largest file relmo reads (2 GiB): a guard against absurd inputs.
 pub const MAX_FILE_BYTES: u64 = 2 << 30;
@@ -33,6 +35,37 @@ pub fn read_joint_map(path: &Path) -> Result<JointMap, Error> {
     let bytes = read_file(path)?;
     let text = String::from_utf8_lossy(&bytes);
     JointMap::parse(&text, &path.display().to_string())
+}
+
+/// A marker map: a built-in one by name (`plug-in-gait`, `hdm05`), else a
+/// TOML file.
+pub fn read_marker_map(name_or_path: &Path) -> Result<MarkerMap, Error> {
+    if let Some(m) = name_or_path.to_str().and_then(MarkerMap::by_name) {
+        return Ok(m);
+    }
+    let bytes = read_file(name_or_path)?;
+    MarkerMap::parse(
+        &String::from_utf8_lossy(&bytes),
+        &name_or_path.display().to_string(),
+    )
+}
+
+/// Reads a C3D file into the standard joints ([`load_c3d`]).
+pub fn load_c3d_file(
+    path: &Path,
+    opts: &LoadOptions,
+    c3d: &C3dOptions,
+) -> Result<Parsed<MarkerJoints>, Error> {
+    let bytes = read_file(path)?;
+    let name = path.display().to_string();
+    load_c3d(
+        Source {
+            name: &name,
+            bytes: &bytes,
+        },
+        opts,
+        c3d,
+    )
 }
 
 /// Reads a motion file (and its ASF skeleton for AMC).
@@ -70,12 +103,32 @@ pub fn load_standard(
     load_standard_with(motion, skeleton, &opts)
 }
 
-/// [`load_standard`] with full [`LoadOptions`] (e.g. a frame-rate override).
+/// [`load_standard`] with full [`LoadOptions`] (e.g. a frame-rate override);
+/// a C3D file goes through [`load_c3d`] with the default [`C3dOptions`].
 pub fn load_standard_with(
     motion: &Path,
     skeleton: Option<&Path>,
     opts: &LoadOptions,
 ) -> Result<StandardTrajectories, Error> {
-    let m = load_files(motion, skeleton, opts)?;
+    let bytes = read_file(motion)?;
+    let name = motion.display().to_string();
+    let src = Source {
+        name: &name,
+        bytes: &bytes,
+    };
+    if Format::detect(&name, &bytes) == Some(Format::C3d) {
+        return Ok(load_c3d(src, opts, &C3dOptions::default())?
+            .value
+            .trajectories);
+    }
+    let s = match skeleton {
+        Some(p) => Some((read_file(p)?, p.display().to_string())),
+        None => None,
+    };
+    let m = load_motion(
+        src,
+        s.as_ref().map(|(b, n)| Source { name: n, bytes: b }),
+        opts,
+    )?;
     standard_trajectories(&m.value, opts.joint_map.as_ref())
 }

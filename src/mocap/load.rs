@@ -3,8 +3,10 @@
 
 use std::sync::Arc;
 
+use super::c3d;
 use super::error::Error;
 use super::jointmap::{resolve_standard, JointMap};
+use super::markermap::{MarkerJoints, MarkerMap};
 use super::skeleton::{Skeleton, SkeletonFormat};
 use super::{
     amc, asf, bvh, standard_names, Limits, Motion, Parsed, StandardJoint, StandardTrajectories,
@@ -21,6 +23,8 @@ pub enum Format {
     Amc,
     /// Biovision hierarchy + motion.
     Bvh,
+    /// C3D markers ([`load_c3d`]).
+    C3d,
 }
 
 impl Format {
@@ -34,6 +38,7 @@ impl Format {
             Some("asf") => return Some(Format::Asf),
             Some("amc") => return Some(Format::Amc),
             Some("bvh") => return Some(Format::Bvh),
+            Some("c3d") => return Some(Format::C3d),
             _ => {}
         }
         let head = &bytes[..bytes.len().min(4096)];
@@ -47,6 +52,8 @@ impl Format {
             || head.contains(":radians")
         {
             Some(Format::Amc)
+        } else if bytes.len() >= 512 && c3d::is_c3d(bytes) {
+            Some(Format::C3d)
         } else {
             None
         }
@@ -120,6 +127,12 @@ pub fn load_motion(
             let s = load_skeleton(skel, &opts.limits)?;
             load_amc(motion, s.value, s.warnings, &opts.limits)?
         }
+        Format::C3d => return Err(Error::Format {
+            file: motion.name.to_string(),
+            message:
+                "a C3D file holds markers, not a skeleton's motion; it is read with a marker map"
+                    .into(),
+        }),
         Format::Bvh => {
             let unit = opts
                 .metres_per_unit
@@ -132,6 +145,73 @@ pub fn load_motion(
         parsed.value.set_fps(fps);
     }
     Ok(parsed)
+}
+
+/// How C3D markers become standard joints ([`load_c3d`]).
+#[derive(Debug, Clone)]
+pub struct C3dOptions {
+    /// The marker map; `None` = the built-in map that fits the labels
+    /// ([`MarkerMap::guess`]).
+    pub marker_map: Option<MarkerMap>,
+    /// Longest gap (seconds) filled by linear interpolation per marker
+    /// before mapping ([`c3d::MarkerMotion::fill_gaps`]).
+    pub max_gap_s: f64,
+}
+
+impl Default for C3dOptions {
+    /// The guessed map; gaps up to 0.1 s filled.
+    fn default() -> C3dOptions {
+        C3dOptions {
+            marker_map: None,
+            max_gap_s: 0.1,
+        }
+    }
+}
+
+/// Reads a C3D file into the standard joints: the reader (checking
+/// `opts.limits`), `opts.fps` as a frame-rate override, gaps of at most
+/// `c3d.max_gap_s` filled, the marker map (given or guessed) applied with
+/// the file's POINT:UNITS (or `opts.metres_per_unit`).
+pub fn load_c3d(
+    src: Source<'_>,
+    opts: &LoadOptions,
+    c3d_opts: &C3dOptions,
+) -> Result<Parsed<MarkerJoints>, Error> {
+    let p = c3d::parse_c3d_with(src.bytes, src.name, &opts.limits)?;
+    let mut m = p.value;
+    if let Some(fps) = opts.fps {
+        check_fps_override(src.name, fps, &opts.limits)?;
+        m.set_fps(fps);
+    }
+    let g = c3d_opts.max_gap_s;
+    if !(g.is_finite() && g >= 0.0) {
+        return Err(Error::Format {
+            file: src.name.to_string(),
+            message: format!("the longest gap to fill, {g} s, is not a number of seconds ≥ 0"),
+        });
+    }
+    let metres_per_unit = opts
+        .metres_per_unit
+        .or_else(|| m.metres_per_unit())
+        .ok_or_else(|| Error::Format {
+            file: src.name.to_string(),
+            message: format!(
+                "POINT:UNITS \"{}\" is not a length unit relmo knows; give the unit (--unit)",
+                m.units()
+            ),
+        })?;
+    let map = match &c3d_opts.marker_map {
+        Some(map) => map.clone(),
+        None => MarkerMap::guess(&m, src.name)?,
+    };
+    // Within the frame-rate limits, so the product is a small number.
+    let filled = m.fill_gaps((g * m.fps() + 1e-9).floor() as usize);
+    let mut joints = map.apply(&m, metres_per_unit, src.name)?;
+    joints.filled = filled;
+    Ok(Parsed {
+        value: joints,
+        warnings: p.warnings,
+    })
 }
 
 /// Checks a frame-rate override (the `fps` field, `--fps`) against

@@ -222,20 +222,30 @@ impl MarkerMap {
 
     /// Every marker label the map uses, sorted.
     pub fn markers(&self) -> Vec<&str> {
-        let mut v: Vec<&str> = Vec::new();
-        for r in &self.rules {
-            v.extend(r.markers.iter().map(|(m, _)| m.as_str()));
-            for o in &r.offsets {
-                let sets: Vec<&Set> = match (&o.dir, &o.mag) {
-                    (Dir::Along(a, b), Mag::Fraction(_, Some([c, d]))) => vec![a, b, c, d],
-                    (Dir::Along(a, b), _) => vec![a, b],
-                    (Dir::Cross([a, b], [c, d]), Mag::Fraction(_, Some([e, f]))) => {
-                        vec![a, b, c, d, e, f]
-                    }
-                    (Dir::Cross([a, b], [c, d]), _) => vec![a, b, c, d],
-                };
-                v.extend(sets.into_iter().flatten().map(String::as_str));
-            }
+        let mut v: Vec<&str> = StandardJoint::ALL
+            .iter()
+            .flat_map(|&j| self.joint_markers(j))
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// The marker labels the rule of joint `j` uses, sorted: the joint is
+    /// unknown in a frame where one of them is missing.
+    pub fn joint_markers(&self, j: StandardJoint) -> Vec<&str> {
+        let r = &self.rules[j.index()];
+        let mut v: Vec<&str> = r.markers.iter().map(|(m, _)| m.as_str()).collect();
+        for o in &r.offsets {
+            let sets: Vec<&Set> = match (&o.dir, &o.mag) {
+                (Dir::Along(a, b), Mag::Fraction(_, Some([c, d]))) => vec![a, b, c, d],
+                (Dir::Along(a, b), _) => vec![a, b],
+                (Dir::Cross([a, b], [c, d]), Mag::Fraction(_, Some([e, f]))) => {
+                    vec![a, b, c, d, e, f]
+                }
+                (Dir::Cross([a, b], [c, d]), _) => vec![a, b, c, d],
+            };
+            v.extend(sets.into_iter().flatten().map(String::as_str));
         }
         v.sort_unstable();
         v.dedup();

@@ -218,6 +218,11 @@ impl MarkerMotion {
         self.fps
     }
 
+    /// Replaces the frame rate (an override, checked by the caller).
+    pub fn set_fps(&mut self, fps: f64) {
+        self.fps = fps;
+    }
+
     /// Number of frames.
     pub fn n_frames(&self) -> usize {
         self.n_frames
