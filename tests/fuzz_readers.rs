@@ -5,7 +5,8 @@
 //! extreme values (1e300, -0, NaN, 1e-300, huge integers, …), duplicated,
 //! deleted and swapped lines, copied ranges and truncation, then read.
 //!
-//! Readers: ASF, AMC, BVH (`src/mocap`), the feature-set TOML
+//! Readers: ASF, AMC, BVH, C3D (`src/mocap`; C3D with the Plug-in Gait
+//! marker map, seeds written by `mocap::c3d::write` in every processor format), the feature-set TOML
 //! (`features::FeatureSet::from_toml`), the template JSON
 //! (`templates::MotionTemplate::from_json_str`) and the joint-map TOML/JSON
 //! (`mocap::JointMap::parse`). What a reader accepts is also used: motions
@@ -849,7 +850,112 @@ fn leak<T>(v: T) -> &'static T {
     Box::leak(Box::new(v))
 }
 
+/// A C3D error: a parse error `file: byte N: …` with N within the input, or
+/// a marker-map error naming the file.
+fn c3d_located(e: &relmo::mocap::Error, file: &str, input: &[u8]) -> Result<(), TestCaseError> {
+    let msg = e.to_string();
+    match e {
+        relmo::mocap::Error::Parse(p) => {
+            prop_assert_eq!(p.line, 0, "{}", msg);
+            let rest = msg.strip_prefix(&format!("{file}: byte "));
+            let at: Option<usize> = rest.and_then(|r| r.split(':').next()?.parse().ok());
+            prop_assert!(
+                at.is_some_and(|n| n <= input.len()),
+                "no byte offset within the input: {}",
+                msg
+            );
+        }
+        relmo::mocap::Error::Format { .. } => {
+            prop_assert!(msg.starts_with(&format!("{file}: ")), "{}", msg);
+        }
+        _ => prop_assert!(false, "unexpected error kind: {}", msg),
+    }
+    Ok(())
+}
+
+const C3D_TOKENS: &[&str] = &[
+    "POINT",
+    "LABELS",
+    "LABELS2",
+    "SCALE",
+    "RATE",
+    "USED",
+    "UNITS",
+    "TRIAL",
+    "ACTUAL_END_FIELD",
+    "\u{ff}",
+    "\u{7f}",
+    "\0\0",
+    "\u{ff}\u{ff}\u{ff}\u{7f}",
+    "P",
+    "LASI",
+];
+
+static C3D: Dict = Dict {
+    tokens: C3D_TOKENS,
+    keys: &["POINT"],
+};
+
 // ---- The readers. ----
+
+#[test]
+fn fuzz_c3d() {
+    use relmo::mocap::c3d::write::{write_c3d, WriteOptions};
+    use relmo::mocap::c3d::{MarkerMotion, Processor};
+    use relmo::mocap::load::{load_c3d, C3dOptions, Source};
+    let map = relmo::mocap::MarkerMap::by_name("plug-in-gait").unwrap();
+    let labels: Vec<String> = map.markers().iter().map(|s| s.to_string()).collect();
+    let mut m = MarkerMotion::new(100.0, labels, "mm", 12);
+    for t in 0..m.n_frames() {
+        for k in 0..m.n_markers() {
+            let p = [
+                k as f32 * 37.0 - 500.0,
+                (k % 7) as f32 * 50.0 + t as f32,
+                100.0 + k as f32 * 30.0,
+            ];
+            m.set(t, k, ((t + k) % 11 != 0).then_some(p));
+        }
+    }
+    let seeds = leak(vec![
+        write_c3d(&m, &WriteOptions::default()),
+        write_c3d(
+            &m,
+            &WriteOptions {
+                processor: Processor::Dec,
+                integer_scale: Some(0.5),
+                analog_per_frame: 6,
+                ..WriteOptions::default()
+            },
+        ),
+        write_c3d(
+            &m,
+            &WriteOptions {
+                processor: Processor::Sgi,
+                ..WriteOptions::default()
+            },
+        ),
+    ]);
+    let c3d = C3dOptions {
+        marker_map: Some(map),
+        ..C3dOptions::default()
+    };
+    fuzz("c3d", seeds, &C3D, |input| {
+        guarded("c3d", input, || -> Result<bool, TestCaseError> {
+            let src = Source {
+                name: "fuzz.c3d",
+                bytes: input,
+            };
+            match load_c3d(src, &LoadOptions::default(), &c3d) {
+                Err(e) => c3d_located(&e, "fuzz.c3d", input).map(|()| false),
+                Ok(j) => {
+                    let f = FeatureSet::standard().compute(&j.value.trajectories);
+                    prop_assert_eq!(f.n_frames(), j.value.trajectories.n_frames());
+                    Ok(true)
+                }
+            }
+        })?
+    });
+}
 
 #[test]
 fn fuzz_asf() {

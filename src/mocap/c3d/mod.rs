@@ -378,7 +378,15 @@ impl<'a> Reader<'a> {
         self.b
             .get(off..off.saturating_add(N))
             .and_then(|s| s.try_into().ok())
-            .ok_or_else(|| self.at(off, what.to_string(), "the end of the file"))
+            .ok_or_else(|| {
+                let end = self.b.len();
+                let what = if off > end {
+                    format!("{what} (at byte {off})")
+                } else {
+                    what.to_string()
+                };
+                self.at(off.min(end), what, "the end of the file")
+            })
     }
 
     fn u8(&self, off: usize, what: &str) -> Result<u8, ParseError> {
@@ -683,6 +691,9 @@ pub fn parse_c3d_with(
         .get("POINT", "RATE")
         .and_then(|p| p.number(&r, 0))
         .unwrap_or((header_rate as f64, 20));
+    if !fps.is_finite() {
+        return Err(r.at(rate_at, "a frame rate", fps.to_string()));
+    }
     limits.check_fps(file, 0, &format!("byte {rate_at}: the frame rate"), fps)?;
 
     // Frames: TRIAL fields (32-bit) when present, else the header's.
