@@ -10,7 +10,8 @@ use crate::mocap::{bvh, io, Motion};
 /// Benchmarks.
 #[derive(Debug, clap::Subcommand)]
 pub enum BenchCommand {
-    /// Parse + forward kinematics throughput, AMC and BVH separately (frames/s per core).
+    /// Parse + forward kinematics throughput, AMC and BVH separately; C3D parse and parse +
+    /// marker map (the corpus's C3D files, and a synthetic Plug-in Gait file) (frames/s per core).
     Parse(CorpusArgs),
     /// The 39 features on trajectories, and the whole parse → FK → features path (frames/s per core).
     Features(CorpusArgs),
@@ -156,6 +157,111 @@ fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
             bytes as f64 / 1e6 / best_parse,
             f / best_fk,
             f / (best_parse + best_fk)
+        );
+    }
+    bench_c3d(a)
+}
+
+/// The best of `repeat` timings of `f`, seconds.
+fn best_of(repeat: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
+    let mut best = f64::INFINITY;
+    for _ in 0..repeat.max(1) {
+        let t0 = Instant::now();
+        f()?;
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    Ok(best)
+}
+
+/// C3D: parsing the corpus's files (`c3d/*.c3d`), and parsing plus the
+/// Plug-in Gait map (gaps filled) on a synthetic 120 Hz file of the 39
+/// full-body markers, 100 000 frames, float and integer.
+fn bench_c3d(a: &CorpusArgs) -> anyhow::Result<()> {
+    use crate::mocap::c3d::write::{write_c3d, WriteOptions};
+    use crate::mocap::c3d::{parse_c3d, MarkerMotion};
+    use crate::mocap::load::{load_c3d, C3dOptions, LoadOptions};
+    use crate::mocap::MarkerMap;
+    let mut paths: Vec<PathBuf> = match std::fs::read_dir(a.data.join("c3d")) {
+        Ok(d) => d.filter_map(|e| Some(e.ok()?.path())).collect(),
+        Err(_) => Vec::new(),
+    };
+    paths.retain(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d")));
+    paths.sort();
+    for p in &paths {
+        let bytes = io::read_file(p)?;
+        let name = p.display().to_string();
+        let m = parse_c3d(&bytes, &name)?.value;
+        let reps = 200;
+        let t = best_of(a.repeat, || {
+            for _ in 0..reps {
+                std::hint::black_box(parse_c3d(&bytes, &name)?.value.n_gaps());
+            }
+            Ok(())
+        })? / reps as f64;
+        outln!(
+            "c3d {}: {} markers, {} frames | parse {:.0} frames/s per core",
+            p.file_name().unwrap_or_default().to_string_lossy(),
+            m.n_markers(),
+            m.n_frames(),
+            m.n_frames() as f64 / t
+        );
+    }
+    let map = MarkerMap::by_name("plug-in-gait").expect("built-in map");
+    // The map's markers and the rest of the full-body set (wands, RBAK): 39.
+    let mut labels: Vec<String> = map.markers().iter().map(|s| s.to_string()).collect();
+    for l in [
+        "LTHI", "RTHI", "LTIB", "RTIB", "LUPA", "RUPA", "LFRM", "RFRM", "RBAK",
+    ] {
+        labels.push(l.to_string());
+    }
+    let n = 100_000;
+    let mut m = MarkerMotion::new(120.0, labels, "mm", n);
+    for t in 0..n {
+        for k in 0..m.n_markers() {
+            let w = t as f32 / 120.0 + k as f32;
+            let p = [
+                300.0 * w.sin() + 10.0,
+                300.0 * w.cos() + 10.0,
+                50.0 * k as f32 + 80.0,
+            ];
+            // One sample in 97 is a gap (most filled, as the gaps are short).
+            m.set(t, k, ((t * 31 + k) % 97 != 0).then_some(p));
+        }
+    }
+    let c3d = C3dOptions {
+        marker_map: Some(map),
+        ..C3dOptions::default()
+    };
+    for (kind, o) in [
+        ("float", WriteOptions::default()),
+        (
+            "integer",
+            WriteOptions {
+                integer_scale: Some(0.1),
+                ..WriteOptions::default()
+            },
+        ),
+    ] {
+        let bytes = write_c3d(&m, &o);
+        let src = crate::mocap::Source {
+            name: "synthetic.c3d",
+            bytes: &bytes,
+        };
+        let parse = best_of(a.repeat, || {
+            std::hint::black_box(parse_c3d(&bytes, src.name)?.value.n_gaps());
+            Ok(())
+        })?;
+        let whole = best_of(a.repeat, || {
+            let j = load_c3d(src, &LoadOptions::default(), &c3d)?.value;
+            std::hint::black_box(j.n_unknown());
+            Ok(())
+        })?;
+        outln!(
+            "c3d synthetic plug-in-gait {kind}: {} markers, {n} frames, {:.1} MB | parse {:.0} frames/s | parse + gap filling + marker map {:.0} frames/s per core",
+            m.n_markers(),
+            bytes.len() as f64 / 1e6,
+            n as f64 / parse,
+            n as f64 / whole
         );
     }
     Ok(())
