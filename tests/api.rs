@@ -1341,7 +1341,8 @@ async fn every_list_answers_one_paged_shape() {
     // three templates: two named "a" (different examples), one "b", learnt b, a, a
     let mut learnt = Vec::new();
     for (name, to) in [("b", None), ("a", Some(7)), ("a", None)] {
-        let body = serde_json::json!({"name": name, "examples": [{"motion_id": amc_id, "to_frame": to}]});
+        let body =
+            serde_json::json!({"name": name, "examples": [{"motion_id": amc_id, "to_frame": to}]});
         let (s, t) = app
             .send(json_request("POST", "/v1/templates", &body.to_string()))
             .await;
@@ -1353,21 +1354,41 @@ async fn every_list_answers_one_paged_shape() {
     let newest_first: Vec<String> = tasks.iter().rev().cloned().collect();
     let (s, all) = app.get("/v1/tasks").await;
     assert_eq!(s, StatusCode::OK, "{all}");
-    assert_eq!((all["offset"].as_u64(), all["limit"].as_u64(), all["total"].as_u64()), (Some(0), Some(50), Some(4)));
+    assert_eq!(
+        (
+            all["offset"].as_u64(),
+            all["limit"].as_u64(),
+            all["total"].as_u64()
+        ),
+        (Some(0), Some(50), Some(4))
+    );
     assert_eq!(ids_of(&all), newest_first);
     let (_, p) = app.get("/v1/tasks?offset=1&limit=2").await;
     assert_eq!(ids_of(&p), newest_first[1..3]);
-    assert_eq!((p["offset"].as_u64(), p["limit"].as_u64(), p["total"].as_u64()), (Some(1), Some(2), Some(4)));
+    assert_eq!(
+        (
+            p["offset"].as_u64(),
+            p["limit"].as_u64(),
+            p["total"].as_u64()
+        ),
+        (Some(1), Some(2), Some(4))
+    );
     let (_, p) = app.get("/v1/tasks?offset=3&limit=2").await;
     assert_eq!(ids_of(&p), newest_first[3..]);
-    assert_eq!(ids_of(&app.get("/v1/tasks?offset=9").await.1), Vec::<String>::new());
+    assert_eq!(
+        ids_of(&app.get("/v1/tasks?offset=9").await.1),
+        Vec::<String>::new()
+    );
 
     // Motions: id order.
     let mut by_id: Vec<String> = motions.iter().cloned().chain([amc_id.clone()]).collect();
     by_id.sort();
     let (_, p) = app.get("/v1/motions?offset=1&limit=2").await;
     assert_eq!(ids_of(&p), by_id[1..3]);
-    assert_eq!((p["limit"].as_u64(), p["total"].as_u64()), (Some(2), Some(4)));
+    assert_eq!(
+        (p["limit"].as_u64(), p["total"].as_u64()),
+        (Some(2), Some(4))
+    );
 
     // Templates: by name, then id.
     let mut by_name: Vec<(&str, String)> = learnt.clone();
@@ -1375,14 +1396,25 @@ async fn every_list_answers_one_paged_shape() {
     let by_name: Vec<String> = by_name.into_iter().map(|(_, id)| id).collect();
     let (_, all) = app.get("/v1/templates").await;
     assert_eq!(ids_of(&all), by_name);
-    assert_eq!((all["offset"].as_u64(), all["limit"].as_u64(), all["total"].as_u64()), (Some(0), Some(50), Some(3)));
+    assert_eq!(
+        (
+            all["offset"].as_u64(),
+            all["limit"].as_u64(),
+            all["total"].as_u64()
+        ),
+        (Some(0), Some(50), Some(3))
+    );
     let (_, p) = app.get("/v1/templates?offset=1&limit=1").await;
     assert_eq!(ids_of(&p), by_name[1..2]);
     assert_eq!(p["total"], 3);
 
     // Skeletons: the one ASF.
     let (_, p) = app.get("/v1/skeletons?limit=1000").await;
-    assert_eq!((p["limit"].as_u64(), p["total"].as_u64()), (Some(1000), Some(1)), "{p}");
+    assert_eq!(
+        (p["limit"].as_u64(), p["total"].as_u64()),
+        (Some(1000), Some(1)),
+        "{p}"
+    );
 
     // Bounds: 1 to 1000, on every list.
     for list in ["/v1/motions", "/v1/tasks", "/v1/templates", "/v1/skeletons"] {
@@ -1414,7 +1446,11 @@ async fn created_and_accepted_answers_have_a_location() {
         )
         .await;
     assert_eq!(s, StatusCode::ACCEPTED, "{task}");
-    let at = h.get("location").expect("a Location header").to_str().unwrap();
+    let at = h
+        .get("location")
+        .expect("a Location header")
+        .to_str()
+        .unwrap();
     assert_eq!(at, format!("/v1/tasks/{}", task["id"].as_str().unwrap()));
     let task = app.wait_task(task["id"].as_str().unwrap()).await;
     assert_eq!(app.get(at).await.1["id"], task["id"]);
@@ -1425,7 +1461,11 @@ async fn created_and_accepted_answers_have_a_location() {
         .send_with_headers(json_request("POST", "/v1/templates", &body.to_string()))
         .await;
     assert_eq!(s, StatusCode::CREATED, "{tpl}");
-    let at = h.get("location").expect("a Location header").to_str().unwrap();
+    let at = h
+        .get("location")
+        .expect("a Location header")
+        .to_str()
+        .unwrap();
     assert_eq!(at, format!("/v1/templates/{}", tpl["id"].as_str().unwrap()));
     let (s, got) = app.get(at).await;
     assert_eq!((s, &got), (StatusCode::OK, &tpl));
@@ -1441,10 +1481,15 @@ async fn stored_skeletons_are_listed_and_read() {
     let (_, t) = app.upload(&stick_parts()).await;
     let t = app.wait_task(t["id"].as_str().unwrap()).await;
     let m = app
-        .get(&format!("/v1/motions/{}", t["motion_ids"][0].as_str().unwrap()))
+        .get(&format!(
+            "/v1/motions/{}",
+            t["motion_ids"][0].as_str().unwrap()
+        ))
         .await
         .1;
-    let sid = m["skeleton_id"].as_str().expect("an AMC motion has a skeleton");
+    let sid = m["skeleton_id"]
+        .as_str()
+        .expect("an AMC motion has a skeleton");
     let (_, p) = app.get("/v1/skeletons").await;
     assert_eq!(p["total"], 1, "{p}");
     let sk = &p["results"][0];
@@ -1475,7 +1520,10 @@ async fn stored_skeletons_are_listed_and_read() {
     // Its motion deleted, the skeleton stays, used by none.
     app.delete(&format!("/v1/motions/{}", m["id"].as_str().unwrap()))
         .await;
-    assert_eq!(app.get(&format!("/v1/skeletons/{sid}")).await.1["n_motions"], 0);
+    assert_eq!(
+        app.get(&format!("/v1/skeletons/{sid}")).await.1["n_motions"],
+        0
+    );
 }
 
 /// The segments of a motion at the native rate, with the 30 Hz frames
@@ -1490,26 +1538,54 @@ async fn segments_give_native_and_30_hz_frames() {
     let (s, seg) = app.get(&format!("/v1/motions/{id}/segments")).await;
     assert_eq!(s, StatusCode::OK, "{seg}");
     // 12 frames at 120 Hz: decimation step 4, 3 frames at 30 Hz.
-    assert_eq!((seg["fps"].as_f64(), seg["n_frames"].as_u64()), (Some(120.0), Some(12)));
-    assert_eq!((seg["fps_30"].as_f64(), seg["n_frames_30"].as_u64()), (Some(30.0), Some(3)));
-    let f30 = app.get(&format!("/v1/motions/{id}/features?rate=30")).await.1;
-    let rows: Vec<u64> = f30["rows"].as_array().unwrap().iter().map(|r| r.as_u64().unwrap()).collect();
+    assert_eq!(
+        (seg["fps"].as_f64(), seg["n_frames"].as_u64()),
+        (Some(120.0), Some(12))
+    );
+    assert_eq!(
+        (seg["fps_30"].as_f64(), seg["n_frames_30"].as_u64()),
+        (Some(30.0), Some(3))
+    );
+    let f30 = app
+        .get(&format!("/v1/motions/{id}/features?rate=30"))
+        .await
+        .1;
+    let rows: Vec<u64> = f30["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_u64().unwrap())
+        .collect();
     assert_eq!(rows.len(), 3);
     for sub in seg["sub_indices"].as_array().unwrap() {
-        let features: Vec<u64> = sub["features"].as_array().unwrap().iter().map(|f| f.as_u64().unwrap()).collect();
+        let features: Vec<u64> = sub["features"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_u64().unwrap())
+            .collect();
         let (mut next, mut next_30) = (0u64, 0u64);
         for g in sub["segments"].as_array().unwrap() {
             let n = |k: &str| g[k].as_u64().unwrap_or_else(|| panic!("{k} in {g}"));
-            assert_eq!((n("start_frame"), n("start_frame_30")), (next, next_30), "{g}");
+            assert_eq!(
+                (n("start_frame"), n("start_frame_30")),
+                (next, next_30),
+                "{g}"
+            );
             assert_eq!(n("start_frame"), 4 * n("start_frame_30"), "{g}");
             assert_eq!(n("end_frame"), (4 * n("end_frame_30") + 3).min(11), "{g}");
-            assert_eq!(g["start_s"].as_f64().unwrap(), n("start_frame") as f64 / 120.0);
-            assert_eq!(g["end_s"].as_f64().unwrap(), (n("end_frame") + 1) as f64 / 120.0);
+            assert_eq!(
+                g["start_s"].as_f64().unwrap(),
+                n("start_frame") as f64 / 120.0
+            );
+            assert_eq!(
+                g["end_s"].as_f64().unwrap(),
+                (n("end_frame") + 1) as f64 / 120.0
+            );
             for t in n("start_frame_30")..=n("end_frame_30") {
-                let code = features
-                    .iter()
-                    .enumerate()
-                    .fold(0u64, |c, (i, f)| c | ((rows[t as usize] >> (f - 1)) & 1) << i);
+                let code = features.iter().enumerate().fold(0u64, |c, (i, f)| {
+                    c | ((rows[t as usize] >> (f - 1)) & 1) << i
+                });
                 assert_eq!(n("code"), code, "30 Hz frame {t} of {g}");
             }
             (next, next_30) = (n("end_frame") + 1, n("end_frame_30") + 1);
@@ -1535,11 +1611,19 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     let t = app.wait_task(t["id"].as_str().unwrap()).await;
     let id = t["motion_ids"][0].as_str().unwrap().to_string();
     let uri = format!("/v1/motions/{id}");
-    let (s, m) = app.patch(&uri, r#"{"label": " jump ", "name": "first jump"}"#).await;
+    let (s, m) = app
+        .patch(&uri, r#"{"label": " jump ", "name": "first jump"}"#)
+        .await;
     assert_eq!(s, StatusCode::OK, "{m}");
-    assert_eq!((m["label"].as_str(), m["name"].as_str()), (Some("jump"), Some("first jump")));
+    assert_eq!(
+        (m["label"].as_str(), m["name"].as_str()),
+        (Some("jump"), Some("first jump"))
+    );
     assert_eq!(app.get(&uri).await.1, m);
-    assert_eq!(ids_of(&app.get("/v1/motions?label=jump").await.1), [id.clone()]);
+    assert_eq!(
+        ids_of(&app.get("/v1/motions?label=jump").await.1),
+        [id.clone()]
+    );
     assert_eq!(app.get("/v1/motions?label=synthetic").await.1["total"], 0);
     // Query hits carry the new name.
     let q = serde_json::json!({"example": {"motion_id": id}, "mode": "fuzzy"});
@@ -1550,25 +1634,58 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     assert_eq!(r["hits"][0]["name"], "first jump", "{r}");
     // Refused, changing nothing.
     for (body, status, code) in [
-        (r#"{"name": ""}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
-        (r#"{"name": "   "}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
-        (r#"{"name": null}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
-        (r#"{"label": ""}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
-        (r#"{"lable": "x"}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
-        (r#"{"label": 3}"#, StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+        (
+            r#"{"name": ""}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_field",
+        ),
+        (
+            r#"{"name": "   "}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_field",
+        ),
+        (
+            r#"{"name": null}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_field",
+        ),
+        (
+            r#"{"label": ""}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_field",
+        ),
+        (
+            r#"{"lable": "x"}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_field",
+        ),
+        (
+            r#"{"label": 3}"#,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_field",
+        ),
     ] {
         let (s, e) = app.patch(&uri, body).await;
         assert_eq!((s, e["code"].as_str()), (status, Some(code)), "{body}: {e}");
     }
     let long = format!(r#"{{"name": "{}"}}"#, "n".repeat(1025));
-    assert_eq!(app.patch(&uri, &long).await.0, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(
+        app.patch(&uri, &long).await.0,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
     let (s, e) = app.patch("/v1/motions/m-none", r#"{"name": "x"}"#).await;
-    assert_eq!((s, e["code"].as_str()), (StatusCode::NOT_FOUND, Some("not_found")));
+    assert_eq!(
+        (s, e["code"].as_str()),
+        (StatusCode::NOT_FOUND, Some("not_found"))
+    );
     assert_eq!(app.get(&uri).await.1, m, "a refused patch changes nothing");
     // `{}` changes nothing; `null` removes the label.
     assert_eq!(app.patch(&uri, "{}").await.1, m);
     let (_, m) = app.patch(&uri, r#"{"label": null}"#).await;
-    assert_eq!((m["label"].clone(), m["name"].as_str()), (Value::Null, Some("first jump")));
+    assert_eq!(
+        (m["label"].clone(), m["name"].as_str()),
+        (Value::Null, Some("first jump"))
+    );
     let (s, m) = app.patch(&uri, r#"{"label": "hop"}"#).await;
     assert_eq!(s, StatusCode::OK, "{m}");
 
@@ -1577,7 +1694,10 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     drop(app);
     let app = open(&cfg);
     assert_eq!(app.get(&uri).await.1, m);
-    assert_eq!(ids_of(&app.get("/v1/motions?label=hop").await.1), [id.clone()]);
+    assert_eq!(
+        ids_of(&app.get("/v1/motions?label=hop").await.1),
+        [id.clone()]
+    );
     app.engine.shutdown().unwrap();
     drop(app);
 
@@ -1587,10 +1707,19 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     let app = open(&cfg);
     let (s, after) = app.get(&uri).await;
     assert_eq!(s, StatusCode::OK, "{after}");
-    assert_eq!((after["label"].as_str(), after["name"].as_str()), (Some("hop"), Some("first jump")));
-    assert_eq!(ids_of(&app.get("/v1/motions?label=hop").await.1), [id.clone()]);
+    assert_eq!(
+        (after["label"].as_str(), after["name"].as_str()),
+        (Some("hop"), Some("first jump"))
+    );
+    assert_eq!(
+        ids_of(&app.get("/v1/motions?label=hop").await.1),
+        [id.clone()]
+    );
     // Patched again after the rebuild, deleted: gone from the files too.
-    assert_eq!(app.patch(&uri, r#"{"name": "again"}"#).await.0, StatusCode::OK);
+    assert_eq!(
+        app.patch(&uri, r#"{"name": "again"}"#).await.0,
+        StatusCode::OK
+    );
     assert_eq!(app.delete(&uri).await.0, StatusCode::NO_CONTENT);
     app.engine.shutdown().unwrap();
     drop(app);

@@ -393,10 +393,7 @@ async fn backup_and_restore_give_back_the_same_store() {
     let app = App::open(App::config(&new, |_| {}));
     assert_eq!(catalogue(&app.motions().await), before);
     assert_eq!(features_of(&app, &before).await, before_features);
-    assert_eq!(
-        app.get("/v1/templates").await.1["total"].as_u64(),
-        Some(1)
-    );
+    assert_eq!(app.get("/v1/templates").await.1["total"].as_u64(), Some(1));
     app.close().await;
 }
 

@@ -484,7 +484,11 @@ async fn changes_are_seen_by_the_next_request() {
         .post_json("/v1/annotations", json!({"motion_id": a}))
         .await;
     assert_eq!(s, StatusCode::OK, "no templates left: {v}");
-    assert_eq!((v["hits"].clone(), v["curves"].clone()), (json!([]), json!({})), "{v}");
+    assert_eq!(
+        (v["hits"].clone(), v["curves"].clone()),
+        (json!([]), json!({})),
+        "{v}"
+    );
     assert_eq!(app.get("/v1/templates").await.1["results"], json!([]));
 
     // A new motion is retrieved at once (from the index snapshot, or the

@@ -83,7 +83,11 @@ impl utoipa::Modify for NoLicenseObject {
 fn api_routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(motions::upload_motions, motions::list_motions))
-        .routes(routes!(motions::get_motion, motions::update_motion, motions::delete_motion))
+        .routes(routes!(
+            motions::get_motion,
+            motions::update_motion,
+            motions::delete_motion
+        ))
         .routes(routes!(motions::get_features))
         .routes(routes!(motions::get_trajectories))
         .routes(routes!(motions::get_segments))

@@ -8,8 +8,8 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
 use super::extract::{Json, Path, Query};
-use super::AppState;
 use super::page::{MotionPage, PageParams};
+use super::AppState;
 use crate::engine::{NamedFile, TaskView, Upload};
 use crate::store::MotionRecord;
 
@@ -325,7 +325,11 @@ pub async fn update_motion(
     Path(id): Path<String>,
     Json(b): Json<MotionPatch>,
 ) -> ApiResult<Json<MotionRecord>> {
-    let name = b.name.as_deref().map(|n| checked_text("name", n)).transpose()?;
+    let name = b
+        .name
+        .as_deref()
+        .map(|n| checked_text("name", n))
+        .transpose()?;
     let label = match b.label {
         None => None,
         Some(None) => Some(None),

@@ -70,7 +70,10 @@ pub async fn list_skeletons(
     let listing = engine
         .blocking(move || e.list_skeletons(page.offset, page.limit))
         .await??;
-    Ok(Json(SkeletonPage::new(listing.map(SkeletonView::from), page)))
+    Ok(Json(SkeletonPage::new(
+        listing.map(SkeletonView::from),
+        page,
+    )))
 }
 
 /// One stored skeleton.

@@ -1216,10 +1216,18 @@ mod tests {
             })
             .unwrap()
             .unwrap();
-        assert_eq!((changed.id.as_str(), changed.label.as_deref()), ("m1", None));
+        assert_eq!(
+            (changed.id.as_str(), changed.label.as_deref()),
+            ("m1", None)
+        );
         assert_eq!(s.motion("m1").unwrap().unwrap(), changed);
         assert_eq!(s.motion_origin("m1").unwrap(), (2, Some("t1".into())));
-        let want = vec![("renamed".to_string(), None, "k1".to_string(), Some("t1".to_string()))];
+        let want = vec![(
+            "renamed".to_string(),
+            None,
+            "k1".to_string(),
+            Some("t1".to_string()),
+        )];
         assert_eq!(labels(&s), want);
         // Nothing changed: no group written.
         s.update_motion("m1", |_| {}).unwrap();
