@@ -1622,7 +1622,7 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     assert_eq!(app.get(&uri).await.1, m);
     assert_eq!(
         ids_of(&app.get("/v1/motions?label=jump").await.1),
-        [id.clone()]
+        std::slice::from_ref(&id)
     );
     assert_eq!(app.get("/v1/motions?label=synthetic").await.1["total"], 0);
     // Query hits carry the new name.
@@ -1696,7 +1696,7 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     assert_eq!(app.get(&uri).await.1, m);
     assert_eq!(
         ids_of(&app.get("/v1/motions?label=hop").await.1),
-        [id.clone()]
+        std::slice::from_ref(&id)
     );
     app.engine.shutdown().unwrap();
     drop(app);
@@ -1713,7 +1713,7 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     );
     assert_eq!(
         ids_of(&app.get("/v1/motions?label=hop").await.1),
-        [id.clone()]
+        std::slice::from_ref(&id)
     );
     // Patched again after the rebuild, deleted: gone from the files too.
     assert_eq!(

@@ -336,20 +336,21 @@ pub fn parse_c3d_with(
     let word = if integer { 2 } else { 4 };
     let point_bytes = 4 * word;
     let frame_bytes = n_points * point_bytes + analog * word;
-    let n_frames = if frame_bytes == 0 {
-        declared
-    } else {
-        let avail = (bytes.len() - doff) / frame_bytes;
-        if avail < declared {
-            warnings.push(ctx.warning(
-                0,
-                format!(
+    // no point and no analog word: frames take no bytes, the header's count stands
+    let n_frames = match (bytes.len() - doff).checked_div(frame_bytes) {
+        None => declared,
+        Some(avail) => {
+            if avail < declared {
+                warnings.push(ctx.warning(
+                    0,
+                    format!(
                     "byte {}: the file ends after {avail} of its {declared} frames; {avail} kept",
                     doff + avail * frame_bytes
                 ),
-            ));
+                ));
+            }
+            avail.min(declared)
         }
-        avail.min(declared)
     };
 
     // Labels.
