@@ -745,7 +745,7 @@ impl Engine {
     ///
     /// With `negatives` (ranges of motions of other classes), the
     /// template's own threshold τ_c is calibrated
-    /// ([`crate::templates::calibrate`]): leave one performer out, where the
+    /// ([`mod@crate::templates::calibrate`]): leave one performer out, where the
     /// performer of an example is its motion's skeleton (an ASF is one
     /// actor's; a BVH file is its own). Its cells are the same with or
     /// without. The DTW cells of calibration (learning per fold, matching

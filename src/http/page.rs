@@ -1,7 +1,7 @@
 //! The one paging shape of every list (`GET /v1/motions`, `/v1/tasks`,
 //! `/v1/templates`, `/v1/skeletons`): the query parameters `offset` and
 //! `limit` ([`PageParams`]), and an answer object `{results, offset, limit,
-//! total}` declared once ([`page_type!`]) and named per item type
+//! total}` declared once (`page_type!`) and named per item type
 //! ([`MotionPage`], [`TaskPage`], [`TemplatePage`], [`SkeletonPage`]), so
 //! that generated SDKs get one named model per list with the same fields.
 

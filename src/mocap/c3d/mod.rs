@@ -1,5 +1,5 @@
 //! C3D marker files: the reader ([`parse_c3d`]), the loaded markers
-//! ([`MarkerMotion`]) and a writer ([`write`]) for tests, benchmarks and export.
+//! ([`MarkerMotion`]) and a writer ([`mod@write`]) for tests, benchmarks and export.
 //!
 //! The format follows *The C3D File Format User Guide* (Motion Lab Systems,
 //! 2008; c3d.org), cross-checked against ezc3d (PyPI) and the `c3d` Python
