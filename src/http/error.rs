@@ -242,6 +242,17 @@ pub fn invalid_field(message: impl Into<String>) -> ApiError {
     ApiError::new(ErrorCode::InvalidField, message)
 }
 
+/// A request's `limit`: `default` when absent, else `1..=max` or 422
+/// `invalid_field` (never clamped). Every list and every ranked answer
+/// checks its limit here.
+pub fn check_limit(limit: Option<usize>, default: usize, max: usize) -> ApiResult<usize> {
+    match limit {
+        None => Ok(default),
+        Some(l) if (1..=max).contains(&l) => Ok(l),
+        Some(l) => Err(invalid_field(format!("limit {l} is not in 1..={max}"))),
+    }
+}
+
 /// The generic answer to a 5xx whose cause went to the log.
 pub(crate) fn internal() -> ApiError {
     ApiError::new(ErrorCode::Internal, "internal error; see the server log")

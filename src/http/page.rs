@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{ApiError, ApiResult, ErrorCode};
+use super::error::{check_limit, ApiResult};
 use super::skeletons::SkeletonView;
 use crate::engine::templates::TemplateRecord;
 use crate::engine::{Listing, TaskView};
@@ -46,16 +46,9 @@ impl PageParams {
     /// The paging asked for, or 422 `invalid_field` for a `limit` outside
     /// `1..=1000`.
     pub fn checked(self) -> ApiResult<Paging> {
-        let limit = self.limit.unwrap_or(DEFAULT_LIMIT);
-        if !(1..=MAX_LIMIT).contains(&limit) {
-            return Err(ApiError::new(
-                ErrorCode::InvalidField,
-                format!("limit {limit}: a page holds 1 to {MAX_LIMIT} items"),
-            ));
-        }
         Ok(Paging {
             offset: self.offset,
-            limit,
+            limit: check_limit(self.limit, DEFAULT_LIMIT, MAX_LIMIT)?,
         })
     }
 }

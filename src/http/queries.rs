@@ -172,11 +172,7 @@ pub(crate) async fn answer(engine: &AppState, body: QueryBody) -> ApiResult<Quer
         }
     };
     let dtw_rerank = body.rank.unwrap_or_default() == Rank::Dtw;
-    let limit = match body.limit {
-        None => 50,
-        Some(l @ 1..=10_000) => l,
-        Some(l) => return Err(invalid(format!("limit {l} is not in 1..=10000"))),
-    };
+    let limit = super::error::check_limit(body.limit, 50, 10_000)?;
     let progression = match &body.progression {
         Some(steps) => steps
             .iter()

@@ -199,11 +199,7 @@ pub async fn retrieve(
 ) -> ApiResult<Json<RetrieveResult>> {
     let t0 = std::time::Instant::now();
     let tau = check_tau(b.tau)?;
-    let limit = match b.limit {
-        None => 100,
-        Some(l @ 1..=100_000) => l,
-        Some(l) => return Err(invalid_field(format!("limit {l} is not in 1..=100000"))),
-    };
+    let limit = super::error::check_limit(b.limit, 100, 100_000)?;
     let keyframes = b.preselect.unwrap_or_default() == Preselect::Keyframes;
     let e = engine.clone();
     let (tau, hits, cells_computed, cells_total) = engine
