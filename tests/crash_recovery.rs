@@ -310,6 +310,7 @@ fn full_disk_episodes_with_restarts_lose_nothing_acknowledged() {
     let data = disk.path().join("store");
     let c = client();
     let mut acked: Vec<(String, usize, usize)> = Vec::new();
+    let mut labels = std::collections::BTreeMap::new();
     let mut next = 0usize;
     let episodes = rounds("RELMO_DISK_EPISODES", 3);
     let mut size = 24;
@@ -334,18 +335,34 @@ fn full_disk_episodes_with_restarts_lose_nothing_acknowledged() {
             }
         }
         assert!(full, "episode {episode}: the disk never filled");
-        // Stop it (both ways), then fill the rest of the disk as another
-        // program would, and restart on the full disk: it must refuse to
-        // open and change nothing.
-        s.signal(if episode % 2 == 0 { "TERM" } else { "KILL" });
-        s.wait_exit(Duration::from_secs(30));
-        drop(s);
+        // A relabel on the nearly full disk: answered 200 (then kept) or
+        // 507 (then nothing changed).
+        let first = first_motion(&c, &s.base);
+        relabel(
+            &c,
+            &s.base,
+            &first,
+            &format!("near-full-{episode}"),
+            &mut labels,
+        );
+        // Another program fills the rest of the disk while the server runs:
+        // a relabel is refused with 507 and changes nothing.
         let filler = disk.path().join("filler");
         let _ = Command::new("dd")
             .args(["if=/dev/zero", "bs=64k"])
             .arg(format!("of={}", filler.display()))
             .stderr(Stdio::null())
             .status();
+        let code = relabel(&c, &s.base, &first, &format!("full-{episode}"), &mut labels);
+        assert_eq!(
+            code, 507,
+            "episode {episode}: a relabel on a full disk answered {code}"
+        );
+        // Stop it (both ways) and restart on the full disk: it must refuse
+        // to open and change nothing.
+        s.signal(if episode % 2 == 0 { "TERM" } else { "KILL" });
+        s.wait_exit(Duration::from_secs(30));
+        drop(s);
         let before = snapshot(&data);
         let out = Command::new(env!("CARGO_BIN_EXE_relmo"))
             .args(["serve", "--addr", "127.0.0.1:0", "--data-dir"])
@@ -363,5 +380,53 @@ fn full_disk_episodes_with_restarts_lose_nothing_acknowledged() {
         disk.resize(size);
         let s = Server::start_with(&data, SMALL_FREE);
         check_nothing_lost(&c, &s.base, &acked);
+        for (id, label) in &labels {
+            let (code, m) = get(&c, format!("{}/v1/motions/{id}", s.base));
+            assert_eq!(code, 200, "{m}");
+            assert_eq!(m["label"], *label, "episode {episode}: motion {id}'s label");
+        }
     }
+}
+
+/// The id of the catalogue's first motion.
+fn first_motion(c: &reqwest::blocking::Client, base: &str) -> String {
+    let (code, p) = get(c, format!("{base}/v1/motions?limit=1"));
+    assert_eq!(code, 200, "{p}");
+    p["results"][0]["id"].as_str().unwrap().to_string()
+}
+
+/// PATCHes motion `id`'s label; on 200 records it in `labels` (what every
+/// later restart must show), on 507 checks that nothing changed. Returns
+/// the status.
+fn relabel(
+    c: &reqwest::blocking::Client,
+    base: &str,
+    id: &str,
+    label: &str,
+    labels: &mut std::collections::BTreeMap<String, Value>,
+) -> u16 {
+    let (_, before) = get(c, format!("{base}/v1/motions/{id}"));
+    let r = c
+        .patch(format!("{base}/v1/motions/{id}"))
+        .json(&serde_json::json!({ "label": label }))
+        .send()
+        .unwrap();
+    let code = r.status().as_u16();
+    let body: Value = r.json().unwrap();
+    match code {
+        200 => {
+            assert_eq!(body["label"], label, "{body}");
+            labels.insert(id.to_string(), Value::from(label));
+        }
+        507 => {
+            assert_eq!(body["code"], "insufficient_storage", "{body}");
+            let (_, after) = get(c, format!("{base}/v1/motions/{id}"));
+            assert_eq!(
+                after["label"], before["label"],
+                "a refused relabel changed the label"
+            );
+        }
+        other => panic!("a relabel answered {other}: {body}"),
+    }
+    code
 }

@@ -369,15 +369,67 @@ impl Files {
         &self,
         records: impl Iterator<Item = &'a Sidecar>,
     ) -> Result<u64, StoreError> {
+        let bytes = Files::group_lines(records);
+        let seq = self.reserve_group();
+        self.put_group_at(seq, &bytes)?;
+        Ok(seq)
+    }
+
+    /// Takes the next group sequence number without writing anything: for
+    /// a change that marks its intent ([`Files::put_edit_mark`]) before its
+    /// group is written. A number reserved and never written is a gap in
+    /// the sequence, which nothing minds.
+    pub fn reserve_group(&self) -> u64 {
+        self.next_group.fetch_add(1, Ordering::SeqCst)
+    }
+
+    /// Writes group `seq` (reserved by [`Files::reserve_group`]) from its
+    /// serialised lines, synced.
+    pub fn put_group_at(&self, seq: u64, lines: &[u8]) -> Result<(), StoreError> {
+        let path = self.root.join("records").join(group_name(seq));
+        write_atomic(&path, lines, true)
+    }
+
+    /// The serialised lines of sidecars, as [`Files::put_group_at`] takes them.
+    pub fn group_lines<'a>(records: impl Iterator<Item = &'a Sidecar>) -> Vec<u8> {
         let mut bytes = Vec::new();
         for r in records {
             serde_json::to_writer(&mut bytes, r).expect("sidecars serialise");
             bytes.push(b'\n');
         }
-        let seq = self.next_group.fetch_add(1, Ordering::SeqCst);
-        let path = self.root.join("records").join(group_name(seq));
-        write_atomic(&path, &bytes, true)?;
-        Ok(seq)
+        bytes
+    }
+
+    /// Removes group `seq` (durably; a group already gone is not an error):
+    /// the undo of an edit whose transaction did not happen.
+    pub fn remove_group(&self, seq: u64) -> Result<(), StoreError> {
+        remove_durably(&self.root.join("records").join(group_name(seq)))
+    }
+
+    fn edit_mark_path(&self, id: &str) -> Result<PathBuf, StoreError> {
+        if !is_id(id) {
+            return Err(StoreError::Corrupt(format!("record id \"{id}\"")));
+        }
+        Ok(self.root.join("records").join(format!("{id}.editing")))
+    }
+
+    /// Marks, durably, that motion `id` is being edited through group `seq`
+    /// (`records/<id>.editing`, holding `seq`), before that group is
+    /// written; [`Files::remove_edit_mark`] clears it once the edit's
+    /// transaction is durable. A mark found at open is an interrupted edit
+    /// (`Store::open` settles it).
+    pub fn put_edit_mark(&self, id: &str, seq: u64) -> Result<(), StoreError> {
+        write_atomic(&self.edit_mark_path(id)?, seq.to_string().as_bytes(), true)
+    }
+
+    /// Removes motion `id`'s edit mark (durably).
+    pub fn remove_edit_mark(&self, id: &str) -> Result<(), StoreError> {
+        remove_durably(&self.edit_mark_path(id)?)
+    }
+
+    /// Every edit mark: `(motion id, group)`, in id order.
+    pub fn edit_marks(&self) -> Result<Vec<(String, u64)>, StoreError> {
+        self.marks(".editing")
     }
 
     /// The sequence number the next group will have: a tombstone written
@@ -422,17 +474,34 @@ impl Files {
 
     /// Every motion tombstone: `(motion id, group)`.
     pub fn tombstones(&self) -> Result<Vec<(String, u64)>, StoreError> {
+        self.marks(".deleted")
+    }
+
+    /// The `records/<id><suffix>` files that hold a group number (tombstones,
+    /// edit marks): `(id, group)`, in id order.
+    fn marks(&self, suffix: &str) -> Result<Vec<(String, u64)>, StoreError> {
         let dir = self.root.join("records");
         let mut out = Vec::new();
         for e in std::fs::read_dir(&dir).map_err(io(&dir))? {
             let e = e.map_err(io(&dir))?;
             let name = e.file_name().to_string_lossy().into_owned();
-            let Some(id) = name.strip_suffix(".deleted") else {
+            let Some(id) = name.strip_suffix(suffix) else {
                 continue;
             };
-            if let Some(g) = self.tombstone(id)? {
-                out.push((id.to_string(), g));
+            if !is_id(id) {
+                continue;
             }
+            let path = dir.join(&name);
+            let text = match std::fs::read_to_string(&path) {
+                Ok(t) => t,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(e) => return Err(StoreError::from_io(&path, e)),
+            };
+            let g = text
+                .trim()
+                .parse()
+                .map_err(|_| StoreError::Corrupt(format!("records/{name}: \"{}\"", text.trim())))?;
+            out.push((id.to_string(), g));
         }
         out.sort();
         Ok(out)

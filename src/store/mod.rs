@@ -44,6 +44,10 @@ pub use files::{Files, RecordEntry, Sidecar};
 /// The store format this build writes. Older formats are migrated at open.
 pub const FORMAT_VERSION: u32 = 3;
 
+/// Bytes an edit of a motion's record must find free beyond what it writes
+/// and `store.min_free_mb` (sled's log grows by more than the record).
+const EDIT_SPACE: u64 = 1 << 16;
+
 /// Errors of the storage layer. Their messages may name server paths: the
 /// HTTP layer logs them and answers without them.
 #[derive(Debug, thiserror::Error)]
@@ -399,6 +403,7 @@ impl Store {
         migrate::run(&store)?;
         if live {
             store.finish_interrupted_deletes()?;
+            store.finish_interrupted_edits()?;
         }
         Ok(store)
     }
@@ -620,9 +625,14 @@ impl Store {
     /// the changed sidecar goes to a group file of its own (synced), which
     /// supersedes the motion's earlier sidecars (the files list a motion
     /// from its latest group), then the record and its group are one
-    /// transaction, flushed. A crash between the two leaves the old record
-    /// in sled and the new one in the files: the change was not
-    /// acknowledged, and sending it again (or a rebuild) completes it.
+    /// transaction, flushed. The group's number is written first as an edit
+    /// mark (`records/<id>.editing`), removed once the transaction is
+    /// durable: an edit a crash (or a full disk) interrupts before its
+    /// transaction is undone (its group file removed) when the store next
+    /// opens, or at once when its commit fails, so the files never say
+    /// what the catalogue does not; the change was not acknowledged, and
+    /// sending it again makes it. Below `store.min_free_mb` free (plus what
+    /// it writes) it is refused before writing anything.
     /// The caller serialises it with deletes and uploads of the motion.
     /// Returns the record as it is now, `None` when absent; an edit that
     /// changes nothing writes nothing.
@@ -665,19 +675,59 @@ impl Store {
             skeleton_blob,
             task: task.clone(),
         };
-        let group = self.files.put_group(std::iter::once(&sidecar))?;
+        let lines = Files::group_lines(std::iter::once(&sidecar));
+        let rbytes = json(&rec);
+        // The group, its record and the mark, with room to spare for sled.
+        self.ensure_space(2 * (lines.len() + rbytes.len()) as u64 + EDIT_SPACE)?;
+        let group = self.files.reserve_group();
+        self.files.put_edit_mark(id, group)?;
         let mut gbytes = group.to_be_bytes().to_vec();
         gbytes.extend_from_slice(task.as_deref().unwrap_or("").as_bytes());
-        let rbytes = json(&rec);
-        (&self.trees.motions, &self.trees.groups)
-            .transaction(|(m, g)| {
-                m.insert(id.as_bytes(), rbytes.as_slice())?;
-                g.insert(id.as_bytes(), gbytes.as_slice())?;
-                Ok::<(), ConflictableTransactionError<()>>(())
-            })
-            .map_err(storage)?;
-        self.flush()?;
-        Ok(Some(rec))
+        let committed = self.files.put_group_at(group, &lines).and_then(|()| {
+            (&self.trees.motions, &self.trees.groups)
+                .transaction(|(m, g)| {
+                    m.insert(id.as_bytes(), rbytes.as_slice())?;
+                    g.insert(id.as_bytes(), gbytes.as_slice())?;
+                    Ok::<(), ConflictableTransactionError<()>>(())
+                })
+                .map_err(storage)?;
+            self.flush()
+        });
+        match committed {
+            Ok(()) => {
+                self.files.remove_edit_mark(id)?;
+                Ok(Some(rec))
+            }
+            Err(e) => {
+                // Undone now if its transaction did not happen; otherwise
+                // (only its flush failed) the mark stays, and the next open
+                // settles the edit by what sled kept.
+                if self.motion_origin(id).is_ok_and(|(g, _)| g != group) {
+                    let _ = self.settle_edit(id, group);
+                }
+                Err(e)
+            }
+        }
+    }
+
+    /// Settles an edit through `group` that did not finish (its mark is on
+    /// disk): when the catalogue does not hold the motion at `group` (the
+    /// transaction did not happen), the group file goes, so the files say
+    /// what the catalogue says; then the mark goes. Run at open for every
+    /// mark, and by [`Store::update_motion`] when its commit fails.
+    fn settle_edit(&self, id: &str, group: u64) -> Result<(), StoreError> {
+        if self.motion_origin(id)?.0 != group {
+            self.files.remove_group(group)?;
+        }
+        self.files.remove_edit_mark(id)
+    }
+
+    /// Settles the edits a crash interrupted ([`Store::settle_edit`]).
+    fn finish_interrupted_edits(&self) -> Result<(), StoreError> {
+        for (id, group) in self.files.edit_marks()? {
+            self.settle_edit(&id, group)?;
+        }
+        Ok(())
     }
 
     /// Every motion's index document: `(motion id, the engine's bytes)`.
@@ -1239,6 +1289,94 @@ mod tests {
         assert_eq!(labels(&s), want);
         assert!(s.delete_motion("m1", |_| false).unwrap());
         assert_eq!(labels(&s), vec![]);
+    }
+
+    /// An edit of m1's label to "jump" stopped at crash point `stop` (0:
+    /// after its mark; 1: after its group file; 2: after its transaction,
+    /// flushed, before the mark's removal), then the store reopened: the
+    /// catalogue's record of m1 and the files' (what a rebuild reads) must
+    /// agree, and no mark may stay. Returns m1's label.
+    fn edit_stopped_at(stop: usize) -> Option<String> {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(dir.path()).unwrap();
+            let blob = s.put_blob(b"bytes").unwrap();
+            s.insert_motion(&rec("m1", &blob), "k1", None, Some("t1"), &feats())
+                .unwrap();
+            let mut new = rec("m1", &blob);
+            new.label = Some("jump".into());
+            let sidecar = Sidecar::Motion {
+                record: Box::new(new.clone()),
+                content_key: "k1".into(),
+                skeleton_blob: None,
+                task: Some("t1".into()),
+            };
+            // The steps of `update_motion`, as far as `stop`.
+            let group = s.files().reserve_group();
+            s.files().put_edit_mark("m1", group).unwrap();
+            if stop >= 1 {
+                let lines = Files::group_lines(std::iter::once(&sidecar));
+                s.files().put_group_at(group, &lines).unwrap();
+            }
+            if stop >= 2 {
+                let mut g = group.to_be_bytes().to_vec();
+                g.extend_from_slice(b"t1");
+                s.trees.motions.insert("m1", json(&new)).unwrap();
+                s.trees.groups.insert("m1", g).unwrap();
+                s.flush().unwrap();
+            }
+        }
+        let s = Store::open(dir.path()).unwrap();
+        assert_eq!(s.files().edit_marks().unwrap(), vec![]);
+        let sled_label = s.motion("m1").unwrap().unwrap().label;
+        let files_label: Vec<Option<String>> = s
+            .files()
+            .records()
+            .unwrap()
+            .into_iter()
+            .filter_map(|(_, r)| match r {
+                Ok(Sidecar::Motion { record, .. }) => Some(record.label),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(files_label, vec![sled_label.clone()], "stopped at {stop}");
+        // Opening again changes nothing more.
+        drop(s);
+        let s = Store::open(dir.path()).unwrap();
+        assert_eq!(s.motion("m1").unwrap().unwrap().label, sled_label);
+        sled_label
+    }
+
+    #[test]
+    fn an_edit_interrupted_at_any_point_leaves_files_and_catalogue_agreeing() {
+        assert_eq!(edit_stopped_at(0).as_deref(), Some("walk"));
+        assert_eq!(edit_stopped_at(1).as_deref(), Some("walk"));
+        assert_eq!(edit_stopped_at(2).as_deref(), Some("jump"));
+    }
+
+    #[test]
+    fn an_edit_refused_for_space_writes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Store::open_with(dir.path(), OpenOptions { min_free_mb: 1 }).unwrap();
+        let blob = s.put_blob(b"bytes").unwrap();
+        s.insert_motion(&rec("m1", &blob), "k1", None, None, &feats())
+            .unwrap();
+        let before = s.files().next_group();
+        // Pretend the disk is nearly full: more must stay free than it has.
+        let s = Store {
+            min_free: u64::MAX / 2,
+            ..s
+        };
+        let err = s
+            .update_motion("m1", |r| r.label = Some("jump".into()))
+            .unwrap_err();
+        assert!(err.is_no_space(), "{err}");
+        assert_eq!(s.files().next_group(), before);
+        assert_eq!(s.files().edit_marks().unwrap(), vec![]);
+        assert_eq!(
+            s.motion("m1").unwrap().unwrap().label.as_deref(),
+            Some("walk")
+        );
     }
 
     #[test]
