@@ -742,6 +742,9 @@ async fn templates_learn_annotate_classify_retrieve() {
     assert_eq!(s, StatusCode::CREATED, "{tpl}");
     let tid = tpl["id"].as_str().unwrap().to_string();
     assert_eq!(tpl["template"]["fps"], 30.0);
+    // Uncalibrated (one example, no negatives): its own τ is the fixed 0.1.
+    assert_eq!(tpl["tau"], 0.1, "{tpl}");
+    assert!(tpl["calibration_reason"].is_string(), "{tpl}");
     // no negatives: not calibrated, and the answer says why
     assert_eq!(tpl["template"]["calibration"], Value::Null, "{tpl}");
     assert!(
@@ -791,6 +794,10 @@ async fn templates_learn_annotate_classify_retrieve() {
         .await;
     assert_eq!(s, StatusCode::OK, "{a}");
     assert_eq!(a["curves"]["stick"].as_array().unwrap().len(), 3);
+    // The curves' rate is named as theirs, never a bare `fps` that a client
+    // could take for the motion's.
+    assert_eq!(a["curve_fps"], 30.0, "{a}");
+    assert!(a.get("fps").is_none(), "{a}");
     assert!(
         a["hits"]
             .as_array()

@@ -506,7 +506,7 @@ pub fn run_classify(a: &ClassifyArgs) -> anyhow::Result<()> {
     print_json(&json!({ "label": label, "ranking": ranking }))
 }
 
-/// Runs `relmo annotate`: prints `{"fps", "curves", "taus", "hits", "segments"}`;
+/// Runs `relmo annotate`: prints `{"curve_fps", "curves", "taus", "hits", "segments"}`;
 /// hit frames are native frames of the motion, with seconds beside them.
 pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
     if let Some(t) = a.tau {
@@ -560,7 +560,7 @@ pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
         .map(|(m, &t)| (m.name().to_string(), json!(t)))
         .collect();
     print_json(&json!({
-        "fps": f.fps(),
+        "curve_fps": f.fps(),
         "native_fps": motion.fps(),
         "competitive": !a.no_competition,
         "taus": tau_map,

@@ -64,7 +64,7 @@ pub enum Error {
 }
 
 /// One uploaded file that failed, for error details.
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct FileError {
     /// The file's name.
     pub file: String,

@@ -235,7 +235,7 @@ pub struct QueryRequest {
 }
 
 /// One hit of a query.
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct QueryHit {
     /// The motion.
     pub motion_id: String,
@@ -254,7 +254,7 @@ pub struct QueryHit {
 }
 
 /// The answer to a query.
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct QueryResult {
     /// Hits, best first, at most `limit`.
     pub hits: Vec<QueryHit>,

@@ -24,7 +24,7 @@ use super::Error;
 use crate::store::{now_s, Store, StoreError};
 
 /// Where a task is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TaskState {
     /// Waiting to run.
@@ -38,7 +38,7 @@ pub enum TaskState {
 }
 
 /// Progress of a task.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Progress {
     /// Items finished.
     pub done: usize,
@@ -49,7 +49,7 @@ pub struct Progress {
 }
 
 /// A task as the API shows it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TaskView {
     /// Task id.
     pub id: String,
@@ -64,7 +64,6 @@ pub struct TaskView {
     /// Uploads that were already stored, by their existing id.
     pub duplicates: Vec<String>,
     /// Items that failed.
-    #[schema(value_type = Vec<FileError>)]
     pub errors: Vec<FileErrorRecord>,
     /// When it was enqueued (seconds since the Unix epoch).
     pub enqueued_at: u64,

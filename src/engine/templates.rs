@@ -53,7 +53,7 @@ use crate::templates::{
 };
 
 /// A stored template.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TemplateRecord {
     /// Template id.
     pub id: String,
@@ -62,7 +62,6 @@ pub struct TemplateRecord {
     /// Quantisation threshold δ used for matching (default 0.1).
     pub delta: f64,
     /// The real-valued MT: `{"name", "features", "fps": 30, "matrix": [[f values] per column], "weights"}`.
-    #[schema(value_type = Object)]
     pub template: TemplateJson,
     /// The examples it was learnt from.
     pub examples: Vec<ExampleRef>,
@@ -77,7 +76,7 @@ pub struct TemplateRecord {
 
 /// A range of a stored motion: native frames or seconds (not both for one
 /// bound), the whole motion by default ([`FrameRange`] resolves it).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExampleRef {
     /// The motion.
@@ -90,11 +89,9 @@ pub struct ExampleRef {
     pub to_frame: Option<usize>,
     /// Or the start in seconds (≥ 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0)]
     pub from_s: Option<f64>,
     /// Or the end in seconds (≥ 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0)]
     pub to_s: Option<f64>,
 }
 
@@ -131,7 +128,7 @@ impl ExampleRef {
 }
 
 /// One hit of a template in a motion.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize)]
 pub struct TemplateHit {
     /// The class (template name).
     pub label: String,
@@ -156,7 +153,7 @@ pub struct TemplateHit {
 }
 
 /// One class of a classification.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize)]
 pub struct ClassRank {
     /// The class (template name).
     pub label: String,
@@ -170,7 +167,7 @@ pub struct ClassRank {
 }
 
 /// A classification: the open-set label and the ranking of every class.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Classification {
     /// The lowest-cost class that reaches its own threshold, or null (none
     /// of these): no class reaches it, or (competitive) another class has
@@ -185,7 +182,7 @@ pub struct Classification {
 }
 
 /// Δ curves and hits of one motion against several templates.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize)]
 pub struct AnnotationResult {
     /// Frame rate of the curves (30 / step).
     pub fps: f64,

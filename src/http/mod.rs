@@ -18,6 +18,7 @@ pub mod skeletons;
 pub mod tasks;
 pub mod templates;
 pub mod ui;
+pub mod wire;
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;

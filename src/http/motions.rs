@@ -9,9 +9,9 @@ use utoipa::{IntoParams, ToSchema};
 use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
 use super::extract::{Json, Path, Query};
 use super::page::{MotionPage, PageParams};
+use super::wire::{Motion, Task};
 use super::AppState;
-use crate::engine::{NamedFile, TaskView, Upload};
-use crate::store::MotionRecord;
+use crate::engine::{NamedFile, Upload};
 
 /// The multipart form of `POST /v1/motions`.
 #[derive(Debug, ToSchema)]
@@ -74,7 +74,7 @@ fn multipart_err(e: axum::extract::multipart::MultipartError) -> ApiError {
     tag = "motions",
     request_body(content = UploadForm, content_type = "multipart/form-data"),
     responses(
-        (status = 202, description = "Accepted: the task storing the motions", body = TaskView,
+        (status = 202, description = "Accepted: the task storing the motions", body = Task,
             headers(("Location" = String, description = "The task: `/v1/tasks/{id}`"))),
         CommonErrors
     )
@@ -123,7 +123,7 @@ pub async fn upload_motions(
     match engine.ingest(up).await {
         Ok(task) => {
             let at = super::location("/v1/tasks", &task.id);
-            (StatusCode::ACCEPTED, at, Json(task)).into_response()
+            (StatusCode::ACCEPTED, at, Json(Task::from(task))).into_response()
         }
         Err(e) => ApiError::from(e).into_response(),
     }
@@ -254,12 +254,12 @@ pub async fn list_motions(
 
 /// One motion's catalogue record.
 #[utoipa::path(get, path = "/v1/motions/{id}", tag = "motions", params(("id" = String, Path, description = "Motion id")),
-    responses((status = 200, description = "The motion", body = MotionRecord), CommonErrors))]
+    responses((status = 200, description = "The motion", body = Motion), CommonErrors))]
 pub async fn get_motion(
     State(engine): State<AppState>,
     Path(id): Path<String>,
-) -> ApiResult<Json<MotionRecord>> {
-    Ok(Json(engine.motion(&id)?))
+) -> ApiResult<Json<Motion>> {
+    Ok(Json(engine.motion(&id)?.into()))
 }
 
 /// Most bytes of a motion's name or label.
@@ -319,12 +319,12 @@ fn checked_text(field: &str, text: &str) -> ApiResult<String> {
 /// label is 422 `invalid_field`.
 #[utoipa::path(patch, path = "/v1/motions/{id}", tag = "motions", params(("id" = String, Path, description = "Motion id")),
     request_body = MotionPatch,
-    responses((status = 200, description = "The motion as changed", body = MotionRecord), CommonErrors))]
+    responses((status = 200, description = "The motion as changed", body = Motion), CommonErrors))]
 pub async fn update_motion(
     State(engine): State<AppState>,
     Path(id): Path<String>,
     Json(b): Json<MotionPatch>,
-) -> ApiResult<Json<MotionRecord>> {
+) -> ApiResult<Json<Motion>> {
     let name = b
         .name
         .as_deref()
@@ -335,7 +335,7 @@ pub async fn update_motion(
         Some(None) => Some(None),
         Some(Some(l)) => Some(Some(checked_text("label", &l)?)),
     };
-    Ok(Json(engine.patch_motion(&id, name, label).await?))
+    Ok(Json(engine.patch_motion(&id, name, label).await?.into()))
 }
 
 /// Delete a motion (its record, features and, unless shared, its file).

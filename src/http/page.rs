@@ -10,9 +10,8 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::error::{check_limit, ApiResult};
 use super::skeletons::SkeletonView;
-use crate::engine::templates::TemplateRecord;
-use crate::engine::{Listing, TaskView};
-use crate::store::MotionRecord;
+use super::wire::{Motion, Task, Template};
+use crate::engine::Listing;
 
 /// The page size when `limit` is not given.
 pub const DEFAULT_LIMIT: usize = 50;
@@ -73,10 +72,11 @@ macro_rules! page_type {
         }
 
         impl $page {
-            /// The page of `listing` asked for with `paging`.
-            pub fn new(listing: Listing<$item>, paging: Paging) -> $page {
+            /// The page of `listing` asked for with `paging`, its items
+            /// converted to the wire type.
+            pub fn new<T: Into<$item>>(listing: Listing<T>, paging: Paging) -> $page {
                 $page {
-                    results: listing.items,
+                    results: listing.items.into_iter().map(Into::into).collect(),
                     offset: paging.offset,
                     limit: paging.limit,
                     total: listing.total,
@@ -88,19 +88,19 @@ macro_rules! page_type {
 
 page_type!(
     /// A page of motions.
-    MotionPage of MotionRecord,
+    MotionPage of Motion,
     "The motions of this page, in id order."
 );
 
 page_type!(
     /// A page of upload tasks.
-    TaskPage of TaskView,
+    TaskPage of Task,
     "The tasks of this page, newest first."
 );
 
 page_type!(
     /// A page of motion templates.
-    TemplatePage of TemplateRecord,
+    TemplatePage of Template,
     "The templates of this page, by name, then id."
 );
 

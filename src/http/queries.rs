@@ -133,7 +133,7 @@ use super::error::invalid_field as invalid;
 /// The same answer as a picture of the hits on a timeline:
 /// `POST /v1/queries.png` or `POST /v1/queries.svg`.
 #[utoipa::path(post, path = "/v1/queries", tag = "queries", request_body = QueryBody,
-    responses((status = 200, description = "Hits, best first", body = QueryResult), CommonErrors))]
+    responses((status = 200, description = "Hits, best first", body = super::wire::QueryResult), CommonErrors))]
 pub async fn run_query(
     State(engine): State<AppState>,
     headers: axum::http::HeaderMap,
@@ -147,7 +147,7 @@ pub async fn run_query(
     let result = answer(&engine, body).await?;
     match picture {
         Some(format) => super::pictures::query_picture(engine, result, pq.width, format).await,
-        None => Ok(Json(result).into_response()),
+        None => Ok(Json(super::wire::QueryResult::from(result)).into_response()),
     }
 }
 

@@ -70,10 +70,7 @@ pub async fn list_skeletons(
     let listing = engine
         .blocking(move || e.list_skeletons(page.offset, page.limit))
         .await??;
-    Ok(Json(SkeletonPage::new(
-        listing.map(SkeletonView::from),
-        page,
-    )))
+    Ok(Json(SkeletonPage::new(listing, page)))
 }
 
 /// One stored skeleton.

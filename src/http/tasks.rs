@@ -5,17 +5,17 @@ use axum::extract::State;
 use super::error::{ApiResult, CommonErrors};
 use super::extract::{Json, Path, Query};
 use super::page::{PageParams, TaskPage};
+use super::wire::Task;
 use super::AppState;
-use crate::engine::TaskView;
 
 /// One task: state, progress, stored motions, errors.
 #[utoipa::path(get, path = "/v1/tasks/{id}", tag = "tasks", params(("id" = String, Path, description = "Task id")),
-    responses((status = 200, description = "The task", body = TaskView), CommonErrors))]
+    responses((status = 200, description = "The task", body = Task), CommonErrors))]
 pub async fn get_task(
     State(engine): State<AppState>,
     Path(id): Path<String>,
-) -> ApiResult<Json<TaskView>> {
-    Ok(Json(engine.tasks().get(&id)?))
+) -> ApiResult<Json<Task>> {
+    Ok(Json(engine.tasks().get(&id)?.into()))
 }
 
 /// List tasks (paged), newest first.

@@ -11,11 +11,8 @@ use super::error::{invalid_field, ApiResult, CommonErrors};
 use super::extract::{Json, Path, Query};
 use super::page::{PageParams, TemplatePage};
 use super::queries::request_deadline;
+use super::wire::{Annotation, Classification, ExampleRef, Template, TemplateHit, TemplateMatrix};
 use super::AppState;
-use crate::engine::templates::{
-    AnnotationResult, Classification, ExampleRef, TemplateHit, TemplateRecord,
-};
-use crate::templates::TemplateJson;
 
 /// Learn a class template.
 #[derive(Debug, Deserialize, ToSchema)]
@@ -77,7 +74,7 @@ pub(super) fn check_tau(tau: Option<f64>) -> ApiResult<Option<f64>> {
 
 /// Learn a motion template from example ranges of stored motions (§7.2).
 #[utoipa::path(post, path = "/v1/templates", tag = "templates", operation_id = "learn_template", request_body = LearnBody,
-    responses((status = 201, description = "The learnt template", body = TemplateRecord,
+    responses((status = 201, description = "The learnt template", body = Template,
         headers(("Location" = String, description = "The template: `/v1/templates/{id}`"))), CommonErrors))]
 pub async fn learn(
     State(engine): State<AppState>,
@@ -87,15 +84,21 @@ pub async fn learn(
     let e = engine.clone();
     let rec = engine
         .cpu_cancellable(request_deadline(&engine), move |c| {
-            let mut negatives = b.negative_examples.unwrap_or_default();
+            let mut negatives: Vec<_> = b
+                .negative_examples
+                .unwrap_or_default()
+                .into_iter()
+                .map(Into::into)
+                .collect();
             if labelled {
                 negatives.extend(e.labelled_negatives(&b.name)?);
             }
-            e.learn_template(&b.name, b.examples, b.delta, b.mirrored, negatives, c)
+            let examples = b.examples.into_iter().map(Into::into).collect();
+            e.learn_template(&b.name, examples, b.delta, b.mirrored, negatives, c)
         })
         .await??;
     let at = super::location("/v1/templates", &rec.id);
-    Ok((StatusCode::CREATED, at, Json(rec)).into_response())
+    Ok((StatusCode::CREATED, at, Json(Template::from(rec))).into_response())
 }
 
 /// List templates (paged), by name, then id.
@@ -112,12 +115,12 @@ pub async fn list(
 
 /// One template.
 #[utoipa::path(get, path = "/v1/templates/{id}", tag = "templates", operation_id = "get_template", params(("id" = String, Path, description = "Template id")),
-    responses((status = 200, description = "The template", body = TemplateRecord), CommonErrors))]
+    responses((status = 200, description = "The template", body = Template), CommonErrors))]
 pub async fn get(
     State(engine): State<AppState>,
     Path(id): Path<String>,
-) -> ApiResult<Json<TemplateRecord>> {
-    Ok(Json(engine.template(&id)?))
+) -> ApiResult<Json<Template>> {
+    Ok(Json(engine.template(&id)?.into()))
 }
 
 /// Edit a template.
@@ -128,21 +131,25 @@ pub struct EditBody {
     pub name: Option<String>,
     /// New quantisation δ.
     pub delta: Option<f64>,
-    /// New real-valued matrix and weights (`{"name", "features", "fps", "matrix", "weights"}`).
-    #[schema(value_type = Option<Object>)]
-    pub template: Option<TemplateJson>,
+    /// New real-valued matrix and weights (validated: values in [0, 1],
+    /// one per feature in each column, a weight > 0 per column). Its
+    /// `calibration` is not taken: the stored one stays when the cells are
+    /// unchanged and goes when they change.
+    pub template: Option<TemplateMatrix>,
 }
 
 /// Edit a template's name, δ or matrix (validated).
 #[utoipa::path(put, path = "/v1/templates/{id}", tag = "templates", operation_id = "edit_template", params(("id" = String, Path, description = "Template id")), request_body = EditBody,
-    responses((status = 200, description = "The edited template", body = TemplateRecord), CommonErrors))]
+    responses((status = 200, description = "The edited template", body = Template), CommonErrors))]
 pub async fn edit(
     State(engine): State<AppState>,
     Path(id): Path<String>,
     Json(b): Json<EditBody>,
-) -> ApiResult<Json<TemplateRecord>> {
+) -> ApiResult<Json<Template>> {
     Ok(Json(
-        engine.update_template(&id, b.name, b.delta, b.template)?,
+        engine
+            .update_template(&id, b.name, b.delta, b.template.map(Into::into))?
+            .into(),
     ))
 }
 
@@ -213,7 +220,7 @@ pub async fn retrieve(
         .await??;
     Ok(Json(RetrieveResult {
         tau,
-        hits,
+        hits: hits.into_iter().map(TemplateHit::from).collect(),
         took_us: t0.elapsed().as_micros() as u64,
         cells_computed,
         cells_total,
@@ -260,7 +267,7 @@ impl AnnotateBody {
 /// `POST /v1/annotations.png` or `POST /v1/annotations.svg`.
 #[utoipa::path(post, path = "/v1/annotations", tag = "templates", operation_id = "annotate_motion",
     request_body = AnnotateBody,
-    responses((status = 200, description = "Curves and hits", body = AnnotationResult), CommonErrors))]
+    responses((status = 200, description = "Curves and hits", body = Annotation), CommonErrors))]
 pub async fn annotate(
     State(engine): State<AppState>,
     headers: axum::http::HeaderMap,
@@ -287,7 +294,7 @@ pub async fn annotate(
             )
         })
         .await??;
-    Ok(Json(r).into_response())
+    Ok(Json(Annotation::from(r)).into_response())
 }
 
 /// Classify a motion (range).
@@ -328,7 +335,7 @@ pub async fn classify(
     Json(b): Json<ClassifyBody>,
 ) -> ApiResult<Json<Classification>> {
     let tau = check_tau(b.tau)?;
-    let example = ExampleRef {
+    let example = crate::engine::templates::ExampleRef {
         motion_id: b.motion_id,
         from_frame: b.from_frame,
         to_frame: b.to_frame,
@@ -347,5 +354,5 @@ pub async fn classify(
             )
         })
         .await??;
-    Ok(Json(r))
+    Ok(Json(r.into()))
 }

@@ -125,7 +125,7 @@ pub fn free_bytes(dir: &Path) -> Result<u64, StoreError> {
 }
 
 /// A stored motion: what the catalogue knows about it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MotionRecord {
     /// Motion id (stable, derived from the content).
     pub id: String,
@@ -160,7 +160,7 @@ pub struct MotionRecord {
 }
 
 /// A stored ASF skeleton.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkeletonRecord {
     /// Skeleton id (derived from the content).
     pub id: String,

@@ -9,7 +9,7 @@ import { readFileSync } from 'fs';
 import * as path from 'path';
 import {
   Configuration, MotionsApi, TasksApi, QueriesApi, TemplatesApi, PicturesApi, SkeletonsApi,
-  TaskState, TaskView, QueryBody, Segment,
+  TaskState, Task, QueryBody, Segment,
 } from './index';
 
 const url = process.env.RELMO_URL!;
@@ -24,7 +24,7 @@ function check(ok: boolean, what: string): void {
 /** A file part with its name (the server tells the format by the extension). */
 const file = (p: string): File => new File([readFileSync(p)], path.basename(p));
 
-async function waitFor(tasks: TasksApi, task: TaskView): Promise<TaskView> {
+async function waitFor(tasks: TasksApi, task: Task): Promise<Task> {
   const until = Date.now() + 60_000;
   while (task.state === TaskState.Enqueued || task.state === TaskState.Processing) {
     check(Date.now() < until, `task ${task.id} still ${task.state}`);

@@ -279,7 +279,7 @@ export function drawCurves(canvas, ann, tau, duration) {
     let pen = false;
     c.forEach((v, i) => {
       if (v === null) { pen = false; return; }
-      const x = xOf(i / ann.fps), y = yOf(v);
+      const x = xOf(i / ann.curve_fps), y = yOf(v);
       if (pen) ctx.lineTo(x, y); else ctx.moveTo(x, y);
       pen = true;
     });
