@@ -14,6 +14,7 @@ pub mod motions;
 pub mod page;
 pub mod pictures;
 pub mod queries;
+mod rules;
 pub mod skeletons;
 pub mod tasks;
 pub mod templates;
@@ -118,12 +119,16 @@ fn api_routes() -> OpenApiRouter<AppState> {
 
 /// The router and its OpenAPI document.
 pub fn router(engine: AppState) -> (Router, utoipa::openapi::OpenApi) {
-    api_routes().with_state(engine).split_for_parts()
+    let (router, mut api) = api_routes().with_state(engine).split_for_parts();
+    rules::add(&mut api);
+    (router, api)
 }
 
 /// The OpenAPI document (what `openapi/openapi.json` holds).
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    api_routes().into_openapi()
+    let mut api = api_routes().into_openapi();
+    rules::add(&mut api);
+    api
 }
 
 /// The `Location` header of a resource created or accepted at

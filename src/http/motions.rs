@@ -262,21 +262,21 @@ pub async fn get_motion(
     Ok(Json(engine.motion(&id)?.into()))
 }
 
-/// Most bytes of a motion's name or label.
-pub const MAX_TEXT_BYTES: usize = 1024;
+/// Most characters of a motion's name or label (after trimming).
+pub const MAX_TEXT_CHARS: usize = 1024;
 
 /// The changes of `PATCH /v1/motions/{id}`: a field left out stays as it is.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MotionPatch {
-    /// New class label (trimmed, not empty, at most 1024 bytes); `null`
+    /// New class label (trimmed, not empty, at most 1024 characters); `null`
     /// removes the label.
     #[serde(default, deserialize_with = "present")]
-    #[schema(value_type = Option<String>)]
+    #[schema(value_type = Option<String>, min_length = 1, max_length = 1024, pattern = "\\S")]
     pub label: Option<Option<String>>,
-    /// New display name (trimmed, not empty, at most 1024 bytes).
+    /// New display name (trimmed, not empty, at most 1024 characters).
     #[serde(default, deserialize_with = "present")]
-    #[schema(value_type = String)]
+    #[schema(value_type = String, min_length = 1, max_length = 1024, pattern = "\\S")]
     pub name: Option<String>,
 }
 
@@ -298,13 +298,11 @@ fn checked_text(field: &str, text: &str) -> ApiResult<String> {
             format!("{field} must not be empty"),
         ));
     }
-    if t.len() > MAX_TEXT_BYTES {
+    let n = t.chars().count();
+    if n > MAX_TEXT_CHARS {
         return Err(ApiError::new(
             ErrorCode::InvalidField,
-            format!(
-                "{field} has {} bytes; at most {MAX_TEXT_BYTES} are kept",
-                t.len()
-            ),
+            format!("{field} has {n} characters; at most {MAX_TEXT_CHARS} are kept"),
         ));
     }
     Ok(t.to_string())
@@ -464,6 +462,7 @@ pub struct TrajectoryParams {
     from_frame: Option<usize>,
     /// Frames in the page (default and at most `limits.max_response_frames`;
     /// more is 422 `limit_exceeded`). The page ends early at the motion's end.
+    #[param(minimum = 1)]
     n_frames: Option<usize>,
 }
 

@@ -23,9 +23,10 @@ pub const MAX_LIMIT: usize = 1000;
 #[derive(Debug, Clone, Copy, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct PageParams {
-    /// Skip this many items (default 0).
+    /// Skip this many items, 0 to 4294967295 (default 0).
     #[serde(default)]
-    offset: usize,
+    #[param(maximum = 4_294_967_295_u64)]
+    offset: u64,
     /// Page size: 1 to 1000 (default 50); 0 or more than 1000 is 422
     /// `invalid_field`.
     #[param(minimum = 1, maximum = 1000)]
@@ -45,8 +46,14 @@ impl PageParams {
     /// The paging asked for, or 422 `invalid_field` for a `limit` outside
     /// `1..=1000`.
     pub fn checked(self) -> ApiResult<Paging> {
+        let offset = u32::try_from(self.offset).map_err(|_| {
+            super::error::invalid_field(format!(
+                "offset {} is beyond 4294967295, the largest offset",
+                self.offset
+            ))
+        })? as usize;
         Ok(Paging {
-            offset: self.offset,
+            offset,
             limit: check_limit(self.limit, DEFAULT_LIMIT, MAX_LIMIT)?,
         })
     }

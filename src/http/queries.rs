@@ -39,8 +39,10 @@ pub struct ExampleBody {
     /// …or an uploaded clip.
     pub clip: Option<ClipBody>,
     /// First native frame of the example (default 0).
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub from_frame: Option<usize>,
     /// Last native frame, inclusive (default: the last).
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub to_frame: Option<usize>,
     /// Or the start time in seconds.
     pub from_s: Option<f64>,
@@ -66,11 +68,13 @@ pub struct QueryBody {
     /// `exact`, `fuzzy` or `adaptive` (default).
     pub mode: Option<QueryMode>,
     /// Query positions allowed to fail (exact and fuzzy modes).
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub mismatches: Option<usize>,
     /// `length` (segment-length agreement, default) or `dtw` (frame-level DTW on the selected features).
     pub rank: Option<Rank>,
     /// Most hits returned, 1–10000 (default 50).
     #[schema(minimum = 1, maximum = 10_000)]
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub limit: Option<usize>,
 }
 

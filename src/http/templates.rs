@@ -173,6 +173,7 @@ pub struct RetrieveBody {
     pub tau: Option<f64>,
     /// Most hits, 1–100000 (default 100).
     #[schema(minimum = 1, maximum = 100_000)]
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub limit: Option<usize>,
     /// `none` (default): the subsequence DTW over every stored frame, exact.
     /// `keyframes`: only around ordered chains of the template's keyframes
@@ -247,6 +248,7 @@ pub struct AnnotateBody {
     /// Keep every n-th value of the curves, n ≥ 1 (default 1 = every 30 Hz
     /// frame).
     #[schema(minimum = 1)]
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub curve_step: Option<usize>,
 }
 
@@ -304,8 +306,10 @@ pub struct ClassifyBody {
     /// The motion.
     pub motion_id: String,
     /// First native frame (default 0).
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub from_frame: Option<usize>,
     /// Last native frame, inclusive (default: the last).
+    #[serde(default, deserialize_with = "super::wire::int::opt")]
     pub to_frame: Option<usize>,
     /// Or the start in seconds (≥ 0).
     #[schema(minimum = 0.0)]

@@ -8,6 +8,7 @@
 //! at the motion's native rate, with seconds beside it; a 30 Hz index is
 //! named as such (`start_frame_30`, `curve_fps`).
 
+pub(crate) mod int;
 mod motions;
 mod queries;
 mod tasks;

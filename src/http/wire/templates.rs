@@ -17,10 +17,18 @@ pub struct ExampleRef {
     #[schema(min_length = 1)]
     pub motion_id: String,
     /// First native frame (default 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "crate::http::wire::int::opt",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub from_frame: Option<usize>,
     /// Last native frame, inclusive (default: the last).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "crate::http::wire::int::opt",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub to_frame: Option<usize>,
     /// Or the start in seconds (≥ 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -125,7 +133,7 @@ pub struct TemplateMatrix {
     #[schema(min_length = 1)]
     pub name: String,
     /// Feature ids (Table 1 numbering, 1–39), one per matrix row, no repeats.
-    #[schema(min_items = 1, max_items = 39, value_type = Vec<u8>)]
+    #[schema(min_items = 1, max_items = 39, inline, value_type = Vec<crate::http::queries::FeatureId>)]
     pub features: Vec<u8>,
     /// Frame rate of the columns (30).
     #[schema(minimum = 30.0, maximum = 30.0)]
@@ -137,9 +145,18 @@ pub struct TemplateMatrix {
     #[schema(min_items = 1)]
     pub weights: Vec<f64>,
     /// The calibrated hit threshold τ_c and how it was found, or null (the
-    /// fixed τ = 0.1 applies). Read only: an edit of the cells drops it.
-    #[serde(default)]
+    /// fixed τ = 0.1 applies). Read only: a request's is not read (an edit
+    /// keeps the stored one when the cells are unchanged and drops it when
+    /// they change), so a template sent back as it was fetched is accepted.
+    #[serde(default, deserialize_with = "not_read")]
+    #[schema(read_only)]
     pub calibration: Option<Calibration>,
+}
+
+/// Consumes a read-only field's value, whatever it is, and reads nothing.
+fn not_read<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Calibration>, D::Error> {
+    serde::de::IgnoredAny::deserialize(d)?;
+    Ok(None)
 }
 
 impl From<TemplateJson> for TemplateMatrix {
