@@ -140,6 +140,91 @@ impl<T> Listing<T> {
     }
 }
 
+/// Which motions [`Engine::list_motions`] lists, and in which order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MotionFilter {
+    /// Only motions with exactly this label.
+    pub label: Option<String>,
+    /// Only motions whose name or label contains this text, ignoring case.
+    pub q: Option<String>,
+    /// The order.
+    pub sort: MotionSort,
+    /// Largest first (ties stay in id order).
+    pub descending: bool,
+}
+
+/// The order of a motion list.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum MotionSort {
+    /// By id (the store's order).
+    #[default]
+    Id,
+    /// By name, ignoring case.
+    Name,
+    /// By label, ignoring case; unlabelled motions last either way.
+    Label,
+    /// By duration.
+    Duration,
+    /// By the time they were stored.
+    Created,
+}
+
+impl MotionFilter {
+    /// Sorts `motions` (given in id order) by [`MotionFilter::sort`]; the
+    /// sorts are stable, so equal keys keep their id order, also when
+    /// descending.
+    pub fn sort_motions(&self, motions: &mut [MotionRecord]) {
+        let desc = self.descending;
+        let rev = |o: std::cmp::Ordering| if desc { o.reverse() } else { o };
+        match self.sort {
+            MotionSort::Id if desc => motions.reverse(),
+            MotionSort::Id => {}
+            MotionSort::Name => motions.sort_by_cached_key(|m| Keyed(m.name.to_lowercase(), desc)),
+            MotionSort::Label => motions.sort_by_cached_key(|m| {
+                let k = m.label.as_deref().map(str::to_lowercase);
+                (k.is_none(), Keyed(k, desc))
+            }),
+            MotionSort::Duration => {
+                motions.sort_by(|a, b| rev(a.duration_s.total_cmp(&b.duration_s)))
+            }
+            MotionSort::Created => motions.sort_by(|a, b| rev(a.created_at.cmp(&b.created_at))),
+        }
+    }
+}
+
+/// A sort key compared in reverse when its flag is set.
+#[derive(PartialEq, Eq)]
+struct Keyed<K>(K, bool);
+
+impl<K: Ord> PartialOrd for Keyed<K> {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl<K: Ord> Ord for Keyed<K> {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        let o = self.0.cmp(&other.0);
+        if self.1 {
+            o.reverse()
+        } else {
+            o
+        }
+    }
+}
+
+/// A page of motions ([`Engine::list_motions`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionListing {
+    /// The page, and how many motions the filter keeps.
+    pub page: Listing<MotionRecord>,
+    /// The summed duration (s) of every motion the filter keeps.
+    pub total_duration_s: f64,
+    /// Every label of the catalogue (whatever the filter), with its number
+    /// of motions, by label.
+    pub labels: Vec<(String, usize)>,
+}
+
 /// A stored skeleton as the engine lists it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SkeletonInfo {
@@ -410,20 +495,47 @@ impl Engine {
         })
     }
 
-    /// A page of motions in id order, optionally only those with `label`.
+    /// A page of the motions that `filter` keeps, in its order, with the
+    /// total duration of all of them and every label of the catalogue.
     pub fn list_motions(
         &self,
         offset: usize,
         limit: usize,
-        label: Option<&str>,
-    ) -> Result<Listing<MotionRecord>, Error> {
-        let all: Vec<MotionRecord> = self
-            .store
-            .motions()?
+        filter: &MotionFilter,
+    ) -> Result<MotionListing, Error> {
+        let all = self.store.motions()?;
+        let mut labels = std::collections::BTreeMap::<&str, usize>::new();
+        for l in all.iter().filter_map(|m| m.label.as_deref()) {
+            *labels.entry(l).or_default() += 1;
+        }
+        let labels = labels
             .into_iter()
-            .filter(|m| label.is_none_or(|l| m.label.as_deref() == Some(l)))
+            .map(|(l, n)| (l.to_string(), n))
             .collect();
-        Ok(Listing::of(all, offset, limit))
+        let needle = filter.q.as_deref().map(str::to_lowercase);
+        let contains = |s: &str, n: &str| s.to_lowercase().contains(n);
+        let mut kept: Vec<MotionRecord> = all
+            .into_iter()
+            .filter(|m| {
+                filter
+                    .label
+                    .as_deref()
+                    .is_none_or(|l| m.label.as_deref() == Some(l))
+            })
+            .filter(|m| {
+                needle.as_deref().is_none_or(|n| {
+                    contains(&m.name, n) || m.label.as_deref().is_some_and(|l| contains(l, n))
+                })
+            })
+            .collect();
+        // summed in id order (the store's), whatever the sort: one result
+        let total_duration_s = kept.iter().map(|m| m.duration_s).sum();
+        filter.sort_motions(&mut kept);
+        Ok(MotionListing {
+            page: Listing::of(kept, offset, limit),
+            total_duration_s,
+            labels,
+        })
     }
 
     /// One motion.

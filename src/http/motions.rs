@@ -8,9 +8,9 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::error::{ApiError, ApiResult, CommonErrors, ErrorCode};
 use super::extract::{Json, Path, Query};
-use super::page::{MotionPage, PageParams};
+use super::page::{LabelCount, MotionPage, PageParams};
 use super::AppState;
-use crate::engine::{NamedFile, TaskView, Upload};
+use crate::engine::{MotionFilter, MotionSort, NamedFile, TaskView, Upload};
 use crate::store::MotionRecord;
 
 /// The multipart form of `POST /v1/motions`.
@@ -228,28 +228,116 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
     Ok(up)
 }
 
-/// Filtering of `GET /v1/motions` (paged with [`PageParams`]).
+/// Most characters of the search text `q` of `GET /v1/motions`.
+pub const MAX_QUERY_CHARS: usize = 1024;
+
+/// Filtering and order of `GET /v1/motions` (paged with [`PageParams`]).
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct ListParams {
     /// Only motions with this label.
     label: Option<String>,
+    /// Only motions whose name or label contains this text, ignoring case
+    /// (at most 1024 characters; blank: every motion).
+    #[param(max_length = 1024)]
+    q: Option<String>,
+    /// `id` (default), `name`, `label` (unlabelled motions last),
+    /// `duration` or `created`; equal keys in id order.
+    #[param(inline)]
+    sort: Option<MotionSortKey>,
+    /// `asc` (default) or `desc`.
+    #[param(inline)]
+    order: Option<SortOrder>,
 }
 
-/// List motions (paged, in id order, optionally by label).
+/// The order of `GET /v1/motions`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionSortKey {
+    /// Motion id.
+    #[default]
+    Id,
+    /// Name, ignoring case.
+    Name,
+    /// Label, ignoring case.
+    Label,
+    /// Duration.
+    Duration,
+    /// When stored (`created_at`).
+    Created,
+}
+
+/// Ascending or descending.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SortOrder {
+    /// Smallest first.
+    #[default]
+    Asc,
+    /// Largest first.
+    Desc,
+}
+
+impl ListParams {
+    /// The engine's filter, or 422 `invalid_field` for a `q` too long.
+    fn filter(self) -> ApiResult<MotionFilter> {
+        if let Some(q) = &self.q {
+            let n = q.chars().count();
+            if n > MAX_QUERY_CHARS {
+                return Err(ApiError::new(
+                    ErrorCode::InvalidField,
+                    format!("q has {n} characters; at most {MAX_QUERY_CHARS}"),
+                ));
+            }
+        }
+        let q = self
+            .q
+            .map(|q| q.trim().to_string())
+            .filter(|q| !q.is_empty());
+        Ok(MotionFilter {
+            label: self.label,
+            q,
+            sort: match self.sort.unwrap_or_default() {
+                MotionSortKey::Id => MotionSort::Id,
+                MotionSortKey::Name => MotionSort::Name,
+                MotionSortKey::Label => MotionSort::Label,
+                MotionSortKey::Duration => MotionSort::Duration,
+                MotionSortKey::Created => MotionSort::Created,
+            },
+            descending: self.order == Some(SortOrder::Desc),
+        })
+    }
+}
+
+/// List motions (paged; by id unless `sort`; optionally by label or text).
+///
+/// Each page also carries the summed duration of every matching motion and
+/// the catalogue's labels with their counts (for a label filter).
 #[utoipa::path(get, path = "/v1/motions", tag = "motions", params(PageParams, ListParams),
-    responses((status = 200, description = "A page of motions, in id order", body = MotionPage), CommonErrors))]
+    responses((status = 200, description = "A page of motions, in the order asked for", body = MotionPage), CommonErrors))]
 pub async fn list_motions(
     State(engine): State<AppState>,
     Query(page): Query<PageParams>,
     Query(p): Query<ListParams>,
 ) -> ApiResult<Json<MotionPage>> {
     let page = page.checked()?;
+    let filter = p.filter()?;
     let e = engine.clone();
-    let listing = engine
-        .blocking(move || e.list_motions(page.offset, page.limit, p.label.as_deref()))
+    let l = engine
+        .blocking(move || e.list_motions(page.offset, page.limit, &filter))
         .await??;
-    Ok(Json(MotionPage::new(listing, page)))
+    Ok(Json(MotionPage {
+        results: l.page.items,
+        offset: page.offset,
+        limit: page.limit,
+        total: l.page.total,
+        total_duration_s: l.total_duration_s,
+        labels: l
+            .labels
+            .into_iter()
+            .map(|(label, n_motions)| LabelCount { label, n_motions })
+            .collect(),
+    }))
 }
 
 /// One motion's catalogue record.

@@ -3,7 +3,8 @@
 //! `limit` ([`PageParams`]), and an answer object `{results, offset, limit,
 //! total}` declared once (`page_type!`) and named per item type
 //! ([`MotionPage`], [`TaskPage`], [`TemplatePage`], [`SkeletonPage`]), so
-//! that generated SDKs get one named model per list with the same fields.
+//! that generated SDKs get one named model per list with the same fields
+//! (the motions' page has two more: the summed duration and the labels).
 
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -54,23 +55,12 @@ impl PageParams {
 }
 
 /// Declares a page type: the items of one page of a list, with the offset
-/// and limit asked for and the number of matching items in all.
+/// and limit asked for and the number of matching items in all; after a
+/// `;`, fields of its own (such a page is built by its handler, the others
+/// by `new`).
 macro_rules! page_type {
     ($(#[$doc:meta])* $page:ident of $item:ty, $results:literal) => {
-        $(#[$doc])*
-        #[derive(Debug, Clone, Serialize, ToSchema)]
-        pub struct $page {
-            #[doc = $results]
-            pub results: Vec<$item>,
-            /// Offset of the first result (as asked for).
-            pub offset: usize,
-            /// Page size asked for (the last page may hold fewer).
-            #[schema(minimum = 1, maximum = 1000)]
-            pub limit: usize,
-            /// Matching items in all; the next page starts at `offset + limit`
-            /// while that is less than `total`.
-            pub total: usize,
-        }
+        page_type!(@struct $(#[$doc])* $page of $item, $results;);
 
         impl $page {
             /// The page of `listing` asked for with `paging`.
@@ -84,13 +74,48 @@ macro_rules! page_type {
             }
         }
     };
+    ($(#[$doc:meta])* $page:ident of $item:ty, $results:literal; $($extra:tt)+) => {
+        page_type!(@struct $(#[$doc])* $page of $item, $results; $($extra)+);
+    };
+    (@struct $(#[$doc:meta])* $page:ident of $item:ty, $results:literal; $($extra:tt)*) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Serialize, ToSchema)]
+        pub struct $page {
+            #[doc = $results]
+            pub results: Vec<$item>,
+            /// Offset of the first result (as asked for).
+            pub offset: usize,
+            /// Page size asked for (the last page may hold fewer).
+            #[schema(minimum = 1, maximum = 1000)]
+            pub limit: usize,
+            /// Matching items in all; the next page starts at `offset + limit`
+            /// while that is less than `total`.
+            pub total: usize,
+            $($extra)*
+        }
+    };
 }
 
 page_type!(
-    /// A page of motions.
+    /// A page of motions, with the summed duration of all that match and
+    /// the labels of the catalogue.
     MotionPage of MotionRecord,
-    "The motions of this page, in id order."
+    "The motions of this page, in the order asked for (`sort`, `order`; id order by default).";
+    /// Summed duration in seconds of every matching motion (all pages).
+    pub total_duration_s: f64,
+    /// Every label of the catalogue, whatever the filter, with its number
+    /// of motions, by label.
+    pub labels: Vec<LabelCount>,
 );
+
+/// A label and how many motions carry it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct LabelCount {
+    /// The label.
+    pub label: String,
+    /// Motions with this label.
+    pub n_motions: usize,
+}
 
 page_type!(
     /// A page of upload tasks.
