@@ -57,8 +57,12 @@ async function listAll(path, params = {}) {
   }
 }
 
-/** Every motion (all pages, in id order), optionally of one label. */
-export const listMotions = (label) => listAll('/v1/motions', label ? { label } : {});
+/**
+ * One page of motions: `{results, offset, limit, total, total_duration_s,
+ * labels}`; params are `q`, `label`, `sort` (id|name|label|duration|created),
+ * `order` (asc|desc), `offset`, `limit` (1–1000).
+ */
+export const motionPage = (params) => call('GET', `/v1/motions?${new URLSearchParams(params)}`);
 
 export const getMotion = (id) => call('GET', `/v1/motions/${enc(id)}`);
 export const deleteMotion = (id) => call('DELETE', `/v1/motions/${enc(id)}`);
@@ -92,5 +96,7 @@ export const learnTemplate = (body) => call('POST', '/v1/templates', body);
 export const listTemplates = () => listAll('/v1/templates');
 export const getTemplate = (id) => call('GET', `/v1/templates/${enc(id)}`);
 export const deleteTemplate = (id) => call('DELETE', `/v1/templates/${enc(id)}`);
+export const retrieve = (id, body) => call('POST', `/v1/templates/${enc(id)}/retrieve`, body);
+export const editTemplate = (id, body) => call('PUT', `/v1/templates/${enc(id)}`, body);
 export const annotate = (body) => call('POST', '/v1/annotations', body);
 export const classify = (body) => call('POST', '/v1/classifications', body);

@@ -193,13 +193,16 @@ export class Timeline {
  * Draws a motion template (`template` of `GET /v1/templates/{id}`): rows
  * are features grouped upper/lower/mix, columns are 30 Hz frames; the top
  * half is the real-valued MT (0 black, 1 white, grey between), the bottom
- * half the quantised MT with threshold δ (0.5 shown in orange).
+ * half the quantised MT with threshold δ (0.5 shown in orange). Returns
+ * the layout: `{x0, colW, k, rows: [{id, half, y, h}]}` (CSS px), for
+ * mapping the pointer to cells.
  */
-export function drawTemplate(canvas, rec, featureSet) {
+export function drawTemplate(canvas, rec, featureSet, opts = {}) {
   const t = rec.template;
   const groups = groupFeatures(t.features, featureSet);
   const order = groups.flatMap((g) => g.ids);
-  const row = Math.max(3, Math.min(6, Math.floor(180 / order.length)));
+  const row = opts.row || Math.max(3, Math.min(6, Math.floor(180 / order.length)));
+  const rows = [];
   const block = order.length * row + (groups.length - 1) * 2;
   const height = 2 * block + 40;
   const { ctx, w, h } = fitCanvas(canvas, height);
@@ -232,6 +235,7 @@ export function drawTemplate(canvas, rec, featureSet) {
           }
           ctx.fillRect(GUTTER + c * colW, y, Math.ceil(colW), row);
         }
+        rows.push({ id, half, y, h: row });
         y += row;
       }
       y += 2;
@@ -239,13 +243,27 @@ export function drawTemplate(canvas, rec, featureSet) {
     ctx.strokeStyle = '#888';
     ctx.strokeRect(GUTTER - 0.5, y0 - 0.5, pw + 1, y - y0 - 1);
   }
+  if (opts.highlight) {
+    const [ids, c0, c1] = opts.highlight;
+    ctx.strokeStyle = '#d35400';
+    ctx.lineWidth = 2;
+    for (const half of [0, 1]) {
+      const rs = rows.filter((r) => r.half === half && ids.includes(r.id));
+      if (!rs.length) continue;
+      const top = Math.min(...rs.map((r) => r.y)), bot = Math.max(...rs.map((r) => r.y + r.h));
+      ctx.strokeRect(GUTTER + c0 * colW, top, (c1 - c0 + 1) * colW, bot - top);
+    }
+    ctx.lineWidth = 1;
+  }
+  return { x0: GUTTER, colW, k, rows };
 }
 
 const CURVE_COLOURS = ['#1f5fbf', '#c0392b', '#1e8449', '#8e44ad', '#b9770e', '#117a8b', '#444444'];
 
 /**
- * Draws Δ curves (`POST /v1/annotations`) against time, with the τ line
- * and hits as bands; `duration` (s) aligns it with the timeline.
+ * Draws Δ curves (`POST /v1/annotations`) against time, with the τ lines
+ * (`tau`: one number, or a map class → τ_c) and hits as bands; `duration`
+ * (s) aligns it with the timeline.
  * Returns the curve colours by label.
  */
 export function drawCurves(canvas, ann, tau, duration) {
@@ -285,12 +303,23 @@ export function drawCurves(canvas, ann, tau, duration) {
     });
     ctx.stroke();
   }
-  ctx.strokeStyle = '#d35400';
-  ctx.setLineDash([5, 4]);
-  ctx.beginPath(); ctx.moveTo(GUTTER, yOf(tau)); ctx.lineTo(w, yOf(tau)); ctx.stroke();
-  ctx.setLineDash([]);
-  ctx.fillStyle = '#a04000';
-  ctx.fillText(`τ = ${tau}`, w - 60, yOf(tau) - 8);
+  // One dashed line per threshold: a number for every class, or each
+  // class's own τ_c (`taus` of the answer), labelled with its classes.
+  const byTau = new Map();
+  for (const l of labels) {
+    const t = typeof tau === 'number' ? tau : tau[l];
+    if (!byTau.has(t)) byTau.set(t, []);
+    byTau.get(t).push(l);
+  }
+  for (const [t, ls] of byTau) {
+    ctx.strokeStyle = '#d35400';
+    ctx.setLineDash([5, 4]);
+    ctx.beginPath(); ctx.moveTo(GUTTER, yOf(t)); ctx.lineTo(w, yOf(t)); ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.fillStyle = '#a04000';
+    const text = `τ${typeof tau === 'number' ? '' : ` ${ls.join(', ')}`} = ${+t.toFixed(4)}`;
+    ctx.fillText(text, Math.max(GUTTER, w - 8 - ctx.measureText(text).width), yOf(t) - 8);
+  }
   ctx.fillStyle = '#222';
   ctx.textBaseline = 'bottom';
   ctx.fillText('Δ', 32, top + 6);

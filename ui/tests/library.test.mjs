@@ -40,7 +40,8 @@ test('upload, play, scrub, delete', async () => {
   assert.ok(row.includes(rec.duration_s.toFixed(1)), 'and the duration');
 
   // Filter by label: the server's label list, then the filtered page.
-  assert.deepEqual(await page.locator('#label-filter option').allTextContents(), ['all labels', 'hop']);
+  assert.deepEqual(await page.locator('#label-filter option').allTextContents(), ['all labels', 'hop (1)']);
+  assert.match(await page.textContent('#lib-summary'), new RegExp(`^1 motion · 0:0${Math.round(rec.duration_s)} in all$`));
   await page.selectOption('#label-filter', 'hop');
   await page.waitForFunction(() => document.querySelector('#label-filter').value === 'hop');
   assert.equal(await rows.count(), 1);

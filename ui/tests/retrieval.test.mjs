@@ -102,7 +102,7 @@ test('query by example, templates, annotation, classification', async () => {
   await page.fill('#tpl-name', 'hop');
   await page.click('#tpl-learn');
   await page.waitForSelector('#templates li');
-  assert.match(await page.textContent('#templates li'), /hop.*frames, \d+ example/);
+  assert.match(await page.textContent('#templates li'), /hop.*frames, \d+ ex\., τ 0\.1/);
   assert.ok(await inkPixels(page, '#tpl-picture') > 1000, 'the template is drawn');
   assert.ok(await colourPixels(page, '#tpl-picture', [0, 0, 0], 10) > 100, 'with black (0) cells');
   assert.ok(await colourPixels(page, '#tpl-picture', [255, 255, 255], 10) > 100, 'and white (1) cells');
@@ -123,7 +123,7 @@ test('query by example, templates, annotation, classification', async () => {
   assert.ok(await colourPixels(page, '#curves', [0x1f, 0x5f, 0xbf], 30) > 20, 'the first curve is drawn');
   assert.ok(await colourPixels(page, '#curves', [0xd3, 0x54, 0x00], 30) > 20, 'the τ line is drawn');
   const legend = await page.locator('#curve-legend li').allTextContents();
-  assert.deepEqual(legend, data.other ? ['hop', 'rotateArms'] : ['hop']);
+  assert.deepEqual(legend, data.other ? ['hop (τ 0.1)', 'rotateArms (τ 0.1)'] : ['hop (τ 0.1)'], 'each class at its own τ (uncalibrated: 0.1)');
   const annHits = await page.locator('#ann-hits li').allTextContents();
   assert.ok(annHits.some((t) => t.includes('hop')), `a hop hit in its own training clip: ${annHits}`);
   assert.ok(!annHits.some((t) => t.includes('rotateArms')), 'no rotateArms hit in a hop');
@@ -143,6 +143,9 @@ test('query by example, templates, annotation, classification', async () => {
   assert.match(ranking[0], /^hop · Δ /);
   assert.equal(ranking.length, data.other ? 2 : 1);
   await screenshot(page, 'templates-classified');
-  assert.deepEqual(errors, [], 'no page errors');
+  // The relaxations offered for a query may include some the server
+  // refuses (more mismatches than the example has positions: 422, shown
+  // as "not possible here"); Chromium logs those refusals.
+  assert.deepEqual(errors.filter((e) => !/status of 422/.test(e)), [], 'no page errors');
   await context.close();
 });
