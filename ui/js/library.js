@@ -128,6 +128,17 @@ export class Library {
   }
 
   _render() {
+    const t0 = performance.now();
+    this._renderRows();
+    // The longest render so far (ms), for the browser tests to print.
+    const ms = performance.now() - t0;
+    if (ms > (this.maxRenderMs || 0)) {
+      this.maxRenderMs = ms;
+      this.list.dataset.maxRenderMs = ms.toFixed(2);
+    }
+  }
+
+  _renderRows() {
     const [a, b] = this._range();
     const want = new Set();
     for (let i = a; i <= b; i++) want.add(i);

@@ -125,9 +125,9 @@ test('5,000 motions: counts, search, sort, scrolling, keyboard, layout, axe', { 
     await new Promise((r) => setTimeout(r, 300));
     obs.disconnect();
     gaps.sort((a, b) => a - b);
-    return { long, maxGap: gaps[gaps.length - 1], p95Gap: gaps[Math.floor(gaps.length * 0.95)], medianGap: gaps[gaps.length >> 1], domRows: document.querySelectorAll('#motions li').length };
+    return { long, maxRender: Number(document.querySelector('#motions').dataset.maxRenderMs), maxGap: gaps[gaps.length - 1], p95Gap: gaps[Math.floor(gaps.length * 0.95)], medianGap: gaps[gaps.length >> 1], domRows: document.querySelectorAll('#motions li').length };
   });
-  console.log(`scrolling 5,000 rows top to bottom in 120 steps: long tasks ${scroll.long.length} (max ${scroll.long.length ? Math.max(...scroll.long).toFixed(1) : 0} ms), frame gap median ${scroll.medianGap.toFixed(1)} ms, p95 ${scroll.p95Gap.toFixed(1)} ms, max ${scroll.maxGap.toFixed(1)} ms, rows in the DOM ${scroll.domRows}`);
+  console.log(`scrolling 5,000 rows top to bottom in 120 steps: long tasks ${scroll.long.length} (max ${scroll.long.length ? Math.max(...scroll.long).toFixed(1) : 0} ms), frame gap median ${scroll.medianGap.toFixed(1)} ms, p95 ${scroll.p95Gap.toFixed(1)} ms, max ${scroll.maxGap.toFixed(1)} ms, rows in the DOM ${scroll.domRows}; the list's own longest render ${scroll.maxRender} ms`);
   assert.ok(scroll.domRows < 80, 'the list stays virtual');
   assert.ok(scroll.long.every((d) => d < 1000), `no task blocked for a second (very generous; the target is 50 ms): ${scroll.long}`);
   await waitRows(page);
