@@ -1726,3 +1726,243 @@ async fn a_patched_label_and_name_survive_restart_and_rebuild() {
     let report = relmo::engine::rebuild(&cfg).unwrap();
     assert_eq!(report.motions, 0, "{report:?}");
 }
+
+// ---------- C3D uploads (issue 19, item 4) ----------
+
+/// Files under `blobs/` (every upload, record and task file).
+fn blob_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    fn walk(d: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(&dir.join("blobs"), &mut out);
+    out.sort();
+    out
+}
+
+/// The library's own reading of a C3D file: its joints (default map guess
+/// and gap) and their features.
+fn c3d_expected(bytes: &[u8]) -> (relmo::mocap::MarkerJoints, Vec<u64>) {
+    use relmo::mocap::load::{load_c3d, C3dOptions, LoadOptions, Source};
+    let j = load_c3d(
+        Source {
+            name: "x.c3d",
+            bytes,
+        },
+        &LoadOptions::default(),
+        &C3dOptions::default(),
+    )
+    .unwrap()
+    .value;
+    let rows = relmo::features::FeatureSet::standard()
+        .compute(&j.trajectories)
+        .rows()
+        .to_vec();
+    (j, rows)
+}
+
+#[tokio::test]
+async fn a_c3d_upload_is_stored_with_its_guessed_marker_map_and_gives_joints_and_markers() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = common::app::App::open(common::app::App::config(dir.path(), |_| {}));
+    let bytes = common::c3d_file("plug-in-gait", 120, 1, true);
+    let t = app
+        .ingest(&[
+            ("motion", Some("walk.c3d"), bytes.clone()),
+            ("label", None, b"walk".to_vec()),
+        ])
+        .await;
+    assert_eq!(t["state"], "succeeded", "{t}");
+    let m = app.motions().await[0].clone();
+    assert_eq!(m["format"], "c3d", "{m}");
+    assert_eq!(m["marker_map"], "plug-in-gait", "{m}");
+    assert_eq!(m["max_gap_s"], 0.1, "{m}");
+    assert_eq!(m["n_frames"], 120, "{m}");
+    assert_eq!(m["fps"], 100.0, "{m}");
+    let id = m["id"].as_str().unwrap();
+
+    let (want, want_rows) = c3d_expected(&bytes);
+    let (s, f) = app.get(&format!("/v1/motions/{id}/features")).await;
+    assert_eq!(s, StatusCode::OK, "{f}");
+    assert_eq!(f["rows"], serde_json::json!(want_rows));
+
+    // The 22 joints by default; with joints=all the markers after them.
+    let (s, tr) = app.get(&format!("/v1/motions/{id}/trajectories")).await;
+    assert_eq!(s, StatusCode::OK, "{tr}");
+    assert_eq!(tr["joints"].as_array().unwrap().len(), 22);
+    let p = &tr["positions"][30][12]; // head, frame 30
+    let w = want.trajectories.get(30, relmo::mocap::StandardJoint::Head);
+    for a in 0..3 {
+        assert_eq!(p[a].as_f64().unwrap() as f32, w[a], "{p}");
+    }
+    let unknown: Vec<[u64; 2]> = tr["unknown"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|u| [u[0].as_u64().unwrap(), u[1].as_u64().unwrap()])
+        .collect();
+    let want_unknown: Vec<[u64; 2]> = (0..120)
+        .flat_map(|t| (0..22).map(move |j| (t, j)))
+        .filter(|&(t, j)| !want.known[t * 22 + j])
+        .map(|(t, j)| [t as u64, j as u64])
+        .collect();
+    assert!(!want_unknown.is_empty());
+    assert_eq!(unknown, want_unknown);
+
+    let (s, all) = app
+        .get(&format!(
+            "/v1/motions/{id}/trajectories?joints=all&from_frame=40&n_frames=20"
+        ))
+        .await;
+    assert_eq!(s, StatusCode::OK, "{all}");
+    let names: Vec<&str> = all["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    let markers = relmo::mocap::MarkerMap::by_name("plug-in-gait")
+        .unwrap()
+        .markers()
+        .iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>();
+    assert_eq!(names.len(), 22 + markers.len());
+    assert_eq!(
+        &names[22..],
+        markers.iter().map(String::as_str).collect::<Vec<_>>()
+    );
+    assert!(all["parents"][22].is_null());
+    assert_eq!(all["n_frames"], 20);
+    // The first three markers are missing at frames 10..50 (0.4 s, not
+    // filled): listed as unknown on this page, frames 40..50.
+    let unknown = all["unknown"].as_array().unwrap();
+    for t in 40..50u64 {
+        for k in 0..3u64 {
+            assert!(
+                unknown.contains(&serde_json::json!([t, 22 + k])),
+                "[{t}, {}] in {all}",
+                22 + k
+            );
+        }
+    }
+    assert!(!unknown.contains(&serde_json::json!([50, 22])));
+    // A marker in metres, y up: the file's z (mm) is the answer's y.
+    let k = 5usize;
+    let z_mm = 700.0 + k as f64 * 25.0 + 150.0 * (2.1 * 0.45 + 0.3 * k as f64).sin();
+    let y = all["positions"][5][22 + k][1].as_f64().unwrap();
+    assert!((y - z_mm / 1000.0).abs() < 1e-5, "{y} vs {}", z_mm / 1000.0);
+    app.close().await;
+}
+
+#[tokio::test]
+async fn a_c3d_upload_no_marker_map_fits_is_400_missing_markers_and_keeps_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = common::app::App::open(common::app::App::config(dir.path(), |_| {}));
+    let before = blob_files(dir.path());
+    // Plug-in Gait markers: the hdm05 map lacks some of them.
+    let pig = common::c3d_file("plug-in-gait", 30, 2, false);
+    let hdm = relmo::mocap::MarkerMap::by_name("hdm05").unwrap();
+    let missing = hdm.missing(&relmo::mocap::c3d::parse_c3d(&pig, "x.c3d").unwrap().value);
+    assert!(!missing.is_empty());
+    let (s, e, _) = app
+        .upload(&[
+            ("motion", Some("pig.c3d"), pig.clone()),
+            ("marker_map", None, b"hdm05".to_vec()),
+        ])
+        .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{e}");
+    assert_eq!(e["code"], "missing_markers", "{e}");
+    let msg = e["message"].as_str().unwrap();
+    assert!(msg.contains("hdm05 lacks"), "{msg}");
+    assert!(msg.contains(&missing[0]), "{msg}");
+    assert_eq!(e["details"]["files"][0]["file"], "pig.c3d", "{e}");
+
+    // No map given and none fits: each built-in map and what it lacks.
+    let mut m = relmo::mocap::c3d::MarkerMotion::new(
+        100.0,
+        vec!["L_IAS".into(), "R_IAS".into(), "CV7".into()],
+        "mm",
+        10,
+    );
+    for t in 0..10 {
+        for k in 0..3 {
+            m.set(t, k, Some([t as f32, k as f32, 1000.0]));
+        }
+    }
+    let odd = relmo::mocap::c3d::write::write_c3d(&m, &Default::default());
+    let (s, e, _) = app.upload(&[("motion", Some("odd.c3d"), odd)]).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{e}");
+    assert_eq!(e["code"], "missing_markers", "{e}");
+    let msg = e["message"].as_str().unwrap();
+    for name in relmo::mocap::MarkerMap::builtin_names() {
+        assert!(msg.contains(&format!("{name} lacks")), "{msg}");
+    }
+    assert!(msg.contains("LASI"), "{msg}");
+
+    // A marker map that is not a built-in one: 422, naming those there are.
+    let (s, e, _) = app
+        .upload(&[
+            ("motion", Some("pig.c3d"), pig.clone()),
+            ("marker_map", None, b"vicon-full".to_vec()),
+        ])
+        .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    assert_eq!(e["code"], "invalid_field", "{e}");
+    assert!(
+        e["message"]
+            .as_str()
+            .unwrap()
+            .contains("plug-in-gait, hdm05"),
+        "{e}"
+    );
+    let (s, e, _) = app
+        .upload(&[
+            ("motion", Some("pig.c3d"), pig),
+            ("max_gap_s", None, b"-1".to_vec()),
+        ])
+        .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+
+    // A file that is not C3D past its header: 400 with its byte offset.
+    let mut broken = common::c3d_file("plug-in-gait", 30, 3, false);
+    broken.truncate(700);
+    let (s, e, _) = app.upload(&[("motion", Some("cut.c3d"), broken)]).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{e}");
+    assert!(e["message"].as_str().unwrap().contains("byte"), "{e}");
+
+    assert!(app.motions().await.is_empty());
+    assert_eq!(blob_files(dir.path()), before, "the store is as it was");
+    app.close().await;
+}
+
+/// The shared corpus' Qualisys file (55 markers of another set): no
+/// built-in map fits it, so it is refused with what each map lacks.
+#[tokio::test]
+async fn the_corpus_qualisys_c3d_is_refused_with_what_each_map_lacks() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let bytes = std::fs::read(data.join("c3d/Qualisys.c3d")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let app = common::app::App::open(common::app::App::config(dir.path(), |_| {}));
+    let before = blob_files(dir.path());
+    let (s, e, _) = app.upload(&[("motion", Some("Qualisys.c3d"), bytes)]).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{e}");
+    assert_eq!(e["code"], "missing_markers", "{e}");
+    let msg = e["message"].as_str().unwrap();
+    assert!(
+        msg.contains("plug-in-gait lacks") && msg.contains("hdm05 lacks"),
+        "{msg}"
+    );
+    assert!(app.motions().await.is_empty());
+    assert_eq!(blob_files(dir.path()), before);
+    app.close().await;
+}

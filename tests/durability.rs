@@ -104,6 +104,63 @@ async fn reindex_rebuilds_the_whole_store_from_the_blobs_alone() {
     app.close().await;
 }
 
+/// A C3D motion is rebuilt from its blob alone as it was stored: the
+/// marker map and gap recorded in its sidecar are applied again. The same
+/// bytes with another gap are another motion with other features, so a
+/// rebuild that forgot the recorded gap would give it the wrong ones.
+#[tokio::test]
+async fn a_c3d_motion_is_rebuilt_with_its_recorded_marker_map_and_gap() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = App::config(dir.path(), |_| {});
+    let app = App::open(cfg.clone());
+    let bytes = common::c3d_file("plug-in-gait", 150, 4, true);
+    let t = app
+        .ingest(&[
+            ("motion", Some("a.c3d"), bytes.clone()),
+            ("marker_map", None, b"plug-in-gait".to_vec()),
+            ("max_gap_s", None, b"0.5".to_vec()),
+            ("label", None, b"walk".to_vec()),
+        ])
+        .await;
+    assert_eq!(t["state"], "succeeded", "{t}");
+    // The same file, the map guessed and the default gap.
+    let t = app
+        .ingest(&[("motion", Some("a.c3d"), bytes.clone())])
+        .await;
+    assert_eq!(t["state"], "succeeded", "{t}");
+    let before = catalogue(&app.motions().await);
+    assert_eq!(before.len(), 2, "{before:?}");
+    let gaps: Vec<f64> = before
+        .iter()
+        .map(|m| m["max_gap_s"].as_f64().unwrap())
+        .collect();
+    assert!(gaps.contains(&0.5) && gaps.contains(&0.1), "{gaps:?}");
+    assert!(before.iter().all(|m| m["marker_map"] == "plug-in-gait"));
+    let before_features = features_of(&app, &before).await;
+    assert_ne!(
+        before_features[0]["rows"], before_features[1]["rows"],
+        "the gap changes the features"
+    );
+    let traj = |id: &str| format!("/v1/motions/{id}/trajectories?joints=all");
+    let mut before_traj = Vec::new();
+    for m in &before {
+        before_traj.push(app.get(&traj(m["id"].as_str().unwrap())).await.1);
+    }
+    app.close().await;
+
+    std::fs::remove_dir_all(dir.path().join("db")).unwrap();
+    let report = relmo::engine::rebuild(&cfg).unwrap();
+    assert_eq!((report.motions, report.skipped.len()), (2, 0), "{report:?}");
+    let app = App::open(cfg);
+    let after = catalogue(&app.motions().await);
+    assert_eq!(after, before);
+    assert_eq!(features_of(&app, &after).await, before_features);
+    for (m, b) in after.iter().zip(&before_traj) {
+        assert_eq!(&app.get(&traj(m["id"].as_str().unwrap())).await.1, b);
+    }
+    app.close().await;
+}
+
 #[tokio::test]
 async fn a_rebuild_skips_bad_items_and_reports_each() {
     let dir = tempfile::tempdir().unwrap();

@@ -103,3 +103,17 @@ fn sdk_problems(v: &serde_json::Value) -> Vec<String> {
     }
     problems
 }
+
+/// The upload's `marker_map` enum is the set of built-in marker maps.
+#[test]
+fn the_marker_map_enum_is_the_built_in_maps() {
+    let spec: serde_json::Value =
+        serde_json::from_str(&relmo::http::openapi().to_json().unwrap()).unwrap();
+    let names: Vec<String> = spec["components"]["schemas"]["MarkerMapName"]["enum"]
+        .as_array()
+        .expect("MarkerMapName is an enum")
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(names, relmo::mocap::MarkerMap::builtin_names());
+}

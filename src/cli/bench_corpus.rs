@@ -1372,6 +1372,7 @@ fn upload_hdm05(
             skeleton: Some(named(&skel)?),
             label: Some(label.clone()),
             fps: None,
+            marker_map: None,
         };
         let task = client.upload(&req)?;
         let done = client.wait_task(&task.id, Duration::from_millis(50), |_| {})?;
@@ -1618,6 +1619,7 @@ fn measure(a: &MeasureArgs) -> anyhow::Result<()> {
         }),
         label: Some("annotate-long".into()),
         fps: None,
+        marker_map: None,
     })?;
     let done = client.wait_task(&task.id, Duration::from_millis(50), |_| {})?;
     let long_id = done

@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! relmo ingest DIR --server URL [--label-from-dir | --labels CSV] [--skeleton S.asf] [--fps F]
-//!              [--batch N] [--jobs J] [--api-key K] [--quiet] [--json]
+//!              [--marker-map NAME] [--batch N] [--jobs J] [--api-key K] [--quiet] [--json]
 //! relmo query    --server URL (--motion ID | --example FILE [--skeleton-id ID]) [--from F --to F] …
 //! relmo annotate --server URL MOTION [--template-id ID…] [--tau T] [--no-curves]
 //! relmo classify --server URL MOTION [--template-id ID…]
@@ -76,6 +76,10 @@ pub struct IngestArgs {
     /// Frame rate of AMC files (default: from --labels, else the server's 120 Hz).
     #[arg(long)]
     pub fps: Option<f64>,
+    /// The built-in marker map of the C3D files (plug-in-gait, hdm05; default:
+    /// the one whose markers each file has).
+    #[arg(long, value_name = "NAME")]
+    pub marker_map: Option<String>,
     /// Most files per upload request.
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
@@ -186,6 +190,7 @@ pub fn run_ingest(a: &IngestArgs) -> anyhow::Result<()> {
             (None, false) => LabelSource::None,
         },
         fps: a.fps,
+        marker_map: a.marker_map.clone(),
         batch: a.batch,
         jobs: a.jobs,
         ..IngestOptions::default()

@@ -3,7 +3,8 @@
 //! example, and measure it on an augmented corpus.
 //!
 //! ```text
-//! relmo index build --out INDEX_DIR [--skeleton S.asf] FILES…   (FILES: .amc, .bvh, or manifest .csv with path,skeleton)
+//! relmo index build --out INDEX_DIR [--skeleton S.asf] [--marker-map M] [--max-gap S] FILES…
+//!                   (FILES: .amc, .bvh, .c3d, or manifest .csv with path,skeleton)
 //! relmo query --index INDEX_DIR --example MOTION [--skeleton S.asf] [--from F --to F]
 //!             [--features 15,16,17,18 | --body-part legs] [--mode exact|fuzzy|adaptive]
 //!             [--mismatches K] [--limit N] [--rerank-dtw]
@@ -40,8 +41,16 @@ pub struct BuildArgs {
     /// The ASF skeleton of the AMC files given directly.
     #[arg(long, short = 's')]
     pub skeleton: Option<PathBuf>,
-    /// Motion files (.amc, .bvh) and/or manifest CSVs with columns path,skeleton
-    /// (paths relative to the manifest; an empty skeleton for BVH).
+    /// C3D files: the marker map, a built-in name (plug-in-gait, hdm05) or a
+    /// TOML file (default: the built-in map that fits each file's labels).
+    #[arg(long)]
+    pub marker_map: Option<PathBuf>,
+    /// C3D files: longest marker gap filled by linear interpolation, seconds.
+    #[arg(long, default_value_t = 0.1)]
+    pub max_gap: f64,
+    /// Motion files (.amc, .bvh, .c3d) and/or manifest CSVs with columns
+    /// path,skeleton (paths relative to the manifest; an empty skeleton for
+    /// BVH; C3D rows are skipped).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
 }
@@ -203,15 +212,28 @@ fn build(a: &BuildArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let inputs = expand_inputs(a)?;
     let set = FeatureSet::standard();
+    let c3d = crate::mocap::C3dOptions {
+        marker_map: a
+            .marker_map
+            .as_deref()
+            .map(crate::mocap::io::read_marker_map)
+            .transpose()?,
+        max_gap_s: a.max_gap,
+    };
     // Files parsed and frames computed, on stderr when it is a terminal.
     let pb = super::progress::bar(inputs.len() as u64, "index");
     let frames = std::sync::atomic::AtomicUsize::new(0);
     let computed: Vec<anyhow::Result<FeatureMatrix>> = inputs
         .par_iter()
         .map(|(m, s)| {
-            let st = load_standard(m, s.as_deref(), None)
-                .with_context(|| format!("loading {}", m.display()))?;
-            let f = set.compute(&st);
+            let is_c3d = m.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"));
+            let f = if is_c3d {
+                crate::mocap::io::load_c3d_file(m, &Default::default(), &c3d)
+                    .map(|p| set.compute(&p.value.trajectories))
+            } else {
+                load_standard(m, s.as_deref(), None).map(|st| set.compute(&st))
+            }
+            .with_context(|| format!("loading {}", m.display()))?;
             let n =
                 f.n_frames() + frames.fetch_add(f.n_frames(), std::sync::atomic::Ordering::Relaxed);
             pb.set_message(format!("files, {n} frames"));

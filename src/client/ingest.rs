@@ -1,7 +1,8 @@
 //! Bulk ingest of a folder into a running server (`relmo ingest DIR --server URL`).
 //!
-//! 1. [`plan`] walks the folder (recursively, in sorted order) for `.amc` and
-//!    `.bvh` files, finds each AMC's skeleton, its label and frame rate, and
+//! 1. [`plan`] walks the folder (recursively, in sorted order) for `.amc`,
+//!    `.bvh` and `.c3d` files (C3D with `--marker-map`, or the map the
+//!    server finds for its labels), finds each AMC's skeleton, its label and frame rate, and
 //!    hashes every file (SHA-256, the server's `motion_blob`).
 //! 2. [`run`] lists the server's catalogue and skips every file whose content
 //!    is already stored, so an interrupted ingest re-run continues where it
@@ -52,6 +53,8 @@ pub struct IngestOptions {
     pub labels: LabelSource,
     /// Frame rate of AMC files without one from the labels CSV (server default 120 Hz).
     pub fps: Option<f64>,
+    /// The built-in marker map of the C3D files (default: the server's guess).
+    pub marker_map: Option<String>,
     /// Most files per request.
     pub batch: usize,
     /// Requests in flight at once.
@@ -66,6 +69,7 @@ impl Default for IngestOptions {
             skeleton: None,
             labels: LabelSource::None,
             fps: None,
+            marker_map: None,
             batch: 32,
             jobs: 8,
             poll: Duration::from_millis(100),
@@ -379,7 +383,7 @@ pub fn plan(dir: &Path, opts: &IngestOptions) -> Result<Plan, IngestError> {
     let mut pending = Vec::new();
     for p in all
         .iter()
-        .filter(|p| matches!(ext_lower(p).as_str(), "amc" | "bvh"))
+        .filter(|p| matches!(ext_lower(p).as_str(), "amc" | "bvh" | "c3d"))
     {
         let rel = rel_of(p, dir);
         let is_amc = ext_lower(p) == "amc";
@@ -586,6 +590,7 @@ fn run_batch(
             skeleton: skeleton.clone(),
             label: b.label.clone(),
             fps: b.fps,
+            marker_map: opts.marker_map.clone(),
         };
         match client.upload(&req) {
             Ok(task) => {
@@ -777,6 +782,7 @@ mod tests {
         touch(&r.join("cmu/walk/12.asf"), "c");
         touch(&r.join("cmu/walk/02_01.amc"), "3");
         touch(&r.join("bvh/bow.bvh"), "4");
+        touch(&r.join("c3d/trial.C3D"), "5");
         touch(&r.join("notes.txt"), "x");
         let opts = IngestOptions {
             labels: LabelSource::FromDir,
@@ -788,16 +794,19 @@ mod tests {
             rels,
             [
                 "bvh/bow.bvh",
+                "c3d/trial.C3D",
                 "cmu/walk/02_01.amc",
                 "hdm/kick/HDM_bk_kick_001_120.amc"
             ]
         );
         assert_eq!(p.files[0].skeleton, None);
         assert_eq!(p.files[0].label.as_deref(), Some("bvh"));
-        assert_eq!(p.files[1].skeleton, Some(r.join("cmu/walk/12.asf")));
-        assert_eq!(p.files[2].skeleton, Some(r.join("hdm/HDM_bk.asf")));
-        assert_eq!(p.files[2].label.as_deref(), Some("kick"));
-        assert_eq!(p.files[2].hash, sha256_hex(b"1"));
+        assert_eq!(p.files[1].skeleton, None);
+        assert_eq!(p.files[1].fps, None);
+        assert_eq!(p.files[2].skeleton, Some(r.join("cmu/walk/12.asf")));
+        assert_eq!(p.files[3].skeleton, Some(r.join("hdm/HDM_bk.asf")));
+        assert_eq!(p.files[3].label.as_deref(), Some("kick"));
+        assert_eq!(p.files[3].hash, sha256_hex(b"1"));
         assert_eq!(p.failures.len(), 1);
         assert_eq!(p.failures[0].file, "hdm/kick/HDM_xx_kick_001_120.AMC");
         assert_eq!(p.failures[0].code, "no_skeleton");

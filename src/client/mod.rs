@@ -195,7 +195,7 @@ pub struct UploadFile {
 /// One `POST /v1/motions` request: motion files and what they share.
 #[derive(Debug, Clone, Default)]
 pub struct UploadRequest {
-    /// Motion files (.amc or .bvh).
+    /// Motion files (.amc, .bvh or .c3d).
     pub motions: Vec<UploadFile>,
     /// The ASF of the AMC files.
     pub skeleton: Option<UploadFile>,
@@ -203,6 +203,9 @@ pub struct UploadRequest {
     pub label: Option<String>,
     /// Frame-rate override (AMC files carry none; the server defaults to 120 Hz).
     pub fps: Option<f64>,
+    /// C3D files: a built-in marker map's name (the server's default: the
+    /// one that fits the labels).
+    pub marker_map: Option<String>,
 }
 
 /// A fresh multipart boundary: 256 random bits in hex, as reqwest makes
@@ -274,6 +277,9 @@ fn multipart_body(up: &UploadRequest, boundary: &str) -> Vec<u8> {
     }
     if let Some(fps) = up.fps {
         part("fps", None, fps.to_string().as_bytes());
+    }
+    if let Some(m) = &up.marker_map {
+        part("marker_map", None, m.as_bytes());
     }
     out.extend_from_slice(b"--");
     out.extend_from_slice(boundary.as_bytes());
@@ -574,6 +580,9 @@ mod tests {
         if let Some(fps) = up.fps {
             form = form.text("fps", fps.to_string());
         }
+        if let Some(m) = &up.marker_map {
+            form = form.text("marker_map", m.clone());
+        }
         let boundary = form.boundary().to_string();
         let mut body = Vec::new();
         form.into_reader().read_to_end(&mut body).unwrap();
@@ -592,6 +601,7 @@ mod tests {
                 skeleton: None,
                 label: None,
                 fps: None,
+                marker_map: None,
             },
             UploadRequest {
                 motions: vec![
@@ -601,6 +611,7 @@ mod tests {
                 skeleton: Some(file("s.asf", b":version 1.10")),
                 label: Some("kick \"front\" é".into()),
                 fps: Some(59.94),
+                marker_map: Some("hdm05".into()),
             },
         ];
         for up in &ups {

@@ -87,6 +87,7 @@ impl FileError {
             M::Parse(p) => ((p.line > 0).then_some(p.line), "parse_error"),
             M::MissingJoints { .. } => (None, "missing_joints"),
             M::MissingSkeleton { .. } => (None, "missing_skeleton"),
+            M::MissingMarkers { .. } => (None, "missing_markers"),
             M::Format { .. } => (None, "unsupported_format"),
             M::JointMap { .. } => (None, "invalid_joint_map"),
             _ => (None, "unreadable_file"),

@@ -30,9 +30,10 @@ use super::{Engine, Error, TaskState, TaskView};
 use crate::features::FeatureMatrix;
 use crate::features::FeatureSet;
 use crate::mocap::load::{
-    load_amc, load_motion, load_skeleton, standard_trajectories, Format, LoadOptions, Source,
+    load_amc, load_c3d, load_motion, load_skeleton, standard_trajectories, C3dOptions, Format,
+    LoadOptions, Source,
 };
-use crate::mocap::{resolve_standard, JointMap, Motion, Skeleton};
+use crate::mocap::{resolve_standard, JointMap, MarkerJoints, MarkerMap, Motion, Skeleton};
 use crate::store::{
     now_s, sha256_hex, MotionRecord, NewMotion, Sidecar, SkeletonRecord, StoredFeatures,
 };
@@ -49,7 +50,7 @@ pub struct NamedFile {
 /// One upload request: motion files and what they need.
 #[derive(Debug, Clone, Default)]
 pub struct Upload {
-    /// Motion files (.amc or .bvh).
+    /// Motion files (.amc, .bvh or .c3d).
     pub motions: Vec<NamedFile>,
     /// An ASF for the AMC files.
     pub skeleton: Option<NamedFile>,
@@ -63,27 +64,49 @@ pub struct Upload {
     pub fps: Option<f64>,
     /// A joint map (TOML or JSON) for BVH skeletons.
     pub joint_map: Option<String>,
-    /// BVH metres per file unit.
+    /// Metres per file unit: BVH (default: guessed), C3D (default: the
+    /// file's POINT:UNITS).
     pub unit: Option<f64>,
+    /// C3D: a built-in marker map's name ([`MarkerMap::builtin`]); `None`:
+    /// the one that fits the labels ([`MarkerMap::guess`]).
+    pub marker_map: Option<String>,
+    /// C3D: the longest marker gap (seconds) filled by interpolation
+    /// (default [`C3dOptions::default`]'s).
+    pub max_gap_s: Option<f64>,
+}
+
+/// What a parsed motion file gives: a skeleton's motion, or C3D markers
+/// already turned into the standard joints.
+enum Body {
+    Skeletal {
+        motion: Motion,
+        joint_map: Option<JointMap>,
+    },
+    Markers(MarkerJoints),
 }
 
 /// A motion file parsed and checked, ready to store.
 struct Item {
     rec: MotionRecord,
-    motion: Motion,
+    body: Body,
     key: String,
-    joint_map: Option<JointMap>,
 }
 
 impl Item {
-    /// Kinematics and the 39 features of the parsed motion.
+    /// Kinematics (or the marker map's joints) and the 39 features.
     fn compute(self) -> Result<Computed, crate::mocap::Error> {
-        let st = standard_trajectories(&self.motion, self.joint_map.as_ref())?;
-        drop(self.motion);
+        let features = match self.body {
+            Body::Skeletal { motion, joint_map } => {
+                let st = standard_trajectories(&motion, joint_map.as_ref())?;
+                drop(motion);
+                FeatureSet::standard().compute(&st)
+            }
+            Body::Markers(j) => FeatureSet::standard().compute(&j.trajectories),
+        };
         Ok(Computed {
             rec: self.rec,
             key: self.key,
-            features: FeatureSet::standard().compute(&st),
+            features,
         })
     }
 }
@@ -126,6 +149,8 @@ struct Shared<'a> {
     label: Option<&'a str>,
     fps: Option<f64>,
     unit: Option<f64>,
+    marker_map: Option<MarkerMap>,
+    max_gap_s: f64,
 }
 
 fn content_key(
@@ -209,6 +234,25 @@ impl Engine {
             Some(t) => Some(JointMap::parse(t, "joint_map")?),
             None => None,
         };
+        let marker_map = match spec.marker_map {
+            Some(n) => Some(MarkerMap::by_name(n).ok_or_else(|| {
+                bad(
+                    "invalid_field",
+                    format!(
+                        "marker_map \"{n}\" is not a built-in marker map (one of: {})",
+                        MarkerMap::builtin_names().join(", ")
+                    ),
+                )
+            })?),
+            None => None,
+        };
+        let max_gap_s = spec.max_gap_s.unwrap_or(C3dOptions::default().max_gap_s);
+        if !(max_gap_s.is_finite() && max_gap_s >= 0.0) {
+            return Err(bad(
+                "invalid_field",
+                format!("max_gap_s {max_gap_s} is not a number of seconds ≥ 0"),
+            ));
+        }
         let skeleton = match (skeleton, skeleton_id) {
             (Some(_), Some(_)) => {
                 return Err(bad(
@@ -244,6 +288,8 @@ impl Engine {
             label: spec.label,
             fps: spec.fps,
             unit: spec.unit,
+            marker_map,
+            max_gap_s,
         })
     }
 
@@ -262,6 +308,11 @@ impl Engine {
             bytes,
         };
         let err = |e: &crate::mocap::Error| FileError::from_mocap(&fname, e);
+        if Format::detect(&fname, bytes) == Some(Format::C3d) {
+            return self
+                .parse_c3d_item(sh, &fname, bytes, blob)
+                .map_err(|e| err(&e));
+        }
         let opts = self.load_options(sh.fps, sh.unit, sh.joint_map.clone());
         let parsed = match (Format::detect(&fname, bytes), &sh.skeleton) {
             (Some(Format::Amc), Some((skel, _))) => {
@@ -311,14 +362,73 @@ impl Engine {
             joint_map: jm_text.map(str::to_string),
             unit,
             fps_override: sh.fps,
+            marker_map: None,
+            max_gap_s: None,
             warnings: parsed.warnings.iter().map(|w| w.to_string()).collect(),
             created_at: now_s(),
         };
         Ok(Item {
             rec,
-            motion: m,
+            body: Body::Skeletal {
+                motion: m,
+                joint_map: item_map,
+            },
             key,
-            joint_map: item_map,
+        })
+    }
+
+    /// [`Engine::parse_item`] of a C3D file: read, gaps filled and the
+    /// marker map (given, else guessed) applied now, so that a file no map
+    /// fits fails the upload. The record keeps the map's name and the gap,
+    /// and its content key has them too: the same file read with another
+    /// map or gap is another motion.
+    fn parse_c3d_item(
+        &self,
+        sh: &Shared<'_>,
+        fname: &str,
+        bytes: &[u8],
+        blob: &str,
+    ) -> Result<Item, crate::mocap::Error> {
+        let opts = self.load_options(sh.fps, sh.unit, None);
+        let c3d = C3dOptions {
+            marker_map: sh.marker_map.clone(),
+            max_gap_s: sh.max_gap_s,
+        };
+        let parsed = load_c3d(Source { name: fname, bytes }, &opts, &c3d)?;
+        let j = parsed.value;
+        let key = format!(
+            "{}:c3d:{}:{}",
+            content_key(blob, None, None, sh.fps, sh.unit),
+            j.map,
+            sh.max_gap_s
+        );
+        let st = &j.trajectories;
+        let rec = MotionRecord {
+            id: id_of('m', &key),
+            name: sh
+                .name
+                .map(str::to_string)
+                .unwrap_or_else(|| fname.to_string()),
+            label: sh.label.map(str::to_string),
+            format: "c3d".into(),
+            fps: st.fps(),
+            n_frames: st.n_frames(),
+            duration_s: st.n_frames() as f64 / st.fps(),
+            skeleton_id: None,
+            skeleton_name: j.map.clone(),
+            motion_blob: blob.to_string(),
+            joint_map: None,
+            unit: sh.unit,
+            fps_override: sh.fps,
+            marker_map: Some(j.map.clone()),
+            max_gap_s: Some(sh.max_gap_s),
+            warnings: parsed.warnings.iter().map(|w| w.to_string()).collect(),
+            created_at: now_s(),
+        };
+        Ok(Item {
+            rec,
+            body: Body::Markers(j),
+            key,
         })
     }
 
@@ -501,6 +611,8 @@ impl Engine {
                 fps: up.fps,
                 joint_map: up.joint_map.clone(),
                 unit: up.unit,
+                marker_map: up.marker_map.clone(),
+                max_gap_s: up.max_gap_s,
             })
         })()
         .and_then(|spec| self.tasks.create("ingest", spec));
@@ -948,6 +1060,8 @@ struct SharedFields<'a> {
     fps: Option<f64>,
     joint_map: Option<&'a str>,
     unit: Option<f64>,
+    marker_map: Option<&'a str>,
+    max_gap_s: Option<f64>,
 }
 
 impl<'a> SharedFields<'a> {
@@ -958,6 +1072,8 @@ impl<'a> SharedFields<'a> {
             fps: up.fps,
             joint_map: up.joint_map.as_deref(),
             unit: up.unit,
+            marker_map: up.marker_map.as_deref(),
+            max_gap_s: up.max_gap_s,
         }
     }
 
@@ -968,6 +1084,8 @@ impl<'a> SharedFields<'a> {
             fps: spec.fps,
             joint_map: spec.joint_map.as_deref(),
             unit: spec.unit,
+            marker_map: spec.marker_map.as_deref(),
+            max_gap_s: spec.max_gap_s,
         }
     }
 }

@@ -26,7 +26,7 @@ pub use rebuild::rebuild;
 pub use tasks::{TaskState, TaskView};
 
 use crate::config::Config;
-use crate::features::{FeatureMatrix, FeatureSet};
+use crate::features::FeatureMatrix;
 use crate::mocap::load::Source;
 use crate::mocap::{JointMap, Motion};
 use crate::store::{MotionRecord, OpenOptions, Store, StoreError, StoredFeatures};
@@ -598,21 +598,25 @@ impl Engine {
         }
     }
 
-    /// Re-reads a stored motion from its blobs (for trajectories and
-    /// reindexing). A motion deleted meanwhile is [`Error::NotFound`].
-    pub fn reload(&self, rec: &MotionRecord) -> Result<Motion, Error> {
-        let gone = |e: StoreError| -> Error {
-            match e {
-                StoreError::MissingBlob(_) if matches!(self.store.motion(&rec.id), Ok(None)) => {
-                    Error::NotFound {
-                        what: "motion",
-                        id: rec.id.clone(),
-                    }
+    /// A stored motion's file, checked against its hash. A motion deleted
+    /// meanwhile is [`Error::NotFound`].
+    fn motion_bytes(&self, rec: &MotionRecord) -> Result<Vec<u8>, Error> {
+        self.store.get_blob(&rec.motion_blob).map_err(|e| match e {
+            StoreError::MissingBlob(_) if matches!(self.store.motion(&rec.id), Ok(None)) => {
+                Error::NotFound {
+                    what: "motion",
+                    id: rec.id.clone(),
                 }
-                e => e.into(),
             }
-        };
-        let bytes = self.store.get_blob(&rec.motion_blob).map_err(gone)?;
+            e => e.into(),
+        })
+    }
+
+    /// Re-reads a stored AMC or BVH motion from its blobs (for
+    /// trajectories). A motion deleted meanwhile is [`Error::NotFound`]; a
+    /// C3D motion is read with [`Engine::reload_c3d`].
+    pub fn reload(&self, rec: &MotionRecord) -> Result<Motion, Error> {
+        let bytes = self.motion_bytes(rec)?;
         let skeleton = match &rec.skeleton_id {
             Some(sid) => Some(self.stored_skeleton(sid)?.1),
             None => None,
@@ -623,6 +627,30 @@ impl Engine {
             skeleton,
             &(&self.config.limits).into(),
         )?)
+    }
+
+    /// Re-reads a stored C3D motion from its blob as it was uploaded: its
+    /// standard joints and markers.
+    pub fn reload_c3d(&self, rec: &MotionRecord) -> Result<crate::mocap::load::C3dRead, Error> {
+        let bytes = self.motion_bytes(rec)?;
+        Ok(rebuild::load_stored_c3d(
+            rec,
+            &bytes,
+            &(&self.config.limits).into(),
+        )?)
+    }
+
+    /// A stored motion's features recomputed from its files (any format),
+    /// and its frames.
+    fn recompute_features(&self, rec: &MotionRecord) -> Result<(FeatureMatrix, usize), Error> {
+        let bytes = self.motion_bytes(rec)?;
+        let skeleton = match &rec.skeleton_id {
+            Some(sid) => Some(self.stored_skeleton(sid)?.1),
+            None => None,
+        };
+        let (f, _, n) =
+            rebuild::stored_features(rec, &bytes, skeleton, &(&self.config.limits).into())?;
+        Ok((f, n))
     }
 
     /// The task registry.
@@ -658,22 +686,14 @@ impl Engine {
     pub fn reindex(&self) -> Result<ReindexReport, Error> {
         use rayon::prelude::*;
         let motions = self.store.motions()?;
-        let set = FeatureSet::standard();
         type Recomputed = (String, Result<(StoredFeatures, usize), Error>);
         let computed: Vec<Recomputed> = self.pool.install(|| {
             motions
                 .par_iter()
                 .map(|rec| {
-                    let r = (|| {
-                        let m = self.reload(rec)?;
-                        let jm = rec
-                            .joint_map
-                            .as_deref()
-                            .map(|t| JointMap::parse(t, "joint_map"))
-                            .transpose()?;
-                        let st = crate::mocap::load::standard_trajectories(&m, jm.as_ref())?;
-                        Ok((StoredFeatures::of(&set.compute(&st)), m.n_frames()))
-                    })();
+                    let r = self
+                        .recompute_features(rec)
+                        .map(|(f, n)| (StoredFeatures::of(&f), n));
                     (rec.id.clone(), r)
                 })
                 .collect()

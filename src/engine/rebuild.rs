@@ -16,9 +16,12 @@ use rayon::prelude::*;
 
 use super::Error;
 use crate::config::Config;
-use crate::features::FeatureSet;
-use crate::mocap::load::{load_amc, load_motion, load_skeleton, LoadOptions, Source};
-use crate::mocap::{JointMap, Limits, Motion, Skeleton};
+use crate::features::{FeatureMatrix, FeatureSet};
+use crate::mocap::load::{
+    load_amc, load_c3d, load_c3d_markers, load_motion, load_skeleton, C3dOptions, C3dRead,
+    LoadOptions, Source,
+};
+use crate::mocap::{JointMap, Limits, MarkerMap, Motion, Skeleton};
 use crate::store::{MotionRecord, OpenOptions, RebuildReport, Sidecar, Store, StoredFeatures};
 
 /// Parses a stored motion's file as it was uploaded: its skeleton (AMC),
@@ -60,13 +63,66 @@ pub(super) fn load_stored(
     Ok(parsed.value)
 }
 
-/// Recomputes a stored motion's record fields and features from its file.
-fn recompute(
+/// How a stored C3D motion's markers become joints: its recorded marker
+/// map and gap ([`MotionRecord::marker_map`], [`MotionRecord::max_gap_s`]),
+/// so that it is read as it was at upload.
+pub(super) fn c3d_options(rec: &MotionRecord) -> Result<C3dOptions, crate::mocap::Error> {
+    let marker_map = match &rec.marker_map {
+        Some(n) => Some(
+            MarkerMap::by_name(n).ok_or_else(|| crate::mocap::Error::Format {
+                file: rec.name.clone(),
+                message: format!("its marker map \"{n}\" is not a built-in map"),
+            })?,
+        ),
+        None => None,
+    };
+    Ok(C3dOptions {
+        marker_map,
+        max_gap_s: rec.max_gap_s.unwrap_or(C3dOptions::default().max_gap_s),
+    })
+}
+
+/// Reads a stored C3D motion's file as it was uploaded (its marker map,
+/// gap, unit and frame-rate override from its record), with its markers.
+pub(super) fn load_stored_c3d(
+    rec: &MotionRecord,
+    bytes: &[u8],
+    limits: &Limits,
+) -> Result<C3dRead, crate::mocap::Error> {
+    let src = Source {
+        name: &rec.name,
+        bytes,
+    };
+    Ok(load_c3d_markers(src, &c3d_load_options(rec, limits), &c3d_options(rec)?)?.value)
+}
+
+/// The unit and frame-rate override of a stored C3D motion.
+fn c3d_load_options(rec: &MotionRecord, limits: &Limits) -> LoadOptions {
+    LoadOptions {
+        fps: rec.fps_override,
+        metres_per_unit: rec.unit,
+        joint_map: None,
+        limits: limits.clone(),
+    }
+}
+
+/// A stored motion's features from its file (any format) and its rate and
+/// frames: `(features, fps, n_frames)`.
+pub(super) fn stored_features(
     rec: &MotionRecord,
     bytes: &[u8],
     skeleton: Option<Arc<Skeleton>>,
     limits: &Limits,
-) -> Result<(MotionRecord, StoredFeatures), crate::mocap::Error> {
+) -> Result<(FeatureMatrix, f64, usize), crate::mocap::Error> {
+    if rec.format == "c3d" {
+        let src = Source {
+            name: &rec.name,
+            bytes,
+        };
+        let j = load_c3d(src, &c3d_load_options(rec, limits), &c3d_options(rec)?)?.value;
+        let (fps, n) = (j.trajectories.fps(), j.trajectories.n_frames());
+        return Ok((FeatureSet::standard().compute(&j.trajectories), fps, n));
+    }
     let m = load_stored(rec, bytes, skeleton, limits)?;
     let jm = rec
         .joint_map
@@ -74,11 +130,21 @@ fn recompute(
         .map(|t| JointMap::parse(t, "joint_map"))
         .transpose()?;
     let st = crate::mocap::load::standard_trajectories(&m, jm.as_ref())?;
-    let f = FeatureSet::standard().compute(&st);
+    Ok((FeatureSet::standard().compute(&st), m.fps(), m.n_frames()))
+}
+
+/// Recomputes a stored motion's record fields and features from its file.
+fn recompute(
+    rec: &MotionRecord,
+    bytes: &[u8],
+    skeleton: Option<Arc<Skeleton>>,
+    limits: &Limits,
+) -> Result<(MotionRecord, StoredFeatures), crate::mocap::Error> {
+    let (f, fps, n) = stored_features(rec, bytes, skeleton, limits)?;
     let mut rec = rec.clone();
-    rec.fps = m.fps();
-    rec.n_frames = m.n_frames();
-    rec.duration_s = m.duration_s();
+    rec.fps = fps;
+    rec.n_frames = n;
+    rec.duration_s = n as f64 / fps;
     Ok((rec, StoredFeatures::of(&f)))
 }
 

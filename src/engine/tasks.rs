@@ -114,8 +114,14 @@ pub struct IngestSpec {
     pub fps: Option<f64>,
     /// Joint map text (BVH).
     pub joint_map: Option<String>,
-    /// BVH metres per unit.
+    /// Metres per file unit (BVH, C3D).
     pub unit: Option<f64>,
+    /// C3D: the marker map's name given at upload.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_map: Option<String>,
+    /// C3D: the longest gap filled (seconds) given at upload.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_gap_s: Option<f64>,
 }
 
 /// One motion file of an [`IngestSpec`].

@@ -34,6 +34,10 @@ pub enum ErrorCode {
     MissingSkeleton,
     /// 400: the skeleton lacks joints the features need.
     MissingJoints,
+    /// 400: a C3D file lacks markers of its marker map, or, with no map
+    /// given, no built-in map fits its markers (the message lists what
+    /// each map lacks).
+    MissingMarkers,
     /// 400: several files of an upload failed with different codes (`details.files`).
     InvalidUpload,
     /// 400: the multipart body is malformed.
@@ -81,12 +85,13 @@ pub enum ErrorCode {
 
 impl ErrorCode {
     /// Every code, in table order.
-    pub const ALL: [ErrorCode; 26] = [
+    pub const ALL: [ErrorCode; 27] = [
         ErrorCode::ParseError,
         ErrorCode::UnreadableFile,
         ErrorCode::UnsupportedFormat,
         ErrorCode::MissingSkeleton,
         ErrorCode::MissingJoints,
+        ErrorCode::MissingMarkers,
         ErrorCode::InvalidUpload,
         ErrorCode::InvalidMultipart,
         ErrorCode::InvalidJson,
@@ -119,6 +124,7 @@ impl ErrorCode {
             | C::UnsupportedFormat
             | C::MissingSkeleton
             | C::MissingJoints
+            | C::MissingMarkers
             | C::InvalidUpload
             | C::InvalidMultipart
             | C::InvalidJson
@@ -150,6 +156,7 @@ impl ErrorCode {
             C::UnsupportedFormat => "unsupported_format",
             C::MissingSkeleton => "missing_skeleton",
             C::MissingJoints => "missing_joints",
+            C::MissingMarkers => "missing_markers",
             C::InvalidUpload => "invalid_upload",
             C::InvalidMultipart => "invalid_multipart",
             C::InvalidJson => "invalid_json",

@@ -17,7 +17,7 @@ use crate::store::MotionRecord;
 #[derive(Debug, ToSchema)]
 #[allow(dead_code)]
 pub struct UploadForm {
-    /// One or more motion files (.amc or .bvh); repeat the field for several.
+    /// One or more motion files (.amc, .bvh or .c3d); repeat the field for several.
     #[schema(value_type = Vec<String>, format = Binary, min_items = 1)]
     motion: Vec<Vec<u8>>,
     /// The ASF skeleton of the AMC files.
@@ -39,12 +39,35 @@ pub struct UploadForm {
     /// A joint map (TOML or JSON) naming the standard joints of a BVH skeleton.
     #[schema(required = false)]
     joint_map: String,
-    /// BVH length unit: m, cm, mm, in, ft or metres per unit (default: guessed).
+    /// Length unit of BVH or C3D files: m, cm, mm, in, ft or metres per
+    /// unit (default: BVH guessed, C3D the file's POINT:UNITS).
     #[schema(
         required = false,
         pattern = "^\\s*(m|cm|mm|in|ft|[0-9]*\\.?[0-9]+([eE][-+]?[0-9]+)?)\\s*$"
     )]
     unit: String,
+    /// C3D: the built-in marker map that turns the markers into the
+    /// standard joints (default: the one whose markers the file has; when
+    /// none has them all, 400 `missing_markers` lists what each lacks).
+    #[schema(required = false)]
+    marker_map: MarkerMapName,
+    /// C3D: the longest gap in a marker's samples (seconds) filled by
+    /// linear interpolation (default 0.1); longer gaps leave the joints
+    /// that need the marker unknown there.
+    #[schema(required = false, minimum = 0.0)]
+    max_gap_s: f64,
+}
+
+/// A built-in marker map (`config/markermaps/`).
+#[derive(Debug, ToSchema)]
+#[allow(dead_code)]
+pub enum MarkerMapName {
+    /// Vicon Plug-in Gait (39 markers, lower and upper body).
+    #[schema(rename = "plug-in-gait")]
+    PlugInGait,
+    /// The HDM05 / CMU Vicon marker set.
+    #[schema(rename = "hdm05")]
+    Hdm05,
 }
 
 fn multipart_err(e: axum::extract::multipart::MultipartError) -> ApiError {
@@ -197,15 +220,21 @@ async fn read_upload(multipart: &mut Multipart) -> ApiResult<Upload> {
             "name" => up.name = Some(text()?.trim().to_string()),
             "label" => up.label = Some(text()?.trim().to_string()),
             "joint_map" => up.joint_map = Some(text()?),
-            "fps" => {
+            "fps" | "max_gap_s" => {
                 let t = text()?;
-                up.fps = Some(t.trim().parse().map_err(|_| {
+                let v = Some(t.trim().parse().map_err(|_| {
                     ApiError::new(
                         ErrorCode::InvalidField,
-                        format!("fps \"{}\" is not a number", t.trim()),
+                        format!("{name} \"{}\" is not a number", t.trim()),
                     )
                 })?);
+                if name == "fps" {
+                    up.fps = v;
+                } else {
+                    up.max_gap_s = v;
+                }
             }
+            "marker_map" => up.marker_map = Some(text()?.trim().to_string()),
             "unit" => {
                 let t = text()?;
                 let t = t.trim();
@@ -489,6 +518,12 @@ pub struct TrajectoriesView {
     pub total_frames: usize,
     /// `from_frame` of the next page, `null` on the last page.
     pub next_from_frame: Option<usize>,
+    /// C3D motions only: the samples of this page that are not measured,
+    /// as `[frame, point]` (frame at the native rate, point an index into
+    /// `joints`): a joint whose markers are missing there, a marker absent
+    /// there (and not filled). Their `positions` hold the nearest measured
+    /// sample of the point, before, else after.
+    pub unknown: Option<Vec<[usize; 2]>>,
 }
 
 /// Parent of each standard joint (index into [`crate::mocap::StandardJoint::ALL`]):
@@ -559,6 +594,8 @@ struct TrajectoriesOut<'a> {
     n_frames: usize,
     total_frames: usize,
     next_from_frame: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    unknown: Option<Vec<[usize; 2]>>,
 }
 
 /// Frames `from..to` of `m` as a motion of their own (forward kinematics is
@@ -578,7 +615,10 @@ fn frame_range(
 /// page of frames at a time.
 ///
 /// A page holds at most `limits.max_response_frames` frames; follow
-/// `next_from_frame` until it is `null` for the whole motion.
+/// `next_from_frame` until it is `null` for the whole motion. For a C3D
+/// motion the joints are the marker map's, and `joints=all` adds every
+/// marker under its label (metres, y up; no parent); `unknown` lists the
+/// samples that were not measured.
 #[utoipa::path(get, path = "/v1/motions/{id}/trajectories", tag = "motions",
     params(("id" = String, Path, description = "Motion id"), TrajectoryParams),
     responses((status = 200, description = "Joint positions of a page of frames", body = TrajectoriesView), CommonErrors))]
@@ -619,6 +659,9 @@ pub async fn get_trajectories(
     let e = engine.clone();
     let result = engine
         .cpu(move || -> Result<Vec<u8>, crate::engine::Error> {
+            if rec.format == "c3d" {
+                return c3d_page(&e, &rec, from, want, all);
+            }
             let m = e.reload(&rec)?;
             let total = m.n_frames();
             let from = from.min(total);
@@ -639,17 +682,7 @@ pub async fn get_trajectories(
                 crate::mocap::SkeletonFormat::Bvh => "_joint",
             };
             let parents = point_parents(&tr, m.skeleton(), suffix);
-            let out = TrajectoriesOut {
-                tr: &tr,
-                parents,
-                from_frame: from,
-                n_frames: to - from,
-                total_frames: total,
-                next_from_frame: (to < total).then_some(to),
-            };
-            serde_json::to_vec(&out).map_err(|e| {
-                crate::engine::Error::Internal(format!("serialising trajectories: {e}"))
-            })
+            page_json(&tr, parents, from..to, total, None)
         })
         .await
         .and_then(|r| r);
@@ -661,6 +694,71 @@ pub async fn get_trajectories(
     }
     let body = result?;
     Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+}
+
+/// A page of a C3D motion's trajectories ([`get_trajectories`]): the 22
+/// joints, then with `all` every marker.
+fn c3d_page(
+    e: &crate::engine::Engine,
+    rec: &MotionRecord,
+    from: usize,
+    want: usize,
+    all: bool,
+) -> Result<Vec<u8>, crate::engine::Error> {
+    use crate::mocap::StandardJoint;
+    let r = e.reload_c3d(rec)?;
+    let total = r.joints.trajectories.n_frames();
+    let from = from.min(total);
+    let to = from.saturating_add(want).min(total);
+    let mut tr = r
+        .joints
+        .trajectories
+        .slice_frames(from, to)
+        .into_trajectories();
+    let mut parents = STANDARD_PARENTS.to_vec();
+    let nj = StandardJoint::COUNT;
+    let nm = r.markers.n_points();
+    let mut unknown = Vec::new();
+    for t in from..to {
+        for j in 0..nj {
+            if !r.joints.known[t * nj + j] {
+                unknown.push([t, j]);
+            }
+        }
+        if all {
+            for k in 0..nm {
+                if !r.present[t * nm + k] {
+                    unknown.push([t, nj + k]);
+                }
+            }
+        }
+    }
+    if all {
+        tr.append_points(&r.markers.slice_frames(from, to));
+        parents.extend(std::iter::repeat_n(None, nm));
+    }
+    page_json(&tr, parents, from..to, total, Some(unknown))
+}
+
+/// The JSON of a trajectories page: frames `page` of `total`.
+fn page_json(
+    tr: &crate::mocap::Trajectories,
+    parents: Vec<Option<usize>>,
+    page: std::ops::Range<usize>,
+    total: usize,
+    unknown: Option<Vec<[usize; 2]>>,
+) -> Result<Vec<u8>, crate::engine::Error> {
+    let out = TrajectoriesOut {
+        tr,
+        parents,
+        from_frame: page.start,
+        n_frames: page.len(),
+        total_frames: total,
+        next_from_frame: (page.end < total).then_some(page.end),
+        unknown,
+    };
+    serde_json::to_vec(&out)
+        .map_err(|e| crate::engine::Error::Internal(format!("serialising trajectories: {e}")))
 }
 
 /// One F-segment: a maximal run of 30 Hz frames with one feature vector of

@@ -181,6 +181,17 @@ pub enum Error {
         /// The missing standard names, comma separated.
         missing: String,
     },
+    /// A C3D file lacks markers its marker map needs (`maps`: each map
+    /// tried, with the markers it lacks).
+    #[error("{file}: {}", missing_markers_message(maps, *guessed))]
+    MissingMarkers {
+        /// The C3D file.
+        file: String,
+        /// Each marker map tried and the markers of it the file lacks.
+        maps: Vec<(String, Vec<String>)>,
+        /// The maps were the built-in ones, tried because no map was given.
+        guessed: bool,
+    },
     /// An AMC motion was given without its ASF skeleton.
     #[error("{file}: an AMC motion needs its ASF skeleton, and none was given (upload: a `skeleton` file part or a stored `skeleton_id`; command line: --skeleton FILE.asf)")]
     MissingSkeleton {
@@ -211,6 +222,25 @@ pub enum Error {
         /// The underlying error.
         source: std::io::Error,
     },
+}
+
+fn missing_markers_message(maps: &[(String, Vec<String>)], guessed: bool) -> String {
+    let each: Vec<String> = maps
+        .iter()
+        .map(|(m, l)| format!("{m} lacks {}", l.join(" ")))
+        .collect();
+    if guessed {
+        format!(
+            "no built-in marker map fits the file's markers ({}); give a marker map \
+             (--marker-map, or an upload's `marker_map` field)",
+            each.join("; ")
+        )
+    } else {
+        format!(
+            "the file lacks markers of its marker map: {}",
+            each.join("; ")
+        )
+    }
 }
 
 impl Error {

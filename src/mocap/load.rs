@@ -177,6 +177,59 @@ pub fn load_c3d(
     opts: &LoadOptions,
     c3d_opts: &C3dOptions,
 ) -> Result<Parsed<MarkerJoints>, Error> {
+    let (joints, _, warnings) = read_c3d(src, opts, c3d_opts, false)?;
+    Ok(Parsed {
+        value: joints,
+        warnings,
+    })
+}
+
+/// A C3D file read by [`load_c3d_markers`]: the standard joints and the
+/// markers themselves.
+#[derive(Debug, Clone)]
+pub struct C3dRead {
+    /// The standard joints ([`load_c3d`]).
+    pub joints: MarkerJoints,
+    /// Every marker under its label, in metres with y up (the map's
+    /// vertical axis), after gap filling; a sample still missing holds the
+    /// nearest present one before it, else after (zero for a marker never
+    /// present).
+    pub markers: Trajectories,
+    /// `present[t * n_markers + k]`: marker `k` was present (or filled) at
+    /// frame `t`.
+    pub present: Vec<bool>,
+}
+
+/// [`load_c3d`] that also gives the markers, in the joints' units and axes.
+pub fn load_c3d_markers(
+    src: Source<'_>,
+    opts: &LoadOptions,
+    c3d_opts: &C3dOptions,
+) -> Result<Parsed<C3dRead>, Error> {
+    let (joints, markers, warnings) = read_c3d(src, opts, c3d_opts, true)?;
+    let (markers, present) = markers.expect("asked for");
+    Ok(Parsed {
+        value: C3dRead {
+            joints,
+            markers,
+            present,
+        },
+        warnings,
+    })
+}
+
+type C3dParts = (
+    MarkerJoints,
+    Option<(Trajectories, Vec<bool>)>,
+    Vec<super::Warning>,
+);
+
+fn read_c3d(
+    src: Source<'_>,
+    opts: &LoadOptions,
+    c3d_opts: &C3dOptions,
+    with_markers: bool,
+) -> Result<C3dParts, Error> {
     let p = c3d::parse_c3d_with(src.bytes, src.name, &opts.limits)?;
     let mut m = p.value;
     if let Some(fps) = opts.fps {
@@ -208,10 +261,8 @@ pub fn load_c3d(
     let filled = m.fill_gaps((g * m.fps() + 1e-9).floor() as usize);
     let mut joints = map.apply(&m, metres_per_unit, src.name)?;
     joints.filled = filled;
-    Ok(Parsed {
-        value: joints,
-        warnings: p.warnings,
-    })
+    let markers = with_markers.then(|| map.marker_trajectories(&m, metres_per_unit));
+    Ok((joints, markers, p.warnings))
 }
 
 /// Checks a frame-rate override (the `fps` field, `--fps`) against

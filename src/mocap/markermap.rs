@@ -120,6 +120,11 @@ impl MarkerMap {
             .collect()
     }
 
+    /// The built-in maps' names (an upload's `marker_map` values).
+    pub fn builtin_names() -> Vec<String> {
+        MarkerMap::builtin().into_iter().map(|m| m.name).collect()
+    }
+
     /// A built-in map by name (case-insensitive).
     pub fn by_name(name: &str) -> Option<MarkerMap> {
         MarkerMap::builtin()
@@ -278,15 +283,13 @@ impl MarkerMap {
                     best = Some(map);
                 }
             } else {
-                report.push(format!("{} lacks {}", map.name, missing.join(" ")));
+                report.push((map.name, missing));
             }
         }
-        best.ok_or_else(|| Error::Format {
+        best.ok_or_else(|| Error::MissingMarkers {
             file: file.to_string(),
-            message: format!(
-                "no built-in marker map fits the file's markers ({}); give --marker-map FILE",
-                report.join("; ")
-            ),
+            maps: report,
+            guessed: true,
         })
     }
 
@@ -301,13 +304,10 @@ impl MarkerMap {
     ) -> Result<MarkerJoints, Error> {
         let missing = self.missing(m);
         if !missing.is_empty() {
-            return Err(Error::Format {
+            return Err(Error::MissingMarkers {
                 file: file.to_string(),
-                message: format!(
-                    "marker map \"{}\" needs the markers {}, which the file lacks",
-                    self.name,
-                    missing.join(" ")
-                ),
+                maps: vec![(self.name.clone(), missing)],
+                guessed: false,
             });
         }
         let idx = |s: &Set| -> Vec<usize> { s.iter().filter_map(|l| m.index_of(l)).collect() };
@@ -357,36 +357,13 @@ impl MarkerMap {
                     continue;
                 }
                 known[t * StandardJoint::COUNT + j] = true;
-                let p = plan.point(pts);
-                let p = [p[0] * scale, p[1] * scale, p[2] * scale];
-                let q = match up {
-                    2 => [p[0], p[2], -p[1]],
-                    0 => [-p[1], p[0], p[2]],
-                    _ => p,
-                };
+                let q = to_y_up(plan.point(pts), scale, up);
                 for a in 0..3 {
                     tracks[j * 3 + a][t] = q[a] as f32;
                 }
             }
         }
-        // Unknown samples: held from the nearest known frame before, else after.
-        for j in 0..StandardJoint::COUNT {
-            let k = |t: usize| known[t * StandardJoint::COUNT + j];
-            let Some(first) = (0..n).find(|&t| k(t)) else {
-                continue;
-            };
-            for a in 0..3 {
-                let track = &mut tracks[j * 3 + a];
-                let mut last = track[first];
-                for t in 0..n {
-                    if k(t) {
-                        last = track[t];
-                    } else {
-                        track[t] = last;
-                    }
-                }
-            }
-        }
+        hold_unknown(&mut tracks, &known, StandardJoint::COUNT);
         drop(tracks);
         Ok(MarkerJoints {
             map: self.name.clone(),
@@ -394,6 +371,78 @@ impl MarkerMap {
             known,
             filled: 0,
         })
+    }
+}
+
+impl MarkerMap {
+    /// Every marker of `m` under its label, in metres with y up as
+    /// [`MarkerMap::apply`] turns the joints (the map's vertical axis), and
+    /// a present bit per frame and marker (`t * n_markers + k`). A missing
+    /// sample holds the nearest present one before it, else after.
+    pub fn marker_trajectories(
+        &self,
+        m: &MarkerMotion,
+        metres_per_unit: f64,
+    ) -> (Trajectories, Vec<bool>) {
+        let (n, k) = (m.n_frames(), m.n_markers());
+        let mut tr = Trajectories::zeros(m.fps(), m.labels().to_vec(), n);
+        let mut present = vec![false; n * k];
+        let mut tracks: Vec<&mut [f32]> = tr.tracks_mut().collect();
+        for t in 0..n {
+            let (pts, valid) = m.frame(t);
+            for j in 0..k {
+                if !valid[j] {
+                    continue;
+                }
+                present[t * k + j] = true;
+                let p = pts[j];
+                let q = to_y_up(
+                    [p[0] as f64, p[1] as f64, p[2] as f64],
+                    metres_per_unit,
+                    self.up,
+                );
+                for a in 0..3 {
+                    tracks[j * 3 + a][t] = q[a] as f32;
+                }
+            }
+        }
+        hold_unknown(&mut tracks, &present, k);
+        drop(tracks);
+        (tr, present)
+    }
+}
+
+/// A point in file units to metres with y up (`up`: the file's vertical axis).
+#[inline]
+fn to_y_up(p: [f64; 3], scale: f64, up: usize) -> [f64; 3] {
+    let p = [p[0] * scale, p[1] * scale, p[2] * scale];
+    match up {
+        2 => [p[0], p[2], -p[1]],
+        0 => [-p[1], p[0], p[2]],
+        _ => p,
+    }
+}
+
+/// Unknown samples (`known[t * points + j]` false) of each point's three
+/// `tracks` hold the nearest known frame before, else after.
+fn hold_unknown(tracks: &mut [&mut [f32]], known: &[bool], points: usize) {
+    let n = known.len().checked_div(points).unwrap_or(0);
+    for j in 0..points {
+        let k = |t: usize| known[t * points + j];
+        let Some(first) = (0..n).find(|&t| k(t)) else {
+            continue;
+        };
+        for a in 0..3 {
+            let track = &mut tracks[j * 3 + a];
+            let mut last = track[first];
+            for t in 0..n {
+                if k(t) {
+                    last = track[t];
+                } else {
+                    track[t] = last;
+                }
+            }
+        }
     }
 }
 

@@ -129,7 +129,7 @@ pub struct MotionRecord {
     pub name: String,
     /// Class label, if given.
     pub label: Option<String>,
-    /// `amc` or `bvh`.
+    /// `amc`, `bvh` or `c3d`.
     pub format: String,
     /// Native frame rate (Hz).
     pub fps: f64,
@@ -139,16 +139,24 @@ pub struct MotionRecord {
     pub duration_s: f64,
     /// The skeleton (ASF) of an AMC motion.
     pub skeleton_id: Option<String>,
-    /// Skeleton name (the ASF `:name` or the BVH file).
+    /// Skeleton name (the ASF `:name` or the BVH file; C3D: the marker map).
     pub skeleton_name: String,
     /// SHA-256 of the motion file (its blob).
     pub motion_blob: String,
     /// The user joint map given at upload (TOML or JSON), if any.
     pub joint_map: Option<String>,
-    /// BVH metres per file unit used at upload, if given.
+    /// Metres per file unit (BVH, C3D) given at upload, if any.
     pub unit: Option<f64>,
     /// Frame-rate override given at upload, if any.
     pub fps_override: Option<f64>,
+    /// C3D: the marker map that made its standard joints (a built-in map's
+    /// name, given at upload or guessed from the labels then), so that a
+    /// rebuild from the files applies the same one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_map: Option<String>,
+    /// C3D: the longest marker gap (seconds) filled by interpolation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_gap_s: Option<f64>,
     /// Parser warnings (e.g. a truncated last frame that was dropped).
     pub warnings: Vec<String>,
     /// Seconds since the Unix epoch when it was stored.
@@ -1087,6 +1095,8 @@ mod tests {
             joint_map: None,
             unit: None,
             fps_override: None,
+            marker_map: None,
+            max_gap_s: None,
             warnings: vec![],
             created_at: 1,
         }

@@ -369,3 +369,33 @@ pub fn spawn_server_logged(
         .expect("the server printed its address");
     (child, format!("http://{addr}"), log)
 }
+
+/// A C3D file (Intel float, 100 Hz, mm, z up) with every marker of the
+/// built-in marker map `map`, written with the library's writer: each
+/// marker at its own place, swinging with its own phase (`seed` shifts
+/// them all, so every seed gives other bytes). `gaps`: markers knocked
+/// out for a while — the map's first three markers for frames 10..50 (0.4 s,
+/// longer than the default gap filling), its fourth for frames 5..7.
+pub fn c3d_file(map: &str, frames: usize, seed: u64, gaps: bool) -> Vec<u8> {
+    use relmo::mocap::c3d::write::{write_c3d, WriteOptions};
+    use relmo::mocap::c3d::MarkerMotion;
+    let map = relmo::mocap::MarkerMap::by_name(map).expect("a built-in map");
+    let labels: Vec<String> = map.markers().iter().map(|s| s.to_string()).collect();
+    let mut m = MarkerMotion::new(100.0, labels.clone(), "mm", frames);
+    let s = seed as f64;
+    for t in 0..frames {
+        let tt = t as f64 / 100.0;
+        for k in 0..labels.len() {
+            let kf = k as f64;
+            let p = [
+                (k % 7) as f64 * 90.0 + 300.0 * (1.3 * tt + 0.7 * kf + s).sin(),
+                (k / 7) as f64 * 70.0 + 200.0 * (0.9 * tt + 1.1 * kf + 0.5 * s).cos(),
+                700.0 + kf * 25.0 + 150.0 * (2.1 * tt + 0.3 * kf).sin(),
+            ];
+            let gone =
+                gaps && ((k < 3 && (10..50).contains(&t)) || (k == 3 && (5..7).contains(&t)));
+            m.set(t, k, (!gone).then_some(p.map(|v| v as f32)));
+        }
+    }
+    write_c3d(&m, &WriteOptions::default())
+}

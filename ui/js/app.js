@@ -59,9 +59,9 @@ function planUploads(files) {
   const ext = (f) => f.name.split('.').pop().toLowerCase();
   const asfs = files.filter((f) => ext(f) === 'asf');
   const amcs = files.filter((f) => ext(f) === 'amc');
-  const bvhs = files.filter((f) => ext(f) === 'bvh');
-  const other = files.filter((f) => !['asf', 'amc', 'bvh'].includes(ext(f)));
-  if (other.length) throw new Error(`not a motion file: ${other.map((f) => f.name).join(', ')} (expected .amc, .asf or .bvh)`);
+  const bvhs = files.filter((f) => ext(f) === 'bvh' || ext(f) === 'c3d');
+  const other = files.filter((f) => !['asf', 'amc', 'bvh', 'c3d'].includes(ext(f)));
+  if (other.length) throw new Error(`not a motion file: ${other.map((f) => f.name).join(', ')} (expected .amc, .asf, .bvh or .c3d)`);
   if (amcs.length && !asfs.length) throw new Error('AMC files need their ASF skeleton: drop the .asf together with the .amc files');
   const groups = new Map();
   for (const a of amcs) {
@@ -72,6 +72,7 @@ function planUploads(files) {
     groups.get(best).push(a);
   }
   const plans = [...groups].map(([skel, motions]) => ({ skel, motions }));
+  // BVH and C3D files carry what they need (C3D: the server picks the marker map that fits).
   if (bvhs.length) plans.push({ skel: null, motions: bvhs });
   return plans;
 }
