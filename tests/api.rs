@@ -1762,7 +1762,7 @@ fn c3d_expected(bytes: &[u8]) -> (relmo::mocap::MarkerJoints, Vec<u64>) {
     .unwrap()
     .value;
     let rows = relmo::features::FeatureSet::standard()
-        .compute(&j.trajectories)
+        .compute_marker_joints(&j)
         .rows()
         .to_vec();
     (j, rows)

@@ -4,7 +4,9 @@
 //! through the shipped `plug-in-gait` marker map, give the same 39 features
 //! as the clip's own joints on at least 97 % of frame × feature cells; and
 //! with 5 % of the marker samples knocked out in gaps of 1–60 frames, a
-//! joint is unknown exactly where a marker its rule names is missing.
+//! joint is unknown exactly where a marker its rule names is missing, a
+//! feature exactly where a joint it reads is (issue 19, item 3), and the
+//! known cells agree as well.
 //!
 //! Marker placements (offsets in metres in a bone's rest frame, the
 //! CMU/HDM05 T-pose: left +x, up +y, forward +z, carried by the bone's
@@ -256,10 +258,45 @@ fn knocked_out_markers_make_exactly_their_joints_unknown() {
                     );
                 }
             }
-            // Features of a motion with unknown joints: no panic, every frame.
-            let f = FeatureSet::standard().compute(&j.trajectories);
+            // Features of a motion with unknown joints: no panic, every
+            // frame, a feature unknown exactly where a joint it reads is
+            // (over the window of a velocity feature), and the known cells
+            // agree with the clip's own features as without gaps.
+            let set = FeatureSet::standard();
+            let f = set.compute_marker_joints(&j);
             assert_eq!(f.n_frames(), m.n_frames());
-            eprintln!("{}: {gone} of {total} samples knocked out; max gap {max_gap_s} s: {filled} filled, {} of {} joint samples unknown", row.rel, j.n_unknown(), j.known.len());
+            let n = m.n_frames();
+            for def in set.features() {
+                let need: Vec<StandardJoint> = StandardJoint::ALL
+                    .into_iter()
+                    .filter(|sj| def.quantity.joints().contains(*sj))
+                    .collect();
+                let w = def.quantity.window_ms().map_or(0, |ms| {
+                    relmo::features::velocity::window_frames(ms, m.fps())
+                });
+                let bit = 1u64 << (def.id - 1);
+                for t in 0..n {
+                    let (lo, hi) = (t.saturating_sub(w), (t + w).min(n - 1));
+                    let want = (lo..=hi).all(|u| need.iter().all(|&sj| j.is_known(u, sj)));
+                    assert_eq!(
+                        f.known_row(t) & bit != 0,
+                        want,
+                        "{} F{} t{t} (max gap {max_gap_s} s)",
+                        row.rel,
+                        def.id
+                    );
+                }
+            }
+            let clip = set.compute(&standard_trajectories(motion, None).unwrap());
+            let (mut known, mut agree) = (0usize, 0usize);
+            for t in 0..n {
+                let k = f.known_row(t);
+                known += k.count_ones() as usize;
+                agree += (k & !(f.row(t) ^ clip.row(t))).count_ones() as usize;
+            }
+            let share = agree as f64 / known.max(1) as f64;
+            eprintln!("{}: {gone} of {total} samples knocked out; max gap {max_gap_s} s: {filled} filled, {} of {} joint samples unknown, {} of {} feature cells unknown; {:.2} % of the known cells agree with the clip's", row.rel, j.n_unknown(), j.known.len(), f.n_unknown(), n * 39, share * 100.0);
+            assert!(share >= 0.97, "{}: {share:.4}", row.rel);
         }
     }
 }

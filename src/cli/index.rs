@@ -229,7 +229,7 @@ fn build(a: &BuildArgs) -> anyhow::Result<()> {
             let is_c3d = m.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"));
             let f = if is_c3d {
                 crate::mocap::io::load_c3d_file(m, &Default::default(), &c3d)
-                    .map(|p| set.compute(&p.value.trajectories))
+                    .map(|p| set.compute_marker_joints(&p.value))
             } else {
                 load_standard(m, s.as_deref(), None).map(|st| set.compute(&st))
             }

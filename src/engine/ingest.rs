@@ -101,7 +101,7 @@ impl Item {
                 drop(motion);
                 FeatureSet::standard().compute(&st)
             }
-            Body::Markers(j) => FeatureSet::standard().compute(&j.trajectories),
+            Body::Markers(j) => FeatureSet::standard().compute_marker_joints(&j),
         };
         Ok(Computed {
             rec: self.rec,

@@ -121,7 +121,7 @@ pub(super) fn stored_features(
         };
         let j = load_c3d(src, &c3d_load_options(rec, limits), &c3d_options(rec)?)?.value;
         let (fps, n) = (j.trajectories.fps(), j.trajectories.n_frames());
-        return Ok((FeatureSet::standard().compute(&j.trajectories), fps, n));
+        return Ok((FeatureSet::standard().compute_marker_joints(&j), fps, n));
     }
     let m = load_stored(rec, bytes, skeleton, limits)?;
     let jm = rec

@@ -105,6 +105,87 @@ impl FeatureSet {
         FeatureMatrix::from_rows(motion.fps(), rows, self.mask(), self.mirror_permutation())
     }
 
+    /// [`FeatureSet::compute`] of a motion with gaps: `joints_known[t]` has
+    /// bit [`crate::mocap::StandardJoint::index`] set when that joint was
+    /// measured at frame `t` (one word per frame).
+    ///
+    /// The rule (issue 19): a feature is unknown at frame t when a joint its
+    /// quantity reads ([`Quantity::joints`](super::Quantity::joints)) is
+    /// unknown there — for a velocity quantity (window w frames,
+    /// [`super::velocity::window_frames`]) anywhere in frames t − w ..= t + w,
+    /// which holds every frame the §2 estimator reads at t. Hysteresis
+    /// (§4) restarts at every unknown cell, as before frame 0: the first
+    /// known frame after a gap is decided by the on-test alone, so a known
+    /// cell never depends on the held positions of a gap. Unknown cells are
+    /// 0 in the rows and clear in [`FeatureMatrix::known`]. With every joint
+    /// known this is exactly [`FeatureSet::compute`].
+    ///
+    /// # Panics
+    /// When `joints_known` has not one word per frame.
+    pub fn compute_with_known(
+        &self,
+        motion: &StandardTrajectories,
+        joints_known: &[u32],
+    ) -> FeatureMatrix {
+        let n = motion.n_frames();
+        assert_eq!(joints_known.len(), n, "one known word per frame");
+        let all = (1u32 << crate::mocap::StandardJoint::COUNT) - 1;
+        if joints_known.iter().all(|&k| k & all == all) {
+            return self.compute(motion);
+        }
+        let pos = Positions::new(motion);
+        let units = BodyUnits::measure(motion);
+        let mut rows = vec![0u64; n];
+        let mut known = vec![0u64; n];
+        let mut cell = vec![false; n];
+        for_each_quantity(self, &pos, |def, values| {
+            let need = def.quantity.joints().0;
+            let w = def
+                .quantity
+                .window_ms()
+                .map_or(0, |ms| super::velocity::window_frames(ms, motion.fps()));
+            known_cells(joints_known, need, w, &mut cell);
+            let scale = def.unit.scale(&units);
+            let on = def.on.scaled(scale);
+            let stay = def.stay.scaled(scale);
+            let bit = 1u64 << (def.id - 1);
+            let mut state = false;
+            for t in 0..n {
+                if !cell[t] {
+                    state = false;
+                    continue;
+                }
+                known[t] |= bit;
+                state = if state {
+                    stay.holds(values[t])
+                } else {
+                    on.holds(values[t])
+                };
+                if state {
+                    rows[t] |= bit;
+                }
+            }
+        });
+        FeatureMatrix::from_rows(motion.fps(), rows, self.mask(), self.mirror_permutation())
+            .with_known(known)
+    }
+
+    /// The features of standard joints computed from C3D markers
+    /// ([`FeatureSet::compute_with_known`] with their known bits).
+    pub fn compute_marker_joints(&self, j: &crate::mocap::MarkerJoints) -> FeatureMatrix {
+        let nj = crate::mocap::StandardJoint::COUNT;
+        let words: Vec<u32> = j
+            .known
+            .chunks_exact(nj)
+            .map(|k| {
+                k.iter()
+                    .enumerate()
+                    .fold(0u32, |w, (i, &b)| w | (u32::from(b) << i))
+            })
+            .collect();
+        self.compute_with_known(&j.trajectories, &words)
+    }
+
     /// The real-valued quantity of every feature of `motion`, per frame
     /// (before thresholds and hysteresis).
     pub fn compute_raw(&self, motion: &StandardTrajectories) -> RawFeatures {
@@ -135,6 +216,28 @@ impl FeatureSet {
         let def = self.feature(id)?;
         let s = def.unit.scale(units);
         Some((def.on.scaled(s), def.stay.scaled(s)))
+    }
+}
+
+/// `out[t]`: every joint of `need` is known in frames t − w ..= t + w
+/// (clamped to the motion). A sliding count of the frames lacking one.
+fn known_cells(joints_known: &[u32], need: u32, w: usize, out: &mut [bool]) {
+    let n = joints_known.len();
+    let bad = |t: usize| usize::from(joints_known[t] & need != need);
+    // frames lacking a joint in the window [lo, hi) as it slides
+    let mut count = 0usize;
+    let (mut lo, mut hi) = (0usize, 0usize);
+    for (t, o) in out.iter_mut().enumerate().take(n) {
+        let (a, b) = (t.saturating_sub(w), (t + w + 1).min(n));
+        while hi < b {
+            count += bad(hi);
+            hi += 1;
+        }
+        while lo < a {
+            count -= bad(lo);
+            lo += 1;
+        }
+        *o = count == 0;
     }
 }
 
@@ -287,6 +390,136 @@ mod tests {
             let qb = &set.feature(b).unwrap().quantity;
             assert_eq!(&qa.mirrored(), qb, "F{a} vs F{b}");
             assert_eq!(&qb.mirrored(), qa, "F{b} vs F{a}");
+        }
+    }
+
+    /// A moving clip: the standing pose with every joint swinging on its
+    /// own phase, so every quantity varies.
+    fn moving(n: usize) -> Vec<[[f32; 3]; 22]> {
+        (0..n)
+            .map(|t| {
+                let mut f = standing();
+                for (j, p) in f.iter_mut().enumerate() {
+                    let a = t as f32 * 0.07 + j as f32;
+                    p[0] += 0.15 * a.sin();
+                    p[1] += 0.1 * (1.3 * a).cos();
+                    p[2] += 0.2 * (0.7 * a).sin();
+                }
+                f
+            })
+            .collect()
+    }
+
+    /// `Quantity::joints` against perturbation: a joint belongs to a
+    /// feature's set exactly when moving it (jittered, frozen, or dropped far
+    /// below the others) changes the feature's quantity somewhere.
+    #[test]
+    fn the_joints_of_each_feature_are_those_that_change_it() {
+        let set = FeatureSet::standard();
+        let base = moving(40);
+        let raw0 = set.compute_raw(&StandardTrajectories::from_frames(120.0, &base));
+        let mut changes = [0u32; 40];
+        for j in StandardJoint::ALL {
+            let perturbed: [Vec<[[f32; 3]; 22]>; 3] = [
+                base.iter()
+                    .enumerate()
+                    .map(|(t, f)| {
+                        let mut f = *f;
+                        f[j.index()][0] += 0.3 * (t as f32 * 1.7).sin();
+                        f[j.index()][2] += 0.3 * (t as f32 * 0.9).cos();
+                        f
+                    })
+                    .collect(),
+                base.iter()
+                    .map(|f| {
+                        let mut f = *f;
+                        f[j.index()] = base[0][j.index()];
+                        f
+                    })
+                    .collect(),
+                base.iter()
+                    .map(|f| {
+                        let mut f = *f;
+                        f[j.index()][1] -= 5.0;
+                        f
+                    })
+                    .collect(),
+            ];
+            for p in &perturbed {
+                let raw = set.compute_raw(&StandardTrajectories::from_frames(120.0, p));
+                for id in 1..=39u8 {
+                    let (a, b) = (raw0.column(id).unwrap(), raw.column(id).unwrap());
+                    if a.iter().zip(b).any(|(x, y)| x.to_bits() != y.to_bits()) {
+                        changes[id as usize] |= 1 << j.index();
+                    }
+                }
+            }
+        }
+        for def in set.features() {
+            assert_eq!(
+                def.quantity.joints().0,
+                changes[def.id as usize],
+                "F{}: {:022b} vs {:022b}",
+                def.id,
+                def.quantity.joints().0,
+                changes[def.id as usize]
+            );
+        }
+    }
+
+    /// The known rule, brute force: a cell is known when every joint of
+    /// its feature is known at the frame, or for a velocity feature over
+    /// the whole window around it; known cells after a gap restart the
+    /// hysteresis, so they equal the features of the known stretch alone
+    /// when it is at the start.
+    #[test]
+    fn unknown_joints_make_exactly_the_rule_s_cells_unknown() {
+        let set = FeatureSet::standard();
+        let n = 90;
+        let clip = StandardTrajectories::from_frames(120.0, &moving(n));
+        let all = (1u32 << 22) - 1;
+        assert_eq!(
+            set.compute_with_known(&clip, &vec![all; n]),
+            set.compute(&clip),
+            "all known is compute"
+        );
+        let mut known = vec![all; n];
+        let mut seed = 7u64;
+        for _ in 0..12 {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let j = (seed >> 33) as usize % 22;
+            let t0 = (seed >> 13) as usize % n;
+            let len = 1 + (seed >> 50) as usize % 6;
+            for k in known.iter_mut().skip(t0).take(len) {
+                *k &= !(1 << j);
+            }
+        }
+        let m = set.compute_with_known(&clip, &known);
+        let full = set.compute(&clip);
+        assert!(m.n_unknown() > 0);
+        for def in set.features() {
+            let need = def.quantity.joints().0;
+            let w = def
+                .quantity
+                .window_ms()
+                .map_or(0, |ms| crate::features::velocity::window_frames(ms, 120.0));
+            let bit = 1u64 << (def.id - 1);
+            for t in 0..n {
+                let lo = t.saturating_sub(w);
+                let hi = (t + w).min(n - 1);
+                let want = (lo..=hi).all(|u| known[u] & need == need);
+                assert_eq!(m.known_row(t) & bit != 0, want, "F{} frame {t}", def.id);
+                if !want {
+                    assert_eq!(m.row(t) & bit, 0, "an unknown cell is 0");
+                }
+            }
+            // Known from frame 0 to the first unknown cell: as without gaps.
+            let first = (0..n).find(|&t| m.known_row(t) & bit == 0).unwrap_or(n);
+            for t in 0..first {
+                assert_eq!(m.row(t) & bit, full.row(t) & bit, "F{} frame {t}", def.id);
+            }
         }
     }
 

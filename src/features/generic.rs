@@ -372,6 +372,64 @@ impl Quantity {
         }
     }
 
+    /// The joints the quantity reads at a frame (for a velocity quantity:
+    /// at every frame of its window, [`Quantity::window_ms`]). A feature
+    /// cell is known when all of them are (algorithms.md §2; issue 19).
+    pub fn joints(&self) -> JointSet {
+        let all = JointSet((1 << StandardJoint::COUNT) - 1);
+        match self {
+            Quantity::Plane {
+                plane,
+                point,
+                origin,
+            }
+            | Quantity::Move {
+                plane,
+                point,
+                origin,
+                ..
+            } => JointSet::of(&[plane[0], plane[1], plane[2], *point, *origin]),
+            Quantity::NormalPlane {
+                normal,
+                point,
+                origin,
+                ..
+            }
+            | Quantity::NormalMove {
+                normal,
+                point,
+                origin,
+                ..
+            } => JointSet::of(&[normal[0], normal[1], *point, *origin]),
+            Quantity::Angle { s1, s2 } => JointSet::of(&[s1[0], s1[1], s2[0], s2[1]]),
+            Quantity::AngleToVector { segment, .. } => JointSet::of(segment),
+            Quantity::Fast { joints, .. } | Quantity::XzDiameter { joints } => JointSet::of(joints),
+            Quantity::Touch { a, b } => {
+                let part = |p: &Part| match *p {
+                    Part::Joint(j) => JointSet::of(&[j]),
+                    Part::Segment(x, y) => JointSet::of(&[x, y]),
+                };
+                JointSet(part(a).0 | part(b).0)
+            }
+            Quantity::HeightAboveLowest { joint, exclude } => {
+                JointSet((all.0 & !exclude.0) | JointSet::of(&[*joint]).0)
+            }
+            Quantity::YExtent { exclude } => JointSet(all.0 & !exclude.0),
+        }
+    }
+
+    /// The smoothing window of a velocity quantity (milliseconds), `None`
+    /// for the others: its value at a frame reads the joints over the
+    /// window around it.
+    pub fn window_ms(&self) -> Option<f64> {
+        match self {
+            Quantity::Move { window_ms, .. }
+            | Quantity::NormalMove { window_ms, .. }
+            | Quantity::Fast { window_ms, .. } => Some(*window_ms),
+            _ => None,
+        }
+    }
+
     /// Writes the quantity for every frame of `pos` into `out` (length
     /// `pos.n_frames()`), using `scratch` for intermediate tracks.
     pub fn evaluate(&self, pos: &Positions, scratch: &mut Scratch, out: &mut [f64]) {

@@ -138,12 +138,19 @@ pub fn mirror_standard(row: u64) -> u64 {
 
 /// Boolean features of a motion after hysteresis: one `u64` per frame with
 /// bit i − 1 = feature Fi (algorithms.md §5.3), at the rate [`FeatureMatrix::fps`].
+///
+/// A motion with gaps (C3D markers missing) also has a *known* word per
+/// frame in the rows' bit layout ([`FeatureMatrix::known`]): bit i − 1 clear
+/// means Fi is unknown at that frame, a don't-care bit (its row bit is 0).
+/// Without it every defined feature is known everywhere.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeatureMatrix {
     fps: f64,
     rows: Vec<u64>,
     mask: u64,
     mirror: MirrorPermutation,
+    /// `None`: every cell known; else one word per row.
+    known: Option<Vec<u64>>,
 }
 
 /// The decimated frames t (native frame t · `step`) of the native frames
@@ -168,6 +175,7 @@ impl FeatureMatrix {
             rows: self.rows[from..=to].to_vec(),
             mask: self.mask,
             mirror: self.mirror,
+            known: self.known.as_ref().map(|k| k[from..=to].to_vec()),
         }
     }
 
@@ -184,7 +192,58 @@ impl FeatureMatrix {
             rows,
             mask,
             mirror,
+            known: None,
         }
+    }
+
+    /// The matrix with a known word per row (bit i − 1 set: Fi known at
+    /// that frame). Row bits of unknown cells are cleared, so equal
+    /// knowledge gives equal rows; when every defined feature is known
+    /// everywhere the matrix keeps no words (as [`FeatureMatrix::from_rows`]).
+    ///
+    /// # Panics
+    /// When `known` has not one word per row (a programming error).
+    pub fn with_known(mut self, known: Vec<u64>) -> FeatureMatrix {
+        assert_eq!(known.len(), self.rows.len(), "one known word per row");
+        let mask = self.mask;
+        if known.iter().all(|k| k & mask == mask) {
+            self.known = None;
+            return self;
+        }
+        for (r, k) in self.rows.iter_mut().zip(&known) {
+            *r &= k;
+        }
+        self.known = Some(known.into_iter().map(|k| k & mask).collect());
+        self
+    }
+
+    /// The known words, one per row, `None` when every cell is known.
+    pub fn known(&self) -> Option<&[u64]> {
+        self.known.as_deref()
+    }
+
+    /// Frame `t`'s known bits (the feature mask when every cell is known).
+    ///
+    /// # Panics
+    /// When `t ≥ n_frames()`.
+    #[inline]
+    pub fn known_row(&self, t: usize) -> u64 {
+        match &self.known {
+            Some(k) => k[t],
+            None => {
+                assert!(t < self.rows.len(), "frame {t} out of range");
+                self.mask
+            }
+        }
+    }
+
+    /// Number of unknown cells (frame × defined feature).
+    pub fn n_unknown(&self) -> usize {
+        self.known.as_ref().map_or(0, |k| {
+            k.iter()
+                .map(|w| (self.mask & !w).count_ones() as usize)
+                .sum()
+        })
     }
 
     /// Number of frames.
@@ -247,6 +306,10 @@ impl FeatureMatrix {
             rows: self.rows.iter().step_by(k).copied().collect(),
             mask: self.mask,
             mirror: self.mirror,
+            known: self
+                .known
+                .as_ref()
+                .map(|w| w.iter().step_by(k).copied().collect()),
         }
     }
 
@@ -282,6 +345,7 @@ impl FeatureMatrix {
             rows: self.mirror.apply_all(&self.rows),
             mask: self.mask,
             mirror: self.mirror,
+            known: self.known.as_ref().map(|k| self.mirror.apply_all(k)),
         }
     }
 
@@ -348,6 +412,33 @@ mod tests {
         assert_eq!(m30.decimate_to(30.0).rows(), rows.as_slice());
         let m24 = FeatureMatrix::from_rows(24.0, rows.clone(), 1, MirrorPermutation::identity());
         assert_eq!(m24.decimate_to(30.0).n_frames(), 10);
+    }
+
+    #[test]
+    fn known_words_follow_slicing_decimation_and_mirroring() {
+        let m = FeatureMatrix::from_rows(
+            120.0,
+            vec![0b111; 8],
+            0b111,
+            MirrorPermutation::from_pairs(&[(1, 2)]),
+        );
+        assert_eq!(
+            m.clone().with_known(vec![0b111; 8]),
+            m,
+            "all known: no words"
+        );
+        let known = vec![0b111, 0b110, 0b111, 0b111, 0b011, 0b111, 0b111, 0b101];
+        let k = m.clone().with_known(known.clone());
+        assert_eq!(k.known(), Some(known.as_slice()));
+        assert_eq!(k.row(1), 0b110, "an unknown bit is cleared");
+        assert_eq!(k.n_unknown(), 3);
+        assert_eq!(k.known_row(4), 0b011);
+        assert_eq!(m.known_row(4), 0b111);
+        assert_eq!(k.frames(3, 5).known(), Some(&known[3..=5]));
+        assert_eq!(k.decimate_to(30.0).known(), Some(&[0b111, 0b011][..]));
+        // F1 ↔ F2: the known bits move with their features.
+        assert_eq!(k.mirrored().known_row(1), 0b101);
+        assert_eq!(k.mirrored().known_row(7), 0b110);
     }
 
     #[test]

@@ -1107,6 +1107,7 @@ mod tests {
             fps: 120.0,
             mask: 1,
             rows: vec![0, 1],
+            known: None,
         }
     }
 
