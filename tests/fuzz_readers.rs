@@ -865,7 +865,7 @@ fn c3d_located(e: &relmo::mocap::Error, file: &str, input: &[u8]) -> Result<(), 
                 msg
             );
         }
-        relmo::mocap::Error::Format { .. } => {
+        relmo::mocap::Error::Format { .. } | relmo::mocap::Error::MissingMarkers { .. } => {
             prop_assert!(msg.starts_with(&format!("{file}: ")), "{}", msg);
         }
         _ => prop_assert!(false, "unexpected error kind: {}", msg),
