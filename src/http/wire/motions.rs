@@ -14,7 +14,7 @@ pub struct Motion {
     pub name: String,
     /// Class label, if any.
     pub label: Option<String>,
-    /// The file format: `amc` or `bvh`.
+    /// The file format: `amc`, `bvh` or `c3d`.
     pub format: String,
     /// Native frame rate (Hz).
     pub fps: f64,
@@ -30,10 +30,18 @@ pub struct Motion {
     pub motion_blob: String,
     /// The joint map given at upload (TOML or JSON), if any.
     pub joint_map: Option<String>,
-    /// BVH metres per file unit given at upload, if any.
+    /// Metres per file unit (BVH, C3D) given at upload, if any.
     pub unit: Option<f64>,
     /// Frame-rate override given at upload, if any.
     pub fps_override: Option<f64>,
+    /// C3D: the marker map that made its standard joints (given at upload,
+    /// or guessed from the marker labels); absent for other formats.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub marker_map: Option<String>,
+    /// C3D: the longest marker gap (seconds) filled by interpolation;
+    /// absent for other formats.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_gap_s: Option<f64>,
     /// Parser warnings (e.g. a truncated last frame that was dropped).
     pub warnings: Vec<String>,
     /// Seconds since the Unix epoch when it was stored.
@@ -56,6 +64,8 @@ impl From<MotionRecord> for Motion {
             joint_map: r.joint_map,
             unit: r.unit,
             fps_override: r.fps_override,
+            marker_map: r.marker_map,
+            max_gap_s: r.max_gap_s,
             warnings: r.warnings,
             created_at: r.created_at,
         }
