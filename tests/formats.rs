@@ -725,8 +725,9 @@ fn limit_errors_become_limit_exceeded_file_errors() {
     )
     .unwrap_err();
     assert_eq!(e.limit_key(), Some("limits.max_fps"));
+    use relmo::engine::Reason;
     let f = relmo::engine::FileError::from_mocap("walk.bvh", &e);
-    assert_eq!((f.code.as_str(), f.line), ("limit_exceeded", Some(13)));
+    assert_eq!((f.reason, f.line), (Reason::LimitExceeded, Some(13)));
     let e = load_motion(
         Source {
             name: "walk.bvh",
@@ -738,8 +739,8 @@ fn limit_errors_become_limit_exceeded_file_errors() {
     .unwrap_err();
     assert_eq!(e.limit_key(), None);
     assert_eq!(
-        relmo::engine::FileError::from_mocap("walk.bvh", &e).code,
-        "parse_error"
+        relmo::engine::FileError::from_mocap("walk.bvh", &e).reason,
+        Reason::ParseError
     );
 }
 

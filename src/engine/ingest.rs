@@ -24,7 +24,7 @@
 
 use std::sync::Arc;
 
-use super::error::FileError;
+use super::error::{FileError, Reason};
 use super::tasks::{IngestSpec, ItemSpec};
 use super::{Engine, Error, TaskState, TaskView};
 use crate::features::FeatureMatrix;
@@ -179,8 +179,8 @@ fn base_name(name: &str) -> String {
     name.rsplit(['/', '\\']).next().unwrap_or(name).to_string()
 }
 
-fn bad(code: &'static str, message: String) -> Error {
-    Error::BadRequest { code, message }
+fn bad(reason: Reason, message: String) -> Error {
+    Error::BadRequest { reason, message }
 }
 
 impl Engine {
@@ -225,7 +225,7 @@ impl Engine {
         if let Some(u) = spec.unit {
             if !(u.is_finite() && u > 0.0) {
                 return Err(bad(
-                    "invalid_field",
+                    Reason::InvalidField,
                     format!("unit {u} is not a positive number of metres"),
                 ));
             }
@@ -237,7 +237,7 @@ impl Engine {
         let marker_map = match spec.marker_map {
             Some(n) => Some(MarkerMap::by_name(n).ok_or_else(|| {
                 bad(
-                    "invalid_field",
+                    Reason::InvalidField,
                     format!(
                         "marker_map \"{n}\" is not a built-in marker map (one of: {})",
                         MarkerMap::builtin_names().join(", ")
@@ -249,14 +249,14 @@ impl Engine {
         let max_gap_s = spec.max_gap_s.unwrap_or(C3dOptions::default().max_gap_s);
         if !(max_gap_s.is_finite() && max_gap_s >= 0.0) {
             return Err(bad(
-                "invalid_field",
+                Reason::InvalidField,
                 format!("max_gap_s {max_gap_s} is not a number of seconds ≥ 0"),
             ));
         }
         let skeleton = match (skeleton, skeleton_id) {
             (Some(_), Some(_)) => {
                 return Err(bad(
-                    "invalid_field",
+                    Reason::InvalidField,
                     "give either a `skeleton` file or a `skeleton_id`, not both".into(),
                 ))
             }
@@ -443,7 +443,7 @@ impl Engine {
     ) -> Result<(Option<SkeletonRecord>, Vec<String>, ComputedTask), Error> {
         if up.motions.is_empty() {
             return Err(bad(
-                "invalid_field",
+                Reason::InvalidField,
                 "the upload has no `motion` file part".into(),
             ));
         }
@@ -459,7 +459,7 @@ impl Engine {
         }
         if up.name.is_some() && up.motions.len() > 1 {
             return Err(bad(
-                "invalid_field",
+                Reason::InvalidField,
                 "`name` applies to an upload of a single motion".into(),
             ));
         }
@@ -673,7 +673,7 @@ impl Engine {
                                 FileError {
                                     file: String::new(),
                                     line: None,
-                                    code: "internal".into(),
+                                    reason: Reason::Internal,
                                     message: public_message(&e),
                                 }
                                 .into(),
@@ -844,7 +844,7 @@ impl Engine {
                         .map(|it| {
                             Err(ItemError::File(item_error(
                                 it,
-                                "invalid_upload",
+                                Reason::InvalidUpload,
                                 msg.clone(),
                             )))
                         })
@@ -891,7 +891,7 @@ impl Engine {
             ) => {
                 return Err(ItemError::File(item_error(
                     it,
-                    "damaged_blob",
+                    Reason::DamagedStore,
                     public_message(&e.into()),
                 )))
             }
@@ -1128,11 +1128,11 @@ enum Prepared {
     },
 }
 
-fn item_error(it: &ItemSpec, code: &str, message: String) -> FileError {
+fn item_error(it: &ItemSpec, reason: Reason, message: String) -> FileError {
     FileError {
         file: it.file_name.clone(),
         line: None,
-        code: code.to_string(),
+        reason,
         message,
     }
 }

@@ -20,7 +20,7 @@ pub mod templates;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-pub use error::{Error, FileError};
+pub use error::{Error, FileError, Reason};
 pub use ingest::{NamedFile, Upload};
 pub use rebuild::rebuild;
 pub use tasks::{TaskState, TaskView};

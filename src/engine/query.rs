@@ -18,7 +18,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use super::range::FrameRange;
-use super::{faults, Engine, Error};
+use super::{faults, Engine, Error, Reason};
 use crate::cancel::{Cancel, Cancelled};
 use crate::features::{decimated_span, FeatureMatrix};
 use crate::index::rank::dtw_score_with_cancel;
@@ -584,7 +584,7 @@ impl Engine {
             snap.doc_of.clone(),
         );
         let bad = |e: crate::index::QueryError| Error::BadRequest {
-            code: "invalid_query",
+            reason: Reason::InvalidQuery,
             message: e.to_string(),
         };
         let layout = searcher.layout().to_vec();
@@ -618,7 +618,7 @@ impl Engine {
             (true, Some(rows)) => query.with_dtw_rerank(rows, q.mask),
             (true, None) => {
                 return Err(Error::BadRequest {
-                    code: "invalid_field",
+                    reason: Reason::InvalidField,
                     message: "DTW re-ranking needs an example".into(),
                 })
             }
@@ -645,7 +645,7 @@ impl Engine {
             t0,
         } = p;
         let bad = |e: crate::index::QueryError| Error::BadRequest {
-            code: "invalid_query",
+            reason: Reason::InvalidQuery,
             message: e.to_string(),
         };
         cancel.check()?;

@@ -9,7 +9,7 @@
 //! (`⌈to_s · fps⌉ − 1`). A hit's `start_s`/`end_s` given back as
 //! `from_s`/`to_s` select exactly its frames.
 
-use super::Error;
+use super::{Error, Reason};
 
 /// A frame range: frames, or seconds, or neither (the whole motion).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -26,7 +26,7 @@ pub struct FrameRange {
 
 fn invalid(message: String) -> Error {
     Error::BadRequest {
-        code: "invalid_field",
+        reason: Reason::InvalidField,
         message,
     }
 }
@@ -106,8 +106,8 @@ mod tests {
 
     fn message(r: Result<(usize, usize), Error>) -> String {
         match r {
-            Err(Error::BadRequest { code, message }) => {
-                assert_eq!(code, "invalid_field");
+            Err(Error::BadRequest { reason, message }) => {
+                assert_eq!(reason, Reason::InvalidField);
                 message
             }
             other => panic!("expected a refusal, got {other:?}"),

@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use parking_lot::Mutex;
 use serde::{Deserialize, Serialize};
 
-use super::error::FileError;
+use super::error::{FileError, Reason};
 use super::Error;
 use crate::store::{now_s, Store, StoreError};
 
@@ -78,8 +78,9 @@ pub struct FileErrorRecord {
     pub file: String,
     /// The line, if any.
     pub line: Option<usize>,
-    /// Stable code.
-    pub code: String,
+    /// Why (stored by its serde name; a name this build does not know
+    /// reads as [`Reason::Internal`]).
+    pub code: Reason,
     /// What is wrong.
     pub message: String,
 }
@@ -89,7 +90,7 @@ impl From<FileError> for FileErrorRecord {
         FileErrorRecord {
             file: e.file,
             line: e.line,
-            code: e.code,
+            code: e.reason,
             message: e.message,
         }
     }
@@ -198,7 +199,7 @@ impl Registry {
                         t.view.errors.push(FileErrorRecord {
                             file: String::new(),
                             line: None,
-                            code: "interrupted".into(),
+                            code: Reason::Interrupted,
                             message: "the server stopped before the task finished; items not listed in motion_ids were not stored".into(),
                         });
                         store.files().put_task(&t.view.id, &encode(&t), true)?;

@@ -37,7 +37,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use super::range::FrameRange;
-use super::{Engine, Error};
+use super::{Engine, Error, Reason};
 use crate::cancel::Cancel;
 use crate::features::FeatureMatrix;
 use crate::index::{DocId, DocInfo, Searcher};
@@ -202,7 +202,7 @@ pub struct AnnotationResult {
 
 fn invalid(message: impl Into<String>) -> Error {
     Error::BadRequest {
-        code: "invalid_field",
+        reason: Reason::InvalidField,
         message: message.into(),
     }
 }
@@ -283,8 +283,8 @@ struct Prepared {
 /// answers (kept as its parts, since [`Error`] is not `Clone`).
 #[derive(Debug, Clone)]
 enum Failure {
-    /// 422 with this code (`invalid_field`: the matrix is not a valid MT).
-    BadRequest { code: &'static str, message: String },
+    /// Refused for this reason (`InvalidField`: the matrix is not a valid MT).
+    BadRequest { reason: Reason, message: String },
     /// 422 `limit_exceeded` (larger than `limits.max_example_s` allows).
     LimitExceeded {
         limit: &'static str,
@@ -295,10 +295,10 @@ enum Failure {
 impl Failure {
     fn of(e: Error) -> Failure {
         match e {
-            Error::BadRequest { code, message } => Failure::BadRequest { code, message },
+            Error::BadRequest { reason, message } => Failure::BadRequest { reason, message },
             Error::LimitExceeded { limit, message } => Failure::LimitExceeded { limit, message },
             other => Failure::BadRequest {
-                code: "invalid_field",
+                reason: Reason::InvalidField,
                 message: other.to_string(),
             },
         }
@@ -306,7 +306,7 @@ impl Failure {
 
     fn error(&self) -> Error {
         match self.clone() {
-            Failure::BadRequest { code, message } => Error::BadRequest { code, message },
+            Failure::BadRequest { reason, message } => Error::BadRequest { reason, message },
             Failure::LimitExceeded { limit, message } => Error::LimitExceeded { limit, message },
         }
     }

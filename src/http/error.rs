@@ -12,7 +12,7 @@ use axum::Json;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::engine::Error;
+use crate::engine::{Error, Reason};
 use crate::store::StoreError;
 
 /// Every error code the API answers, with its status ([`ErrorCode::status`]).
@@ -180,18 +180,29 @@ impl ErrorCode {
             C::Interrupted => "interrupted",
         }
     }
+}
 
-    /// The code of a string the engine gives (a file error's code, a bad
-    /// request's). A string outside the table is a bug: it answers
-    /// `internal` (and a unit test keeps the engine's codes in the table).
-    pub fn of_engine(code: &str) -> ErrorCode {
-        ErrorCode::ALL
-            .into_iter()
-            .find(|c| c.as_str() == code)
-            .unwrap_or_else(|| {
-                tracing::error!(code, "an engine error code outside the table");
-                ErrorCode::Internal
-            })
+impl From<Reason> for ErrorCode {
+    /// The one place an engine [`Reason`] becomes a wire code.
+    fn from(r: Reason) -> ErrorCode {
+        use ErrorCode as C;
+        match r {
+            Reason::InvalidField => C::InvalidField,
+            Reason::InvalidQuery => C::InvalidQuery,
+            Reason::InvalidJointMap => C::InvalidJointMap,
+            Reason::ParseError => C::ParseError,
+            Reason::LimitExceeded => C::LimitExceeded,
+            Reason::UnreadableFile => C::UnreadableFile,
+            Reason::UnsupportedFormat => C::UnsupportedFormat,
+            Reason::MissingSkeleton => C::MissingSkeleton,
+            Reason::MissingJoints => C::MissingJoints,
+            Reason::MissingMarkers => C::MissingMarkers,
+            Reason::InvalidUpload => C::InvalidUpload,
+            Reason::DamagedStore => C::DamagedStore,
+            Reason::Interrupted => C::Interrupted,
+            // `Reason` is non-exhaustive only for other crates.
+            Reason::Internal => C::Internal,
+        }
     }
 }
 
@@ -283,26 +294,24 @@ impl From<Error> for ApiError {
             }
             Error::Mocap(ref m) => {
                 let fe = crate::engine::FileError::from_mocap("", m);
-                ApiError::new(ErrorCode::of_engine(&fe.code), e.to_string())
+                ApiError::new(ErrorCode::from(fe.reason), e.to_string())
                     .with_details(serde_json::json!({ "line": fe.line }))
             }
             Error::Uploads(files) => {
                 let first = files.first().map(|f| f.message.clone()).unwrap_or_default();
                 let code = match files.first() {
-                    Some(f0) if files.iter().all(|f| f.code == f0.code) => {
-                        ErrorCode::of_engine(&f0.code)
+                    Some(f0) if files.iter().all(|f| f.reason == f0.reason) => {
+                        ErrorCode::from(f0.reason)
                     }
                     _ => C::InvalidUpload,
                 };
-                ApiError::new(
-                    code,
-                    format!("{} file(s) could not be read: {first}", files.len()),
-                )
-                .with_details(serde_json::json!({ "files": files }))
+                let n = files.len();
+                let files: Vec<crate::http::wire::FileError> =
+                    files.into_iter().map(Into::into).collect();
+                ApiError::new(code, format!("{n} file(s) could not be read: {first}"))
+                    .with_details(serde_json::json!({ "files": files }))
             }
-            Error::BadRequest { code, message } => {
-                ApiError::new(ErrorCode::of_engine(code), message)
-            }
+            Error::BadRequest { reason, message } => ApiError::new(reason.into(), message),
             Error::NotFound { .. } => ApiError::new(C::NotFound, e.to_string()),
             Error::Conflict(m) => ApiError::new(C::Conflict, m),
             Error::LimitExceeded { limit, ref message } => {
@@ -401,49 +410,25 @@ mod tests {
             assert_eq!(serde_json::to_value(c).unwrap(), c.as_str(), "{c:?}");
             let back: ErrorCode = serde_json::from_value(c.as_str().into()).unwrap();
             assert_eq!(back, c);
-            assert_eq!(ErrorCode::of_engine(c.as_str()), c);
         }
     }
 
-    /// Every code string the engine and its file errors give is in the
-    /// table (else it would answer `internal`): the literals of
-    /// `src/engine/`, and the codes of mocap errors.
+    /// Each engine reason becomes the wire code of the same name, so a
+    /// task's stored error (the reason's serde name) and its answer agree,
+    /// and no reason answers `internal` by accident.
     #[test]
-    fn every_engine_code_is_in_the_table() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/engine");
-        let mut found = 0;
-        for entry in std::fs::read_dir(dir).unwrap() {
-            let text = std::fs::read_to_string(entry.unwrap().path()).unwrap();
-            // `code: "…"` and `bad("…", …)` (the first argument may be on
-            // the next line)
-            let literals = text.split("code: \"").skip(1).chain(
-                text.split("bad(")
-                    .skip(1)
-                    .filter_map(|p| p.trim_start().strip_prefix('"')),
+    fn every_reason_is_the_code_of_its_name() {
+        for r in Reason::ALL {
+            let code = ErrorCode::from(r);
+            assert_eq!(serde_json::to_value(r).unwrap(), code.as_str(), "{r:?}");
+            assert!(
+                r == Reason::Internal || code != ErrorCode::Internal,
+                "{r:?}"
             );
-            for part in literals {
-                let code = &part[..part.find('"').unwrap()];
-                found += 1;
-                assert!(
-                    ErrorCode::ALL.iter().any(|c| c.as_str() == code),
-                    "engine code {code:?}"
-                );
-            }
-            for pattern in ["=> (None, \"", "then_some(p.line), \""] {
-                for part in text.split(pattern).skip(1) {
-                    let code = &part[..part.find('"').unwrap()];
-                    found += 1;
-                    assert!(
-                        ErrorCode::ALL.iter().any(|c| c.as_str() == code),
-                        "file code {code:?}"
-                    );
-                }
-            }
         }
-        assert!(
-            found > 8,
-            "the scan found {found} codes: the patterns are stale"
-        );
+        // a stored name this build does not know still decodes
+        let r: Reason = serde_json::from_value("no_such_reason".into()).unwrap();
+        assert_eq!(r, Reason::Internal);
     }
 }
 

@@ -8,7 +8,9 @@
 
 mod conn;
 pub mod error;
+mod examples;
 mod extract;
+mod links;
 pub mod meta;
 pub mod motions;
 pub mod page;
@@ -120,15 +122,23 @@ fn api_routes() -> OpenApiRouter<AppState> {
 /// The router and its OpenAPI document.
 pub fn router(engine: AppState) -> (Router, utoipa::openapi::OpenApi) {
     let (router, mut api) = api_routes().with_state(engine).split_for_parts();
-    rules::add(&mut api);
+    complete(&mut api);
     (router, api)
 }
 
 /// The OpenAPI document (what `openapi/openapi.json` holds).
 pub fn openapi() -> utoipa::openapi::OpenApi {
     let mut api = api_routes().into_openapi();
-    rules::add(&mut api);
+    complete(&mut api);
     api
+}
+
+/// What the derived spec cannot say: the rules between fields, the links
+/// between operations, the examples.
+fn complete(api: &mut utoipa::openapi::OpenApi) {
+    rules::add(api);
+    links::add(api);
+    examples::add(api);
 }
 
 /// The `Location` header of a resource created or accepted at

@@ -30,7 +30,7 @@ use super::queries::QueryBody;
 use super::templates::AnnotateBody;
 use super::AppState;
 use crate::engine::query::QueryResult;
-use crate::engine::Error;
+use crate::engine::{Error, Reason};
 use crate::features::FeatureSet;
 use crate::render::{
     self, CurveChart, CurveHit, CurveSeries, Format, RenderError, TimelineHit, TimelineRow,
@@ -42,7 +42,7 @@ use super::error::invalid_field as invalid;
 fn render_err(e: RenderError) -> Error {
     match e {
         RenderError::Invalid(m) => Error::BadRequest {
-            code: "invalid_field",
+            reason: Reason::InvalidField,
             message: m,
         },
         other => Error::Internal(other.to_string()),
@@ -260,7 +260,7 @@ async fn template_picture(
         .cpu(move || -> Result<Vec<u8>, Error> {
             let t =
                 MotionTemplate::try_from(rec.template.clone()).map_err(|e| Error::BadRequest {
-                    code: "invalid_field",
+                    reason: Reason::InvalidField,
                     message: e.to_string(),
                 })?;
             let pic = render::template(

@@ -5,6 +5,7 @@ use utoipa::ToSchema;
 
 use crate::engine::tasks::FileErrorRecord;
 use crate::engine::{self, TaskView};
+use crate::http::ErrorCode;
 
 /// Where a task is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
@@ -49,8 +50,8 @@ pub struct FileError {
     pub file: String,
     /// The line, when the problem is tied to one (1-based).
     pub line: Option<usize>,
-    /// Stable code of the problem (one of `ErrorCode`).
-    pub code: String,
+    /// Stable code of the problem.
+    pub code: ErrorCode,
     /// What is wrong.
     pub message: String,
 }
@@ -60,7 +61,7 @@ impl From<FileErrorRecord> for FileError {
         FileError {
             file: e.file,
             line: e.line,
-            code: e.code,
+            code: e.code.into(),
             message: e.message,
         }
     }
@@ -71,7 +72,7 @@ impl From<engine::FileError> for FileError {
         FileError {
             file: e.file,
             line: e.line,
-            code: e.code,
+            code: e.reason.into(),
             message: e.message,
         }
     }

@@ -1,0 +1,341 @@
+//! OpenAPI links between operations (OpenAPI 3.1 §4.8.20): how the answer
+//! of one call gives the id (or the body) of the next, so that readers of
+//! the spec, SDK users and schemathesis' stateful phase can follow an
+//! upload to its task, a task to its motions, a motion to the queries,
+//! templates and pictures made from it.
+//!
+//! Each link names its target by `operationId` and fills its parameters
+//! (or request body) with runtime expressions on the response body. Links
+//! that delete are left out on purpose: a link is a suggested next step,
+//! and a stateful test that follows one would delete the fixture the
+//! other links need.
+
+use serde_json::{json, Value};
+use utoipa::openapi::link::LinkBuilder;
+use utoipa::openapi::path::Operation;
+use utoipa::openapi::{OpenApi, RefOr};
+
+/// Where a link takes its values from.
+enum Fill {
+    /// The target's `id` path parameter.
+    Id(&'static str),
+    /// The target's JSON request body.
+    Body(Value),
+}
+
+/// `(operation, status, link name, target operation, fill, description)`.
+fn links() -> Vec<(
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    Fill,
+    &'static str,
+)> {
+    use Fill::{Body, Id};
+    // runtime expressions on the response body
+    const ID: &str = "$response.body#/id";
+    const FIRST: &str = "$response.body#/results/0/id";
+    let motion = |e: &str| format!("{{{e}}}");
+    let query = |e: &str| Body(json!({"example": {"motion_id": motion(e)}, "body_part": "legs"}));
+    let learn =
+        |e: &str| Body(json!({"name": "from link", "examples": [{"motion_id": motion(e)}]}));
+    let annotate = |e: &str| Body(json!({"motion_id": motion(e)}));
+    vec![
+        (
+            "upload_motions",
+            "202",
+            "task",
+            "get_task",
+            Id(ID),
+            "The upload's task: poll it until `state` is `succeeded` or `failed`.",
+        ),
+        (
+            "get_task",
+            "200",
+            "first_motion",
+            "get_motion",
+            Id("$response.body#/motion_ids/0"),
+            "The first motion the task stored.",
+        ),
+        (
+            "list_tasks",
+            "200",
+            "first_task",
+            "get_task",
+            Id(FIRST),
+            "The first task of the page.",
+        ),
+        (
+            "list_motions",
+            "200",
+            "first_motion",
+            "get_motion",
+            Id(FIRST),
+            "The first motion of the page.",
+        ),
+        (
+            "list_motions",
+            "200",
+            "query_by_first_motion",
+            "run_query",
+            query("$response.body#/results/0/id"),
+            "A query by the first motion of the page as the example.",
+        ),
+        (
+            "list_motions",
+            "200",
+            "learn_from_first_motion",
+            "learn_template",
+            learn("$response.body#/results/0/id"),
+            "A template learnt from the first motion of the page.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "features",
+            "get_features",
+            Id(ID),
+            "The motion's feature matrix.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "segments",
+            "get_segments",
+            Id(ID),
+            "The motion's segments per sub-index.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "trajectories",
+            "get_trajectories",
+            Id(ID),
+            "The motion's joint trajectories.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "features_png",
+            "render_feature_matrix_png",
+            Id(ID),
+            "A picture of the motion's features.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "update",
+            "update_motion",
+            Id(ID),
+            "Rename or relabel the motion.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "query_by_example",
+            "run_query",
+            query(ID),
+            "A query with the motion as the example.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "learn_template",
+            "learn_template",
+            learn(ID),
+            "A template learnt from the motion.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "annotate",
+            "annotate_motion",
+            annotate(ID),
+            "The motion annotated by the stored templates.",
+        ),
+        (
+            "get_motion",
+            "200",
+            "classify",
+            "classify_motion",
+            annotate(ID),
+            "The motion classified by the stored templates.",
+        ),
+        (
+            "update_motion",
+            "200",
+            "motion",
+            "get_motion",
+            Id(ID),
+            "The motion as it is now.",
+        ),
+        (
+            "learn_template",
+            "201",
+            "template",
+            "get_template",
+            Id(ID),
+            "The template learnt.",
+        ),
+        (
+            "learn_template",
+            "201",
+            "retrieve",
+            "retrieve_template_hits",
+            Id(ID),
+            "The stored motions' parts that match the template.",
+        ),
+        (
+            "learn_template",
+            "201",
+            "edit",
+            "edit_template",
+            Id(ID),
+            "Edit the template.",
+        ),
+        (
+            "learn_template",
+            "201",
+            "image_png",
+            "render_template_png",
+            Id(ID),
+            "A picture of the template.",
+        ),
+        (
+            "learn_template",
+            "201",
+            "annotate_example",
+            "annotate_motion",
+            annotate("$response.body#/examples/0/motion_id"),
+            "The template's first example annotated by the stored templates.",
+        ),
+        (
+            "list_templates",
+            "200",
+            "first_template",
+            "get_template",
+            Id(FIRST),
+            "The first template of the page.",
+        ),
+        (
+            "get_template",
+            "200",
+            "retrieve",
+            "retrieve_template_hits",
+            Id(ID),
+            "The stored motions' parts that match the template.",
+        ),
+        (
+            "list_skeletons",
+            "200",
+            "first_skeleton",
+            "get_skeleton",
+            Id(FIRST),
+            "The first skeleton of the page.",
+        ),
+    ]
+}
+
+/// The operation with `id`, wherever its path and method.
+fn operation_mut<'a>(api: &'a mut OpenApi, id: &str) -> Option<&'a mut Operation> {
+    api.paths.paths.values_mut().find_map(|item| {
+        [
+            item.get.as_mut(),
+            item.put.as_mut(),
+            item.post.as_mut(),
+            item.delete.as_mut(),
+            item.patch.as_mut(),
+        ]
+        .into_iter()
+        .flatten()
+        .find(|op| op.operation_id.as_deref() == Some(id))
+    })
+}
+
+/// Adds [`links`] to the responses of `api` (a link whose operation or
+/// response is not in the spec is a bug: it panics, and a unit test runs
+/// this).
+pub fn add(api: &mut OpenApi) {
+    for (from, status, name, to, fill, description) in links() {
+        let link = match fill {
+            Fill::Id(e) => LinkBuilder::new().parameter("id", e),
+            Fill::Body(b) => LinkBuilder::new().request_body(Some(b)),
+        }
+        .operation_id(to)
+        .description(description)
+        .build();
+        let op = operation_mut(api, from).unwrap_or_else(|| panic!("no operation {from}"));
+        let Some(RefOr::T(response)) = op.responses.responses.get_mut(status) else {
+            panic!("{from} has no {status} response to link from");
+        };
+        response.links.insert(name.to_string(), RefOr::T(link));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashSet;
+
+    /// Every link targets an operation of the spec, fills only parameters
+    /// the target has, and gives a body only to an operation that takes
+    /// JSON; every expression points into a property of the response's
+    /// schema.
+    #[test]
+    fn every_link_fits_its_operations() {
+        let api = super::super::openapi();
+        let spec = serde_json::to_value(&api).unwrap();
+        let mut ops = std::collections::HashMap::new();
+        for item in spec["paths"].as_object().unwrap().values() {
+            for op in item.as_object().unwrap().values() {
+                if let Some(id) = op["operationId"].as_str() {
+                    ops.insert(id.to_string(), op.clone());
+                }
+            }
+        }
+        let schemas = &spec["components"]["schemas"];
+        let mut seen = HashSet::new();
+        for (from, status, name, to, _, _) in super::links() {
+            assert!(seen.insert((from, name)), "{from}: link {name} twice");
+            let link = &ops[from]["responses"][status]["links"][name];
+            let target = &ops[to];
+            assert!(target.is_object(), "{from}.{name}: no operation {to}");
+            if let Some(params) = link["parameters"].as_object() {
+                let names: Vec<&str> = target["parameters"]
+                    .as_array()
+                    .map(|ps| ps.iter().filter_map(|p| p["name"].as_str()).collect())
+                    .unwrap_or_default();
+                for p in params.keys() {
+                    assert!(
+                        names.contains(&p.as_str()),
+                        "{from}.{name}: {to} has no {p}"
+                    );
+                }
+            }
+            if !link["requestBody"].is_null() {
+                assert!(
+                    target["requestBody"]["content"]["application/json"].is_object(),
+                    "{from}.{name}: {to} takes no JSON body"
+                );
+            }
+            // the first step of each `$response.body#/…` pointer is a
+            // property of the response's schema
+            let schema_ref = ops[from]["responses"][status]["content"]["application/json"]
+                ["schema"]["$ref"]
+                .as_str()
+                .unwrap();
+            let schema = &schemas[schema_ref.rsplit('/').next().unwrap()];
+            let text = link.to_string();
+            for expr in text.split("$response.body#/").skip(1) {
+                let field: String = expr
+                    .chars()
+                    .take_while(|c| *c != '/' && *c != '"' && *c != '}')
+                    .collect();
+                assert!(
+                    schema["properties"][&field].is_object(),
+                    "{from}.{name}: the response has no {field}"
+                );
+            }
+        }
+    }
+}
