@@ -1,5 +1,9 @@
 //! relmo: relational motion retrieval for 3D motion capture.
 #![warn(missing_docs)]
+// Every unsafe operation sits in an `unsafe` block of its own with a
+// `SAFETY:` comment saying why it is sound, also inside an `unsafe fn`.
+#![deny(unsafe_op_in_unsafe_fn)]
+#![deny(clippy::undocumented_unsafe_blocks)]
 
 pub mod cancel;
 pub mod cli;

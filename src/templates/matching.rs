@@ -566,51 +566,64 @@ mod x86 {
                 let one = _mm256_set1_pd(1.0);
                 let two = _mm256_set1_pd(2.0);
                 let j0 = sc.j0;
-                for (j, &f) in rows.iter().enumerate() {
-                    let fv = _mm256_set1_epi64x(f as i64);
-                    let jv = _mm256_castsi256_pd(_mm256_set1_epi64x((j0 + j as u64) as i64));
-                    let mut i = 0;
-                    while i < padded {
-                        // c(i..i + 4, f)
-                        let o = _mm256_loadu_si256(ones.add(i).cast());
-                        let c = _mm256_loadu_si256(care.add(i).cast());
-                        let k = popcount_epi64(_mm256_and_si256(_mm256_xor_si256(o, fv), c));
-                        let kf =
-                            _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(k, magic)), magic_f);
-                        let q0 = _mm256_mul_pd(kf, recip);
-                        let rem = _mm256_fnmadd_pd(q0, nf, kf);
-                        let q = _mm256_fmadd_pd(rem, recip, q0);
-                        let cost = _mm256_mul_pd(q, _mm256_loadu_pd(fac.add(i)));
-                        // Rows i..i + 4 at x = PAD + i; (1,1) and (1,2) from
-                        // x − 1 of the two previous columns, (2,1) from x − 2.
-                        let x = PAD + i;
-                        let a = _mm256_loadu_pd(p1.add(x - 1));
-                        let sa = _mm256_loadu_pd(sp1.add(x - 1).cast());
-                        let b = _mm256_loadu_pd(p2.add(x - 1));
-                        let sb = _mm256_loadu_pd(sp2.add(x - 1).cast());
-                        let e = _mm256_loadu_pd(p1.add(x - 2));
-                        let se = _mm256_loadu_pd(sp1.add(x - 2).cast());
-                        let take_b = _mm256_cmp_pd::<_CMP_LT_OQ>(b, a);
-                        let best = _mm256_blendv_pd(a, b, take_b);
-                        let s = _mm256_blendv_pd(sa, sb, take_b);
-                        let take_e = _mm256_cmp_pd::<_CMP_LT_OQ>(e, best);
-                        let best = _mm256_blendv_pd(best, e, take_e);
-                        let mut s = _mm256_blendv_pd(s, se, take_e);
-                        let w = _mm256_blendv_pd(one, two, take_e);
-                        let mut d = _mm256_add_pd(best, _mm256_mul_pd(w, cost));
-                        if i == 0 {
-                            // Row 0: D(0, j) = c(0, j), a path starts at j.
-                            d = _mm256_blend_pd::<1>(d, cost);
-                            s = _mm256_blend_pd::<1>(s, jv);
+                // SAFETY: every pointer below points into a slice the
+                // asserts above bound: `ones`, `care` and `fac` are read at
+                // i..i + LANES with i < padded (their length, a multiple of
+                // LANES); the D and start columns (length PAD + padded) at
+                // x − 2 ≥ PAD − 2 ≥ 0 through x + LANES ≤ PAD + padded, and
+                // at PAD + n − 1 < PAD + padded. The loads and stores are
+                // unaligned ones. This function is compiled with the AVX2
+                // and FMA features its intrinsics need (`target_fn!`), and
+                // only called where they were detected.
+                unsafe {
+                    for (j, &f) in rows.iter().enumerate() {
+                        let fv = _mm256_set1_epi64x(f as i64);
+                        let jv = _mm256_castsi256_pd(_mm256_set1_epi64x((j0 + j as u64) as i64));
+                        let mut i = 0;
+                        while i < padded {
+                            // c(i..i + 4, f)
+                            let o = _mm256_loadu_si256(ones.add(i).cast());
+                            let c = _mm256_loadu_si256(care.add(i).cast());
+                            let k = popcount_epi64(_mm256_and_si256(_mm256_xor_si256(o, fv), c));
+                            let kf = _mm256_sub_pd(
+                                _mm256_castsi256_pd(_mm256_or_si256(k, magic)),
+                                magic_f,
+                            );
+                            let q0 = _mm256_mul_pd(kf, recip);
+                            let rem = _mm256_fnmadd_pd(q0, nf, kf);
+                            let q = _mm256_fmadd_pd(rem, recip, q0);
+                            let cost = _mm256_mul_pd(q, _mm256_loadu_pd(fac.add(i)));
+                            // Rows i..i + 4 at x = PAD + i; (1,1) and (1,2) from
+                            // x − 1 of the two previous columns, (2,1) from x − 2.
+                            let x = PAD + i;
+                            let a = _mm256_loadu_pd(p1.add(x - 1));
+                            let sa = _mm256_loadu_pd(sp1.add(x - 1).cast());
+                            let b = _mm256_loadu_pd(p2.add(x - 1));
+                            let sb = _mm256_loadu_pd(sp2.add(x - 1).cast());
+                            let e = _mm256_loadu_pd(p1.add(x - 2));
+                            let se = _mm256_loadu_pd(sp1.add(x - 2).cast());
+                            let take_b = _mm256_cmp_pd::<_CMP_LT_OQ>(b, a);
+                            let best = _mm256_blendv_pd(a, b, take_b);
+                            let s = _mm256_blendv_pd(sa, sb, take_b);
+                            let take_e = _mm256_cmp_pd::<_CMP_LT_OQ>(e, best);
+                            let best = _mm256_blendv_pd(best, e, take_e);
+                            let mut s = _mm256_blendv_pd(s, se, take_e);
+                            let w = _mm256_blendv_pd(one, two, take_e);
+                            let mut d = _mm256_add_pd(best, _mm256_mul_pd(w, cost));
+                            if i == 0 {
+                                // Row 0: D(0, j) = c(0, j), a path starts at j.
+                                d = _mm256_blend_pd::<1>(d, cost);
+                                s = _mm256_blend_pd::<1>(s, jv);
+                            }
+                            _mm256_storeu_pd(cur.add(x), d);
+                            _mm256_storeu_pd(scur.add(x).cast(), s);
+                            i += LANES;
                         }
-                        _mm256_storeu_pd(cur.add(x), d);
-                        _mm256_storeu_pd(scur.add(x).cast(), s);
-                        i += LANES;
+                        vals[j] = *cur.add(PAD + n - 1);
+                        starts[j] = *scur.add(PAD + n - 1) as u32;
+                        (cur, p1, p2) = (p2, cur, p1);
+                        (scur, sp1, sp2) = (sp2, scur, sp1);
                     }
-                    vals[j] = *cur.add(PAD + n - 1);
-                    starts[j] = *scur.add(PAD + n - 1) as u32;
-                    (cur, p1, p2) = (p2, cur, p1);
-                    (scur, sp1, sp2) = (sp2, scur, sp1);
                 }
                 finish_block(sc, rows.len());
             }
@@ -618,7 +631,9 @@ mod x86 {
         if !m.quotient_exact {
             return super::dp_kernel(m, rows, sc, vals, starts);
         }
-        kernel(m, rows, sc, vals, starts)
+        // SAFETY: this function's own contract: the caller detected AVX2
+        // (or a higher level), the only features `kernel` enables.
+        unsafe { kernel(m, rows, sc, vals, starts) }
     }
 }
 
