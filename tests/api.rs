@@ -1973,3 +1973,151 @@ async fn the_corpus_qualisys_c3d_is_refused_with_what_each_map_lacks() {
     assert_eq!(blob_files(dir.path()), before);
     app.close().await;
 }
+
+/// Snapshots of the JSON error bodies (issue 20, item 7): the status, the
+/// code, the message and the details of one request per kind of refusal,
+/// against `tests/snapshots/error_bodies.json`. A changed body fails the
+/// test and rewrites the file, to be reviewed and committed: messages are
+/// part of the contract (they speak HTTP terms, name the field, never a
+/// file system path).
+#[tokio::test]
+async fn error_bodies_match_their_snapshots() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = common::app::App::open(common::app::App::config(dir.path(), |_| {}));
+    let task = app.ingest(&common::stick_upload()).await;
+    let id = task["motion_ids"][0].as_str().unwrap().to_string();
+    let json = |uri: &str, body: &str| {
+        Request::post(uri)
+            .header("content-type", "application/json")
+            .body(Body::from(body.to_string()))
+            .unwrap()
+    };
+    let amc = std::fs::read(common::fixture("stick.amc")).unwrap();
+    let mut broken = amc.clone();
+    broken.extend_from_slice(b"13\nroot 1 2\n");
+    let cases: Vec<(&str, Request<Body>)> = vec![
+        (
+            "unknown motion",
+            Request::get("/v1/motions/m0000000000000000")
+                .body(Body::empty())
+                .unwrap(),
+        ),
+        (
+            "unknown route",
+            Request::get("/v1/nothing").body(Body::empty()).unwrap(),
+        ),
+        (
+            "wrong method",
+            Request::delete("/v1/features").body(Body::empty()).unwrap(),
+        ),
+        (
+            "limit 0",
+            Request::get("/v1/motions?limit=0")
+                .body(Body::empty())
+                .unwrap(),
+        ),
+        (
+            "unknown sort",
+            Request::get("/v1/motions?sort=size")
+                .body(Body::empty())
+                .unwrap(),
+        ),
+        ("not JSON", json("/v1/queries", "{\"example\":")),
+        (
+            "unknown field",
+            json(
+                "/v1/queries",
+                &format!(r#"{{"example": {{"motion_id": "{id}"}}, "colour": 1}}"#),
+            ),
+        ),
+        (
+            "frames and seconds",
+            json(
+                "/v1/queries",
+                &format!(
+                    r#"{{"example": {{"motion_id": "{id}", "from_frame": 0, "from_s": 0.0}}}}"#
+                ),
+            ),
+        ),
+        (
+            "reversed range",
+            json(
+                "/v1/queries",
+                &format!(
+                    r#"{{"example": {{"motion_id": "{id}", "from_frame": 5, "to_frame": 2}}}}"#
+                ),
+            ),
+        ),
+        (
+            "range outside",
+            json(
+                "/v1/queries",
+                &format!(r#"{{"example": {{"motion_id": "{id}", "to_frame": 500}}}}"#),
+            ),
+        ),
+        (
+            "adaptive with mismatches",
+            json(
+                "/v1/queries",
+                &format!(
+                    r#"{{"example": {{"motion_id": "{id}"}}, "mode": "adaptive", "mismatches": 1}}"#
+                ),
+            ),
+        ),
+        (
+            "no templates",
+            json("/v1/annotations", &format!(r#"{{"motion_id": "{id}"}}"#)),
+        ),
+        (
+            "no examples",
+            json("/v1/templates", r#"{"name": "walk", "examples": []}"#),
+        ),
+        (
+            "negative tau",
+            json(
+                "/v1/classifications",
+                &format!(r#"{{"motion_id": "{id}", "tau": -1}}"#),
+            ),
+        ),
+        ("JSON upload", json("/v1/motions", "{}")),
+    ];
+    let mut got = serde_json::Map::new();
+    for (name, req) in cases {
+        let (status, body, _) = app.send(req).await;
+        got.insert(
+            name.to_string(),
+            serde_json::json!({"status": status.as_u16(), "body": body}),
+        );
+    }
+    // the multipart refusals: a file that does not parse, an AMC without its skeleton
+    for (name, parts) in [
+        (
+            "parse error",
+            vec![
+                ("motion", Some("walk.amc"), broken),
+                (
+                    "skeleton",
+                    Some("stick.asf"),
+                    std::fs::read(common::fixture("stick.asf")).unwrap(),
+                ),
+            ],
+        ),
+        ("missing skeleton", vec![("motion", Some("walk.amc"), amc)]),
+    ] {
+        let (status, body, _) = app.upload(&parts).await;
+        got.insert(
+            name.to_string(),
+            serde_json::json!({"status": status.as_u16(), "body": body}),
+        );
+    }
+    app.close().await;
+    let text = serde_json::to_string_pretty(&Value::Object(got)).unwrap() + "\n";
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots/error_bodies.json");
+    let want = std::fs::read_to_string(&path).unwrap_or_default();
+    if want != text {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &text).unwrap();
+        panic!("tests/snapshots/error_bodies.json differed and has been rewritten; review and commit it");
+    }
+}
