@@ -2065,7 +2065,7 @@ async fn error_bodies_match_their_snapshots() {
             ),
         ),
         (
-            "no templates",
+            "annotate with no templates (an answer, not an error)",
             json("/v1/annotations", &format!(r#"{{"motion_id": "{id}"}}"#)),
         ),
         (
