@@ -25,8 +25,8 @@ use std::collections::BTreeMap;
 use roaring::RoaringBitmap;
 
 use super::error::IndexError;
-use super::lists::{DocSegments, InvertedIndex};
-use super::motion_index::{DocInfo, MotionIndex};
+use super::writer::lists::{DocSegments, InvertedIndex};
+use super::writer::{DocInfo, MotionIndex};
 use super::DocId;
 use crate::segment::Segment;
 

@@ -53,24 +53,23 @@
 
 mod bitmaps;
 mod codec;
+mod combine;
 mod error;
-mod lists;
-mod motion_index;
 mod query;
 pub mod rank;
 pub mod scan;
 mod searcher;
+mod writer;
 
 pub use codec::{FORMAT_VERSION, OLDEST_SUPPORTED_VERSION};
+pub use combine::combine_and;
 pub use error::{IndexError, QueryError};
-pub use lists::{DocSegments, InvertedIndex};
-pub use motion_index::{
-    combine_and, DocInfo, Hit, IndexDelta, MotionIndex, Searcher, SegmentRange, MAX_SUB_INDICES,
-};
 pub use query::{
     BodyPart, CodeSet, DtwRerank, FeatureMask, FuzzyQuery, Mode, PartialVector, Query, QueryPart,
 };
-pub use searcher::{DocSpan, Plan, SegmentHit, SubIndexSearcher, GAP};
+pub use searcher::{DocSpan, Hit, Plan, Searcher, SegmentHit, SegmentRange, SubIndexSearcher, GAP};
+pub use writer::lists::{DocSegments, InvertedIndex};
+pub use writer::{DocInfo, IndexDelta, MotionIndex, MAX_SUB_INDICES};
 
 /// A document id (assigned by [`MotionIndex`], stable across removals).
 pub type DocId = u32;

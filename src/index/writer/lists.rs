@@ -16,8 +16,8 @@ use std::collections::BTreeMap;
 
 use roaring::RoaringBitmap;
 
-use super::error::IndexError;
-use super::DocId;
+use crate::index::error::IndexError;
+use crate::index::DocId;
 use crate::segment::{segment_rows, BitProjection, Segment};
 
 /// One document's entry in a sub-index: its first global segment id and its
@@ -40,7 +40,7 @@ impl DocSegments {
 /// The inverted lists of one sub-index, documents added incrementally and
 /// removable. Only vectors that occur have a list (a `BTreeMap`, never 2^f
 /// allocated lists); each list is a [`RoaringBitmap`] of global segment ids.
-/// Queries run on an immutable [`SubIndexSearcher`](super::SubIndexSearcher)
+/// Queries run on an immutable [`SubIndexSearcher`](crate::index::SubIndexSearcher)
 /// built by [`InvertedIndex::searcher`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct InvertedIndex {
@@ -184,8 +184,8 @@ impl InvertedIndex {
     }
 
     /// An immutable query snapshot of the current state.
-    pub fn searcher(&self) -> super::SubIndexSearcher {
-        super::SubIndexSearcher::new(self)
+    pub fn searcher(&self) -> crate::index::SubIndexSearcher {
+        crate::index::SubIndexSearcher::new(self)
     }
 
     /// The document and segment index of a global segment id.
