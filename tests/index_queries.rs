@@ -11,11 +11,16 @@ use proptest::prelude::*;
 use relmo::features::{FeatureMatrix, FeatureSet, MirrorPermutation, SubIndex};
 use relmo::index::{
     rank::length_score, scan, BodyPart, CodeSet, DocId, FeatureMask, FuzzyQuery, InvertedIndex,
-    Mode, MotionIndex, PartialVector, Plan, Query, SegmentHit,
+    Mode, MotionIndex, PartialVector, Query, QueryPlan, SubIndexHit,
 };
 
 /// Every evaluation plan: each must give the scan's hits.
-const PLANS: [Plan; 4] = [Plan::Auto, Plan::Lists, Plan::Pairs, Plan::Bitmaps];
+const PLANS: [QueryPlan; 4] = [
+    QueryPlan::Auto,
+    QueryPlan::Lists,
+    QueryPlan::Pairs,
+    QueryPlan::Bitmaps,
+];
 use relmo::segment::{feature_sequence, segment_codes, segment_rows, BitProjection, Segment};
 
 // ---------------------------------------------------------------------------
@@ -70,7 +75,7 @@ impl Db {
     }
 
     /// The length score of a hit, exp(−mean |ln(ℓ′/ℓ)|), written out.
-    fn length_score(&self, h: &SegmentHit, durations: &[u32]) -> f64 {
+    fn length_score(&self, h: &SubIndexHit, durations: &[u32]) -> f64 {
         let mean: f64 = (h.first_segment..=h.last_segment)
             .zip(durations)
             .map(|(i, &l)| (self.seg(h.doc, i).len as f64 / l as f64).ln().abs())
@@ -89,7 +94,7 @@ fn scan_with(
 }
 
 /// Checks hit set equality and each hit's frame range against the segments.
-fn check(db: &Db, got: &[SegmentHit], want: Vec<scan::ScanHit>) -> Result<(), TestCaseError> {
+fn check(db: &Db, got: &[SubIndexHit], want: Vec<scan::ScanHit>) -> Result<(), TestCaseError> {
     let mut g: Vec<scan::ScanHit> = got
         .iter()
         .map(|h| (h.doc, h.first_segment, h.last_segment))
@@ -176,11 +181,11 @@ proptest! {
         let durations: Vec<u32> = (0..q.len() as u32).map(|i| i % 4 + 1).collect();
         let fq = FuzzyQuery::new(q.clone()).with_durations(durations.clone()).unwrap();
         let part = db.index.searcher();
-        let mut ids = part.fuzzy_ids(&q, Plan::Auto, None);
+        let mut ids = part.fuzzy_ids(&q, QueryPlan::Auto, None);
         // ascending as every hit set comes, then in a scrambled order
         for round in 0..2 {
             let last = q.len() as u32 - 1;
-            let want: Vec<SegmentHit> = ids.iter().map(|&k| part.window_hit(&fq, k, k + last)).collect();
+            let want: Vec<SubIndexHit> = ids.iter().map(|&k| part.window_hit(&fq, k, k + last)).collect();
             let got = part.window_hits(&fq, &ids);
             prop_assert_eq!(&got, &want, "round {}", round);
             for h in &got {
@@ -506,13 +511,13 @@ proptest! {
         // the ranking is the unranked evaluation's hits in rank order: score
         // descending, then document, start, end (one-part queries are
         // ranked on their segment hits, not through `matches`)
-        let mut want = s.matches(&q, Plan::Auto).unwrap();
+        let mut want = s.matches(&q, QueryPlan::Auto).unwrap();
         want.sort_by(|a, b| {
             b.score
                 .total_cmp(&a.score)
                 .then((a.doc, a.start_frame, a.end_frame).cmp(&(b.doc, b.start_frame, b.end_frame)))
         });
-        let strip = |h: &relmo::index::Hit| (h.doc, h.start_frame, h.end_frame, h.score, h.segments);
+        let strip = |h: &relmo::index::IndexHit| (h.doc, h.start_frame, h.end_frame, h.score, h.segments);
         prop_assert_eq!(
             all.iter().map(strip).collect::<Vec<_>>(),
             want.iter().map(strip).collect::<Vec<_>>()
@@ -630,7 +635,7 @@ fn part_hits(
     s: &relmo::index::SubIndexSearcher,
     q: &FuzzyQuery,
     mode: Mode,
-    plan: Plan,
+    plan: QueryPlan,
 ) -> Vec<scan::ScanHit> {
     let hits = match mode {
         Mode::Exact => s.exact_with(&q.as_exact(s.n_bits()).unwrap(), q.durations(), plan),
@@ -702,7 +707,7 @@ fn real_data_queries_equal_the_scan() {
                 // every evaluation plan finds the same segments on every part
                 for part in &q.parts {
                     let s = searcher.part(part.sub_index).unwrap();
-                    let lists = part_hits(s, &part.query, mode, Plan::Lists);
+                    let lists = part_hits(s, &part.query, mode, QueryPlan::Lists);
                     for plan in PLANS {
                         let h = part_hits(s, &part.query, mode, plan);
                         assert_eq!(h, lists, "doc {doc}, mask {name}, mode {mode:?}, {plan:?}");
@@ -784,7 +789,7 @@ fn hit_strategy() -> impl Strategy<Value = Vec<(DocId, u32, u32, u8)>> {
 
 /// Hits whose segment range in sub-index `slot` records their position in
 /// `v` (so the test can tell which pair an AND hit came from).
-fn to_hits(v: &[(DocId, u32, u32, u8)], slot: usize) -> Vec<relmo::index::Hit> {
+fn to_hits(v: &[(DocId, u32, u32, u8)], slot: usize) -> Vec<relmo::index::IndexHit> {
     v.iter()
         .enumerate()
         .map(|(i, &(doc, s, len, score))| {
@@ -794,7 +799,7 @@ fn to_hits(v: &[(DocId, u32, u32, u8)], slot: usize) -> Vec<relmo::index::Hit> {
                 first: i as u32,
                 last: i as u32,
             });
-            relmo::index::Hit {
+            relmo::index::IndexHit {
                 doc,
                 start_frame: s,
                 end_frame: s + len,

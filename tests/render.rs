@@ -7,7 +7,7 @@ mod common;
 use relmo::features::{FeatureMatrix, FeatureSet};
 use relmo::render::{
     self, curves, feature_matrix, hits_timeline, template, CurveChart, CurveHit, CurveSeries,
-    Format, Options, Picture, TimelineHit, TimelineRow, CLASS_COLOURS,
+    ImageFormat, Options, Picture, TimelineHit, TimelineRow, CLASS_COLOURS,
 };
 use relmo::templates::MotionTemplate;
 
@@ -184,7 +184,7 @@ fn pictures_are_byte_for_byte_deterministic() {
     let (pa, pb) = (a.to_png().unwrap(), b.to_png().unwrap());
     assert_eq!(pa, pb);
     assert_eq!(a.to_svg().unwrap(), b.to_svg().unwrap());
-    assert_eq!(a.encode(Format::Png).unwrap(), pa);
+    assert_eq!(a.encode(ImageFormat::Png).unwrap(), pa);
     // A different matrix gives different bytes (the comparison can fail).
     let mut rows = matrix().rows().to_vec();
     rows[10] |= 1 << 30;

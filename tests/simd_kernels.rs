@@ -7,7 +7,7 @@
 
 use proptest::prelude::*;
 use relmo::index::{
-    CodeSet, DocId, FuzzyQuery, InvertedIndex, Mode, Plan, SegmentHit, SubIndexSearcher,
+    CodeSet, DocId, FuzzyQuery, InvertedIndex, Mode, QueryPlan, SubIndexHit, SubIndexSearcher,
 };
 use relmo::segment::{segment_codes, BitProjection};
 use relmo::simd::{available, detected, with_level, Level};
@@ -61,14 +61,14 @@ fn set_strategy() -> impl Strategy<Value = CodeSet> {
 
 /// Every query type the plans serve, Auto and Bitmaps plans, with the
 /// plans Auto picks.
-type Answers = Vec<(Vec<SegmentHit>, Option<Plan>)>;
+type Answers = Vec<(Vec<SubIndexHit>, Option<QueryPlan>)>;
 
 fn answers(s: &SubIndexSearcher, q: &[CodeSet], k: usize) -> Answers {
     let fq = FuzzyQuery::new(q.to_vec());
     let sizes: Vec<usize> = q.iter().map(|c| s.fuzzy_list_len(c)).collect();
     let plan = |mode| Some(s.plan(q, &sizes, mode));
     let mut out = Vec::new();
-    for p in [Plan::Auto, Plan::Bitmaps] {
+    for p in [QueryPlan::Auto, QueryPlan::Bitmaps] {
         out.push((s.fuzzy_with(&fq, p), plan(Mode::Fuzzy)));
         out.push((s.adaptive_with(&fq, p), plan(Mode::Adaptive)));
         out.push((s.mismatch_with(&fq, k, p), plan(Mode::Mismatch { k })));
@@ -77,7 +77,7 @@ fn answers(s: &SubIndexSearcher, q: &[CodeSet], k: usize) -> Answers {
 }
 
 /// The hits alone (plans may differ between levels, hits may not).
-fn hits(a: &Answers) -> Vec<&Vec<SegmentHit>> {
+fn hits(a: &Answers) -> Vec<&Vec<SubIndexHit>> {
     a.iter().map(|(h, _)| h).collect()
 }
 
@@ -139,7 +139,7 @@ fn a_forced_level_changes_the_searchers_plans_not_its_hits() {
     for v in 0..256u32 {
         let q = [CodeSet::pattern(0xff, v)];
         let sizes = [s.fuzzy_list_len(&q[0])];
-        let plans: Vec<Plan> = available()
+        let plans: Vec<QueryPlan> = available()
             .map(|l| with_level(l, || s.plan(&q, &sizes, Mode::Fuzzy)))
             .collect();
         let want = with_level(Level::Portable, || answers(&s, &q, 0));
@@ -151,7 +151,7 @@ fn a_forced_level_changes_the_searchers_plans_not_its_hits() {
             );
         }
         if plans.windows(2).any(|p| p[0] != p[1]) {
-            assert_eq!(plans[0], Plan::Lists, "code {v}");
+            assert_eq!(plans[0], QueryPlan::Lists, "code {v}");
             switched += 1;
         }
     }

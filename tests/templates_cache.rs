@@ -180,7 +180,7 @@ fn check_annotation(e: &Engine, motion: &str, tau: f64) -> Value {
             (n.clone(), v.collect())
         })
         .collect();
-    let conv = |hs: &[relmo::templates::annotate::LabelledHit]| -> Vec<Value> {
+    let conv = |hs: &[relmo::templates::annotate::AnnotationHit]| -> Vec<Value> {
         hs.iter()
             .map(|h| {
                 let rec = by_name(&ts, &h.label);

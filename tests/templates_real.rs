@@ -384,7 +384,7 @@ fn competitive_annotation_puts_each_class_only_at_its_own_place() {
         };
         let (with, plain) = (run(Some(&comp)), run(None));
         assert_eq!(with.curves, plain.curves, "the Δ curves do not change");
-        let at_home = |h: &relmo::templates::annotate::LabelledHit| {
+        let at_home = |h: &relmo::templates::annotate::AnnotationHit| {
             truth.iter().any(|(l, s, e)| {
                 let shared = (h.end_frame.min(*e) + 1).saturating_sub(h.start_frame.max(*s));
                 l == &h.label && 2 * shared > h.end_frame - h.start_frame

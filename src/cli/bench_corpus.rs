@@ -1256,7 +1256,7 @@ fn dp_work(
     asf: &[u8],
     repeat: usize,
 ) -> anyhow::Result<(f64, u64, f64)> {
-    use crate::templates::matching::Scratch;
+    use crate::templates::matching::MatchScratch;
     use crate::templates::{Matcher, MotionTemplate};
     let mut matchers = Vec::new();
     for id in ids {
@@ -1285,7 +1285,7 @@ fn dp_work(
     // native 1200..=1439 at 120 Hz: 30 Hz frames 300..=359
     let clip = &rows[300.min(rows.len())..360.min(rows.len())];
     let time = |rows: &[u64]| {
-        let (mut scratch, mut curve) = (Scratch::default(), Default::default());
+        let (mut scratch, mut curve) = (MatchScratch::default(), Default::default());
         (0..repeat)
             .map(|_| {
                 let t = Instant::now();

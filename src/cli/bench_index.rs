@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use crate::features::{FeatureMatrix, FeatureSet};
 use crate::index::{
-    combine_and, scan, DocId, FeatureMask, Hit, Mode, MotionIndex, Plan, Query, Searcher,
+    combine_and, scan, DocId, FeatureMask, IndexHit, Mode, MotionIndex, Query, QueryPlan, Searcher,
     SubIndexSearcher,
 };
 use crate::mocap::io::load_standard;
@@ -278,7 +278,7 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
                 continue;
             };
             let r = a.repeat;
-            let (got, ti) = best(r, || index_hit_set(&searcher, &q, Plan::Auto));
+            let (got, ti) = best(r, || index_hit_set(&searcher, &q, QueryPlan::Auto));
             let (want, ts) = best(r, || scan_hit_set(&searcher, &seqs, &q));
             let (ranked, tr) = best(r, || searcher.search(&q));
             let ranked = ranked?;
@@ -295,7 +295,7 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
                 );
             }
             if a.plans {
-                for (i, plan) in [Plan::Lists, Plan::Pairs, Plan::Bitmaps]
+                for (i, plan) in [QueryPlan::Lists, QueryPlan::Pairs, QueryPlan::Bitmaps]
                     .into_iter()
                     .enumerate()
                 {
@@ -408,7 +408,7 @@ fn sorted(h: &HitSet) -> HitSet {
 /// ids of [`SubIndexSearcher`], mapped to documents by one pass over the
 /// document spans (the ids come sorted); for several, the frame intervals
 /// of [`Searcher::matches`] (the parts as a semi-join).
-fn index_hit_set(searcher: &Searcher, q: &Query, plan: Plan) -> HitSet {
+fn index_hit_set(searcher: &Searcher, q: &Query, plan: QueryPlan) -> HitSet {
     if q.parts.len() > 1 {
         return frames_of(searcher.matches(q, plan).ok());
     }
@@ -451,7 +451,7 @@ fn index_hit_set(searcher: &Searcher, q: &Query, plan: Plan) -> HitSet {
 /// The scan's hit set of a query, combined like the index's: every part
 /// scanned in full, in query order, stopping when the AND is empty.
 fn scan_hit_set(searcher: &Searcher, seqs: &[Vec<(u32, Vec<u32>)>], q: &Query) -> HitSet {
-    let mut acc: Option<Vec<Hit>> = None;
+    let mut acc: Option<Vec<IndexHit>> = None;
     for part in &q.parts {
         let refs: Vec<(u32, &[u32])> = seqs[part.sub_index]
             .iter()
@@ -480,17 +480,17 @@ fn scan_hit_set(searcher: &Searcher, seqs: &[Vec<(u32, Vec<u32>)>], q: &Query) -
 
 /// One part's hits as frame intervals, ANDed with the previous parts'.
 fn and_frames(
-    acc: Option<Vec<Hit>>,
+    acc: Option<Vec<IndexHit>>,
     s: &SubIndexSearcher,
     found: &[(DocId, u32, u32)],
-) -> Vec<Hit> {
-    let hits: Vec<Hit> = found
+) -> Vec<IndexHit> {
+    let hits: Vec<IndexHit> = found
         .iter()
         .map(|&(d, a, b)| {
             let base = s.span(d).expect("document").base;
             let (start, _) = s.segment(base + a).expect("segment");
             let (s2, l2) = s.segment(base + b).expect("segment");
-            Hit {
+            IndexHit {
                 doc: d,
                 start_frame: start,
                 end_frame: s2 + l2 - 1,
@@ -507,7 +507,7 @@ fn and_frames(
     }
 }
 
-fn frames_of(acc: Option<Vec<Hit>>) -> HitSet {
+fn frames_of(acc: Option<Vec<IndexHit>>) -> HitSet {
     acc.unwrap_or_default()
         .iter()
         .map(|h| (h.doc, h.start_frame, h.end_frame))

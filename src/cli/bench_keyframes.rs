@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use crate::index::MotionIndex;
 use crate::templates::eval::Clip;
-use crate::templates::keyframes::{retrieve_keyframes, IndexedHit, KeyframeParams};
+use crate::templates::keyframes::{retrieve_keyframes, KeyframeHit, KeyframeParams};
 use crate::templates::{
     learn_template, retrieve, HitParams, LearnOptions, Matcher, MotionTemplate, RetrievalHit,
     DEFAULT_DELTA,
@@ -35,7 +35,7 @@ fn learn(clips: &[&Clip], class: &str) -> anyhow::Result<(MotionTemplate, Matche
 }
 
 /// A full-DP hit is kept when a keyframe hit in the same document overlaps it.
-fn kept(full: &[RetrievalHit], fast: &[IndexedHit]) -> usize {
+fn kept(full: &[RetrievalHit], fast: &[KeyframeHit]) -> usize {
     full.iter()
         .filter(|f| {
             fast.iter().any(|k| {

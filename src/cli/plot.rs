@@ -16,7 +16,7 @@ use serde_json::Value;
 use super::MotionInput;
 use crate::features::FeatureSet;
 use crate::mocap::load::standard_trajectories;
-use crate::render::{self, CurveChart, Format, TimelineHit, TimelineRow};
+use crate::render::{self, CurveChart, ImageFormat, TimelineHit, TimelineRow};
 use crate::templates::annotate::annotate;
 use crate::templates::{HitParams, Matcher, MotionTemplate, DEFAULT_DELTA, TEMPLATE_FPS};
 
@@ -128,8 +128,8 @@ pub fn run(cmd: &PlotCommand) -> anyhow::Result<()> {
     }
 }
 
-fn format_of(out: &OutArgs) -> anyhow::Result<Format> {
-    Format::from_path(&out.out).with_context(|| {
+fn format_of(out: &OutArgs) -> anyhow::Result<ImageFormat> {
+    ImageFormat::from_path(&out.out).with_context(|| {
         format!(
             "--out {}: the file name must end in .png or .svg",
             out.out.display()
@@ -144,7 +144,7 @@ fn options(out: &OutArgs) -> render::Options {
     }
 }
 
-fn write(out: &OutArgs, format: Format, pic: &render::Picture) -> anyhow::Result<()> {
+fn write(out: &OutArgs, format: ImageFormat, pic: &render::Picture) -> anyhow::Result<()> {
     let bytes = pic.encode(format)?;
     std::fs::write(&out.out, &bytes).with_context(|| out.out.display().to_string())?;
     eprintln!(

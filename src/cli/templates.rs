@@ -549,7 +549,7 @@ pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
         }
     }
     let clock = NativeFrames::new(motion.fps(), motion.n_frames());
-    let hit = |h: &crate::templates::annotate::LabelledHit| {
+    let hit = |h: &crate::templates::annotate::AnnotationHit| {
         let (s, e, s_s, e_s) = clock.range(h.start_frame, h.end_frame);
         json!({"label": h.label, "start_frame": s, "end_frame": e, "start_s": s_s, "end_s": e_s,
                "start_frame_30": h.start_frame, "end_frame_30": h.end_frame, "cost": h.cost})
@@ -963,7 +963,7 @@ pub fn run_bench(a: &BenchTemplatesArgs) -> anyhow::Result<()> {
         let mut check = 0.0;
         cells = 0;
         for m in &ms {
-            let mut scratch = crate::templates::matching::Scratch::default();
+            let mut scratch = crate::templates::matching::MatchScratch::default();
             let mut curve = crate::templates::DistanceCurve::default();
             for d in &docs {
                 m.curve_with(d, &mut scratch, &mut curve);

@@ -149,7 +149,7 @@ impl std::fmt::Display for Failure {
 
 /// The files to ingest, and those that cannot be (no skeleton, unreadable).
 #[derive(Debug, Clone, Default)]
-pub struct Plan {
+pub struct IngestPlan {
     /// Files to check against the server and upload.
     pub files: Vec<PlannedFile>,
     /// Files that failed before any request.
@@ -352,7 +352,7 @@ fn rel_of(path: &Path, root: &Path) -> String {
 }
 
 /// Finds, describes and hashes the motion files under `dir`.
-pub fn plan(dir: &Path, opts: &IngestOptions) -> Result<Plan, IngestError> {
+pub fn plan(dir: &Path, opts: &IngestOptions) -> Result<IngestPlan, IngestError> {
     if let Some(f) = opts.fps {
         if !(f.is_finite() && f > 0.0) {
             return Err(IngestError::Options(format!(
@@ -379,7 +379,7 @@ pub fn plan(dir: &Path, opts: &IngestOptions) -> Result<Plan, IngestError> {
         LabelSource::Csv(csv) => Some(read_labels(csv)?),
         _ => None,
     };
-    let mut plan = Plan::default();
+    let mut plan = IngestPlan::default();
     let mut pending = Vec::new();
     for p in all
         .iter()
@@ -693,7 +693,7 @@ fn run_batch(
 /// or answering nonsense); files that fail are listed in the summary.
 pub fn run(
     client: &Client,
-    plan: Plan,
+    plan: IngestPlan,
     opts: &IngestOptions,
     obs: &dyn Observer,
 ) -> Result<Summary, IngestError> {

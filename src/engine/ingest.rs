@@ -30,8 +30,8 @@ use super::{Engine, Error, TaskState, TaskView};
 use crate::features::FeatureMatrix;
 use crate::features::FeatureSet;
 use crate::mocap::load::{
-    load_amc, load_c3d, load_motion, load_skeleton, standard_trajectories, C3dOptions, Format,
-    LoadOptions, Source,
+    load_amc, load_c3d, load_motion, load_skeleton, standard_trajectories, C3dOptions, LoadOptions,
+    MocapFormat, Source,
 };
 use crate::mocap::{resolve_standard, JointMap, MarkerJoints, MarkerMap, Motion, Skeleton};
 use crate::store::{
@@ -308,14 +308,14 @@ impl Engine {
             bytes,
         };
         let err = |e: &crate::mocap::Error| FileError::from_mocap(&fname, e);
-        if Format::detect(&fname, bytes) == Some(Format::C3d) {
+        if MocapFormat::detect(&fname, bytes) == Some(MocapFormat::C3d) {
             return self
                 .parse_c3d_item(sh, &fname, bytes, blob)
                 .map_err(|e| err(&e));
         }
         let opts = self.load_options(sh.fps, sh.unit, sh.joint_map.clone());
-        let parsed = match (Format::detect(&fname, bytes), &sh.skeleton) {
-            (Some(Format::Amc), Some((skel, _))) => {
+        let parsed = match (MocapFormat::detect(&fname, bytes), &sh.skeleton) {
+            (Some(MocapFormat::Amc), Some((skel, _))) => {
                 load_amc(src, skel.clone(), Vec::new(), &opts.limits).map(|mut p| {
                     if let Some(fps) = sh.fps {
                         p.value.set_fps(fps);
@@ -323,7 +323,7 @@ impl Engine {
                     p
                 })
             }
-            (Some(Format::Amc), None) => Err(crate::mocap::Error::MissingSkeleton {
+            (Some(MocapFormat::Amc), None) => Err(crate::mocap::Error::MissingSkeleton {
                 file: fname.clone(),
             }),
             _ => load_motion(src, None, &opts),

@@ -23,7 +23,8 @@ use crate::cancel::{Cancel, Cancelled};
 use crate::features::{decimated_span, FeatureMatrix};
 use crate::index::rank::dtw_score_with_cancel;
 use crate::index::{
-    DocId, DtwRerank, FeatureMask, Hit, Mode, MotionIndex, PartialVector, Plan, Query, Searcher,
+    DocId, DtwRerank, FeatureMask, IndexHit, Mode, MotionIndex, PartialVector, Query, QueryPlan,
+    Searcher,
 };
 use crate::store::StoreError;
 use crate::templates::matching::CELLS_PER_CHECK;
@@ -652,7 +653,7 @@ impl Engine {
         let (hits, n_hits) = match &query.rerank {
             None => searcher.search_top(&query, limit).map_err(bad)?,
             Some(r) => {
-                let hits = searcher.matches(&query, Plan::Auto).map_err(bad)?;
+                let hits = searcher.matches(&query, QueryPlan::Auto).map_err(bad)?;
                 self.rerank_top(&searcher, hits, r, limit, cancel)?
             }
         };
@@ -690,11 +691,11 @@ impl Engine {
     fn rerank_top(
         &self,
         searcher: &Searcher,
-        hits: Vec<Hit>,
+        hits: Vec<IndexHit>,
         r: &DtwRerank,
         limit: usize,
         cancel: &Cancel,
-    ) -> Result<(Vec<Hit>, usize), Error> {
+    ) -> Result<(Vec<IndexHit>, usize), Error> {
         let frames: u64 = hits
             .iter()
             .map(|h| u64::from(h.end_frame.saturating_sub(h.start_frame)) + 1)
@@ -733,13 +734,13 @@ impl Engine {
 /// blocks of cells. Also returns the number of hits before the limit.
 fn rerank(
     searcher: &Searcher,
-    mut hits: Vec<Hit>,
+    mut hits: Vec<IndexHit>,
     r: &DtwRerank,
     limit: usize,
     cancel: &Cancel,
-) -> Result<(Vec<Hit>, usize), Cancelled> {
+) -> Result<(Vec<IndexHit>, usize), Cancelled> {
     use rayon::prelude::*;
-    let score = |h: &mut Hit, every: &mut crate::cancel::Every<'_>| {
+    let score = |h: &mut IndexHit, every: &mut crate::cancel::Every<'_>| {
         let rows = searcher.frame_rows(h.doc, h.start_frame, h.end_frame);
         h.score = dtw_score_with_cancel(&r.rows, &rows, r.mask, every)?;
         Ok::<(), Cancelled>(())
@@ -924,13 +925,13 @@ mod tests {
             let live = Cancel::new();
             for limit in [1, 5, 1000] {
                 let want = searcher.search_top(&q, limit).unwrap();
-                let hits = searcher.matches(&q, Plan::Auto).unwrap();
+                let hits = searcher.matches(&q, QueryPlan::Auto).unwrap();
                 assert!(want.1 > 0);
                 let got = rerank(&searcher, hits, &r, limit, &live).unwrap();
                 assert_eq!(got, want, "example {from}+{len}, limit {limit}");
             }
             live.cancel();
-            let hits = searcher.matches(&q, Plan::Auto).unwrap();
+            let hits = searcher.matches(&q, QueryPlan::Auto).unwrap();
             assert!(rerank(&searcher, hits, &r, 5, &live).is_err());
         }
     }

@@ -46,7 +46,7 @@ use crate::templates::annotate::{
     annotate_classes, classify_with_cancel, open_set_label, Competition, NativeFrames,
 };
 use crate::templates::calibrate::{self, calibrate};
-use crate::templates::matching::{extract_hits, DistanceCurve, Scratch};
+use crate::templates::matching::{extract_hits, DistanceCurve, MatchScratch};
 use crate::templates::{
     learn_template_with_cancel, HitParams, LearnOptions, Matcher, MotionTemplate, TemplateError,
     TemplateJson, DEFAULT_DELTA, TEMPLATE_FPS,
@@ -1133,7 +1133,7 @@ impl Engine {
                 )
             })
             .collect();
-        let conv = |hs: &[crate::templates::annotate::LabelledHit]| {
+        let conv = |hs: &[crate::templates::annotate::AnnotationHit]| {
             hs.iter()
                 .map(|h| {
                     Engine::hit(
@@ -1263,7 +1263,7 @@ impl Engine {
         let per: Vec<(Vec<TemplateHit>, u64)> = motions
             .par_iter()
             .map_init(
-                || (Scratch::default(), DistanceCurve::default()),
+                || (MatchScratch::default(), DistanceCurve::default()),
                 |(scratch, curve), m| {
                     cancel.check()?;
                     let rows: Cow<[u64]> = match indexed.by_motion.get(&m.id) {

@@ -2,7 +2,7 @@
 //! ([`FeatureSet::compute_raw`]) and the boolean features after hysteresis
 //! ([`FeatureSet::compute`]), both at the motion's native rate (algorithms.md §2–4).
 
-use super::generic::{Positions, Scratch};
+use super::generic::{Positions, QuantityScratch};
 use super::hysteresis;
 use super::matrix::FeatureMatrix;
 use super::set::{FeatureDef, FeatureSet};
@@ -59,7 +59,7 @@ impl RawFeatures {
 /// with the quantity over all frames. The buffer is reused across features;
 /// a feature whose quantity equals the previous one's (F36 after F35) reuses it.
 fn for_each_quantity(set: &FeatureSet, pos: &Positions, mut each: impl FnMut(&FeatureDef, &[f64])) {
-    let mut scratch = Scratch::default();
+    let mut scratch = QuantityScratch::default();
     let mut buf = vec![0.0; pos.n_frames()];
     let mut prev: Option<&FeatureDef> = None;
     for def in set.features() {

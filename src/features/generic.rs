@@ -432,7 +432,7 @@ impl Quantity {
 
     /// Writes the quantity for every frame of `pos` into `out` (length
     /// `pos.n_frames()`), using `scratch` for intermediate tracks.
-    pub fn evaluate(&self, pos: &Positions, scratch: &mut Scratch, out: &mut [f64]) {
+    pub fn evaluate(&self, pos: &Positions, scratch: &mut QuantityScratch, out: &mut [f64]) {
         let n = pos.n_frames();
         debug_assert_eq!(out.len(), n);
         match self {
@@ -644,7 +644,7 @@ impl Positions {
 /// Reusable per-evaluation buffers (difference tracks, smoothed velocities,
 /// Ymin/Ymax), so that evaluating a feature allocates nothing per frame.
 #[derive(Debug, Default, Clone)]
-pub struct Scratch {
+pub struct QuantityScratch {
     diff: [Vec<f64>; 3],
     vel: [Vec<f64>; 3],
     velocity: VelocityScratch,
@@ -652,7 +652,7 @@ pub struct Scratch {
     ymax: Vec<f64>,
 }
 
-impl Scratch {
+impl QuantityScratch {
     fn smoothed_difference(
         &mut self,
         pos: &Positions,
@@ -810,7 +810,7 @@ mod tests {
 
     fn eval(q: &Quantity, pos: &Positions) -> Vec<f64> {
         let mut out = vec![0.0; pos.n_frames()];
-        q.evaluate(pos, &mut Scratch::default(), &mut out);
+        q.evaluate(pos, &mut QuantityScratch::default(), &mut out);
         out
     }
 

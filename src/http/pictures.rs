@@ -33,7 +33,7 @@ use crate::engine::query::QueryResult;
 use crate::engine::Error;
 use crate::features::FeatureSet;
 use crate::render::{
-    self, CurveChart, CurveHit, CurveSeries, Format, RenderError, TimelineHit, TimelineRow,
+    self, CurveChart, CurveHit, CurveSeries, ImageFormat, RenderError, TimelineHit, TimelineRow,
 };
 use crate::templates::MotionTemplate;
 
@@ -56,7 +56,7 @@ fn options(width: Option<u32>, title: Option<String>) -> render::Options {
     }
 }
 
-fn picture_response(format: Format, bytes: Vec<u8>) -> Response {
+fn picture_response(format: ImageFormat, bytes: Vec<u8>) -> Response {
     (
         [
             (header::CONTENT_TYPE, format.content_type()),
@@ -78,9 +78,9 @@ macro_rules! png_and_svg {
         ok = $ok:literal,
         ($($arg:ident: $ty:ty),*) => $render:ident($($call:expr),*)
     ) => {
-        png_and_svg!(@one $png, Format::Png, "image/png", "PNG", $method $path ".png",
+        png_and_svg!(@one $png, ImageFormat::Png, "image/png", "PNG", $method $path ".png",
             $summary, $description, ($($params)*), ($($body)?), $ok, ($($arg: $ty),*), $render($($call),*));
-        png_and_svg!(@one $svg, Format::Svg, "image/svg+xml", "SVG", $method $path ".svg",
+        png_and_svg!(@one $svg, ImageFormat::Svg, "image/svg+xml", "SVG", $method $path ".svg",
             $summary, $description, ($($params)*), ($($body)?), $ok, ($($arg: $ty),*), $render($($call),*));
     };
     (@one $name:ident, $format:expr, $ct:literal, $fmt:literal, $method:ident $path:literal $ext:literal,
@@ -119,11 +119,11 @@ pub struct PictureQuery {
 /// (`json`, `png`, `svg`) wins; otherwise the `Accept` media range with the
 /// highest q among `application/json`, `image/png` and `image/svg+xml`
 /// (earlier wins ties; `*/*`, no header or only other types give JSON).
-pub fn negotiate(headers: &HeaderMap, format: Option<&str>) -> ApiResult<Option<Format>> {
+pub fn negotiate(headers: &HeaderMap, format: Option<&str>) -> ApiResult<Option<ImageFormat>> {
     if let Some(f) = format {
         return match f.to_ascii_lowercase().as_str() {
             "json" => Ok(None),
-            other => Format::from_name(other)
+            other => ImageFormat::from_name(other)
                 .map(Some)
                 .ok_or_else(|| invalid(format!("format \"{f}\": expected json, png or svg"))),
         };
@@ -134,7 +134,7 @@ pub fn negotiate(headers: &HeaderMap, format: Option<&str>) -> ApiResult<Option<
         .filter_map(|v| v.to_str().ok())
         .collect::<Vec<_>>()
         .join(",");
-    let mut best: Option<(f64, Option<Format>)> = None;
+    let mut best: Option<(f64, Option<ImageFormat>)> = None;
     for range in accept.split(',') {
         let mut parts = range.split(';');
         let media = parts.next().unwrap_or("").trim().to_ascii_lowercase();
@@ -145,8 +145,8 @@ pub fn negotiate(headers: &HeaderMap, format: Option<&str>) -> ApiResult<Option<
             .unwrap_or(1.0);
         let choice = match media.as_str() {
             "application/json" => None,
-            "image/png" => Some(Format::Png),
-            "image/svg+xml" => Some(Format::Svg),
+            "image/png" => Some(ImageFormat::Png),
+            "image/svg+xml" => Some(ImageFormat::Svg),
             _ => continue,
         };
         if q > 0.0 && best.is_none_or(|(bq, _)| q > bq) {
@@ -198,7 +198,7 @@ async fn features_picture(
     engine: AppState,
     id: String,
     p: FeaturePictureParams,
-    format: Format,
+    format: ImageFormat,
 ) -> ApiResult<Response> {
     let rate30 = p.rate.unwrap_or_default() == super::motions::Rate::Hz30;
     let rec = engine.motion(&id)?;
@@ -253,7 +253,7 @@ async fn template_picture(
     engine: AppState,
     id: String,
     p: PictureWidth,
-    format: Format,
+    format: ImageFormat,
 ) -> ApiResult<Response> {
     let rec = engine.template(&id)?;
     let bytes = engine
@@ -310,7 +310,7 @@ async fn query_hits_picture(
     engine: AppState,
     body: QueryBody,
     width: Option<u32>,
-    format: Format,
+    format: ImageFormat,
 ) -> ApiResult<Response> {
     let result = super::queries::answer(&engine, body).await?;
     query_picture(engine, result, width, format).await
@@ -323,7 +323,7 @@ pub async fn annotation_picture(
     engine: AppState,
     b: AnnotateBody,
     width: Option<u32>,
-    format: Format,
+    format: ImageFormat,
 ) -> ApiResult<Response> {
     b.check()?;
     let AnnotateBody {
@@ -386,7 +386,7 @@ pub async fn query_picture(
     engine: AppState,
     result: QueryResult,
     width: Option<u32>,
-    format: Format,
+    format: ImageFormat,
 ) -> ApiResult<Response> {
     let e = engine.clone();
     let bytes = engine

@@ -2,7 +2,7 @@
 //! (algorithms.md §6.6), the rank key of [`Searcher::search`](super::Searcher::search)
 //! and the selection of the best.
 
-use super::{DocId, Hit};
+use super::{DocId, IndexHit};
 
 /// The ranking order of [`Searcher::search`]: score descending, then
 /// document, start and end frame. Scores are ≥ 0, so their bits order like
@@ -29,9 +29,9 @@ pub(super) fn keep_best<T, K: Ord>(v: &mut Vec<T>, limit: usize, key: impl Fn(&T
 /// segment ranges of both. Identical intervals are reported once: the best
 /// score, and among equal scores the pair first by its positions in `a`,
 /// then `b`. Output sorted by (document, start, end).
-pub fn combine_and(a: &[Hit], b: &[Hit]) -> Vec<Hit> {
-    let key = |h: &Hit| (h.doc, h.start_frame, h.end_frame);
-    let by_key = |v: &[Hit]| -> Vec<usize> {
+pub fn combine_and(a: &[IndexHit], b: &[IndexHit]) -> Vec<IndexHit> {
+    let key = |h: &IndexHit| (h.doc, h.start_frame, h.end_frame);
+    let by_key = |v: &[IndexHit]| -> Vec<usize> {
         let mut order: Vec<usize> = (0..v.len()).collect();
         if !v.is_sorted_by_key(key) {
             order.sort_unstable_by_key(|&i| key(&v[i]));
@@ -103,7 +103,7 @@ pub fn combine_and(a: &[Hit], b: &[Hit]) -> Vec<Hit> {
                     *s = o;
                 }
             }
-            Hit {
+            IndexHit {
                 doc,
                 start_frame,
                 end_frame,

@@ -16,7 +16,7 @@
 //! * [`Searcher`] / [`SubIndexSearcher`] (`searcher`): immutable query
 //!   snapshots with the hit algorithms: [`SubIndexSearcher::exact`]
 //!   (Eq. (1.7)), [`SubIndexSearcher::fuzzy`], [`SubIndexSearcher::adaptive`]
-//!   (§6.4), [`SubIndexSearcher::mismatch`] (§6.5), each under a [`Plan`]:
+//!   (§6.4), [`SubIndexSearcher::mismatch`] (§6.5), each under a [`QueryPlan`]:
 //!   the lists, pair lists for exact queries, or bit columns (`bitmaps`)
 //!   for broad ones — chosen by a cost model, identical hits.
 //!   [`Searcher::matches`] answers a query over several sub-indices as a
@@ -67,7 +67,9 @@ pub use error::{IndexError, QueryError};
 pub use query::{
     BodyPart, CodeSet, DtwRerank, FeatureMask, FuzzyQuery, Mode, PartialVector, Query, QueryPart,
 };
-pub use searcher::{DocSpan, Hit, Plan, Searcher, SegmentHit, SegmentRange, SubIndexSearcher, GAP};
+pub use searcher::{
+    DocSpan, IndexHit, QueryPlan, Searcher, SegmentRange, SubIndexHit, SubIndexSearcher, GAP,
+};
 pub use writer::lists::{DocSegments, InvertedIndex};
 pub use writer::{DocInfo, IndexDelta, MotionIndex, MAX_SUB_INDICES};
 

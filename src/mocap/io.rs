@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use super::load::{
-    load_c3d, load_motion, standard_trajectories, C3dOptions, Format, LoadOptions, Source,
+    load_c3d, load_motion, standard_trajectories, C3dOptions, LoadOptions, MocapFormat, Source,
 };
 use super::{Error, JointMap, MarkerJoints, MarkerMap, Motion, Parsed, StandardTrajectories};
 
@@ -116,7 +116,7 @@ pub fn load_standard_with(
         name: &name,
         bytes: &bytes,
     };
-    if Format::detect(&name, &bytes) == Some(Format::C3d) {
+    if MocapFormat::detect(&name, &bytes) == Some(MocapFormat::C3d) {
         return Ok(load_c3d(src, opts, &C3dOptions::default())?
             .value
             .trajectories);

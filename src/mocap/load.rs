@@ -16,7 +16,7 @@ use super::{
 /// A mocap file format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Format {
+pub enum MocapFormat {
     /// Acclaim skeleton.
     Asf,
     /// Acclaim motion (needs its ASF).
@@ -27,33 +27,33 @@ pub enum Format {
     C3d,
 }
 
-impl Format {
+impl MocapFormat {
     /// Detects the format from the file extension (case-insensitive), or,
     /// without a known extension, from the first bytes.
-    pub fn detect(name: &str, bytes: &[u8]) -> Option<Format> {
+    pub fn detect(name: &str, bytes: &[u8]) -> Option<MocapFormat> {
         let ext = std::path::Path::new(name)
             .extension()
             .map(|e| e.to_string_lossy().to_ascii_lowercase());
         match ext.as_deref() {
-            Some("asf") => return Some(Format::Asf),
-            Some("amc") => return Some(Format::Amc),
-            Some("bvh") => return Some(Format::Bvh),
-            Some("c3d") => return Some(Format::C3d),
+            Some("asf") => return Some(MocapFormat::Asf),
+            Some("amc") => return Some(MocapFormat::Amc),
+            Some("bvh") => return Some(MocapFormat::Bvh),
+            Some("c3d") => return Some(MocapFormat::C3d),
             _ => {}
         }
         let head = &bytes[..bytes.len().min(4096)];
         let head = String::from_utf8_lossy(head).to_ascii_lowercase();
         if head.trim_start().starts_with("hierarchy") {
-            Some(Format::Bvh)
+            Some(MocapFormat::Bvh)
         } else if head.contains(":bonedata") || head.contains(":hierarchy") {
-            Some(Format::Asf)
+            Some(MocapFormat::Asf)
         } else if head.contains(":fully-specified")
             || head.contains(":degrees")
             || head.contains(":radians")
         {
-            Some(Format::Amc)
+            Some(MocapFormat::Amc)
         } else if bytes.len() >= 512 && c3d::is_c3d(bytes) {
-            Some(Format::C3d)
+            Some(MocapFormat::C3d)
         } else {
             None
         }
@@ -87,8 +87,8 @@ pub struct LoadOptions {
 
 /// Parses an ASF skeleton, checking `limits` (joints, depth).
 pub fn load_skeleton(src: Source<'_>, limits: &Limits) -> Result<Parsed<Arc<Skeleton>>, Error> {
-    match Format::detect(src.name, src.bytes) {
-        Some(Format::Asf) | None => {
+    match MocapFormat::detect(src.name, src.bytes) {
+        Some(MocapFormat::Asf) | None => {
             let p = asf::parse_asf_with(src.bytes, src.name, limits)?;
             Ok(Parsed {
                 value: Arc::new(p.value),
@@ -109,31 +109,31 @@ pub fn load_motion(
     skeleton: Option<Source<'_>>,
     opts: &LoadOptions,
 ) -> Result<Parsed<Motion>, Error> {
-    let format = Format::detect(motion.name, motion.bytes).ok_or_else(|| Error::Format {
+    let format = MocapFormat::detect(motion.name, motion.bytes).ok_or_else(|| Error::Format {
         file: motion.name.to_string(),
         message: "not a motion file relmo can read (expected .amc with its .asf, or .bvh)".into(),
     })?;
     let mut parsed = match format {
-        Format::Asf => return Err(Error::Format {
+        MocapFormat::Asf => return Err(Error::Format {
             file: motion.name.to_string(),
             message:
                 "an ASF file holds a skeleton only; give it as the AMC motion's skeleton (upload: the `skeleton` part; command line: --skeleton FILE.asf)"
                     .into(),
         }),
-        Format::Amc => {
+        MocapFormat::Amc => {
             let skel = skeleton.ok_or_else(|| Error::MissingSkeleton {
                 file: motion.name.to_string(),
             })?;
             let s = load_skeleton(skel, &opts.limits)?;
             load_amc(motion, s.value, s.warnings, &opts.limits)?
         }
-        Format::C3d => return Err(Error::Format {
+        MocapFormat::C3d => return Err(Error::Format {
             file: motion.name.to_string(),
             message:
                 "a C3D file holds markers, not a skeleton's motion; it is read with a marker map"
                     .into(),
         }),
-        Format::Bvh => {
+        MocapFormat::Bvh => {
             let unit = opts
                 .metres_per_unit
                 .or_else(|| opts.joint_map.as_ref().and_then(|m| m.metres_per_unit));

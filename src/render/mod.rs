@@ -16,7 +16,7 @@
 //!   opacity by score, `#rank` labels.
 //!
 //! Each returns a [`Picture`] (a display list with its [`Layout`]) that
-//! encodes to [`Format::Png`] or [`Format::Svg`]. Rendering goes through
+//! encodes to [`ImageFormat::Png`] or [`ImageFormat::Svg`]. Rendering goes through
 //! plotters with the embedded DejaVu Sans, so output is byte-for-byte
 //! deterministic and needs no system font library.
 //!
@@ -45,43 +45,43 @@ pub use crate::templates::MotionTemplate;
 
 /// A picture format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Format {
+pub enum ImageFormat {
     /// PNG, 8-bit RGB.
     Png,
     /// SVG 1.1 (text as text).
     Svg,
 }
 
-impl Format {
+impl ImageFormat {
     /// `"png"` or `"svg"`.
     pub fn name(self) -> &'static str {
         match self {
-            Format::Png => "png",
-            Format::Svg => "svg",
+            ImageFormat::Png => "png",
+            ImageFormat::Svg => "svg",
         }
     }
 
     /// Parses `png` or `svg` (any case).
-    pub fn from_name(name: &str) -> Option<Format> {
+    pub fn from_name(name: &str) -> Option<ImageFormat> {
         match name.to_ascii_lowercase().as_str() {
-            "png" => Some(Format::Png),
-            "svg" => Some(Format::Svg),
+            "png" => Some(ImageFormat::Png),
+            "svg" => Some(ImageFormat::Svg),
             _ => None,
         }
     }
 
     /// The format of a file name by its extension (`.png`, `.svg`).
-    pub fn from_path(path: &std::path::Path) -> Option<Format> {
+    pub fn from_path(path: &std::path::Path) -> Option<ImageFormat> {
         path.extension()
             .and_then(|e| e.to_str())
-            .and_then(Format::from_name)
+            .and_then(ImageFormat::from_name)
     }
 
     /// The media type: `image/png` or `image/svg+xml`.
     pub fn content_type(self) -> &'static str {
         match self {
-            Format::Png => "image/png",
-            Format::Svg => "image/svg+xml",
+            ImageFormat::Png => "image/png",
+            ImageFormat::Svg => "image/svg+xml",
         }
     }
 }
@@ -325,14 +325,14 @@ mod tests {
 
     #[test]
     fn formats_parse_names_and_extensions() {
-        assert_eq!(Format::from_name("PNG"), Some(Format::Png));
-        assert_eq!(Format::from_name("gif"), None);
+        assert_eq!(ImageFormat::from_name("PNG"), Some(ImageFormat::Png));
+        assert_eq!(ImageFormat::from_name("gif"), None);
         assert_eq!(
-            Format::from_path(std::path::Path::new("/tmp/a.svg")),
-            Some(Format::Svg)
+            ImageFormat::from_path(std::path::Path::new("/tmp/a.svg")),
+            Some(ImageFormat::Svg)
         );
-        assert_eq!(Format::from_path(std::path::Path::new("a")), None);
-        assert_eq!(Format::Svg.content_type(), "image/svg+xml");
+        assert_eq!(ImageFormat::from_path(std::path::Path::new("a")), None);
+        assert_eq!(ImageFormat::Svg.content_type(), "image/svg+xml");
     }
 
     #[test]

@@ -428,10 +428,10 @@ impl Picture {
     }
 
     /// The picture in `format`.
-    pub fn encode(&self, format: super::Format) -> Result<Vec<u8>, RenderError> {
+    pub fn encode(&self, format: super::ImageFormat) -> Result<Vec<u8>, RenderError> {
         match format {
-            super::Format::Png => self.to_png(),
-            super::Format::Svg => self.to_svg().map(String::into_bytes),
+            super::ImageFormat::Png => self.to_png(),
+            super::ImageFormat::Svg => self.to_svg().map(String::into_bytes),
         }
     }
 }

@@ -21,7 +21,7 @@
 
 use rayon::prelude::*;
 
-use super::matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher, Scratch};
+use super::matching::{extract_hits, DistanceCurve, HitParams, MatchHit, MatchScratch, Matcher};
 use crate::cancel::{Cancel, Cancelled};
 
 /// The native frames of a motion's 30 Hz template frames: 30 Hz frame t
@@ -68,7 +68,7 @@ impl NativeFrames {
 
 /// One labelled interval of an [`Annotation`].
 #[derive(Debug, Clone, PartialEq)]
-pub struct LabelledHit {
+pub struct AnnotationHit {
     /// The class (template name).
     pub label: String,
     /// First frame (30 Hz, 0-based).
@@ -87,10 +87,10 @@ pub struct Annotation {
     /// Per class (in the order of the matchers): its name and Δ curve.
     pub curves: Vec<(String, DistanceCurve)>,
     /// Every hit of every class, sorted by start frame, then cost.
-    pub hits: Vec<LabelledHit>,
+    pub hits: Vec<AnnotationHit>,
     /// Non-overlapping labelling: hits taken by increasing cost, dropping
     /// any that overlaps an accepted one ([`resolve_overlaps`]).
-    pub segments: Vec<LabelledHit>,
+    pub segments: Vec<AnnotationHit>,
 }
 
 /// One class of a [`classify`] ranking.
@@ -108,7 +108,7 @@ pub struct RetrievalHit {
     /// Index of the document in the input slice.
     pub doc: usize,
     /// The match inside the document.
-    pub hit: Hit,
+    pub hit: MatchHit,
 }
 
 /// Competition between classes (issue 18, item 3; **our design**): a hit
@@ -146,7 +146,7 @@ impl Default for Competition {
 
 impl Competition {
     /// Whether `other` (another class) beats `h` under this rule.
-    pub fn beats(&self, other: &LabelledHit, h: &LabelledHit) -> bool {
+    pub fn beats(&self, other: &AnnotationHit, h: &AnnotationHit) -> bool {
         if other.label == h.label || other.cost >= (1.0 - self.margin) * h.cost {
             return false;
         }
@@ -157,7 +157,11 @@ impl Competition {
     }
 
     /// The hits of `hits` that no competitor of `candidates` beats (order kept).
-    pub fn filter(&self, hits: &[LabelledHit], candidates: &[LabelledHit]) -> Vec<LabelledHit> {
+    pub fn filter(
+        &self,
+        hits: &[AnnotationHit],
+        candidates: &[AnnotationHit],
+    ) -> Vec<AnnotationHit> {
         hits.iter()
             .filter(|h| !candidates.iter().any(|k| self.beats(k, h)))
             .cloned()
@@ -206,7 +210,7 @@ pub fn annotate_classes(
         tau: max_tau,
         ..*params
     };
-    let per_class: Vec<(DistanceCurve, Vec<Hit>)> = matchers
+    let per_class: Vec<(DistanceCurve, Vec<MatchHit>)> = matchers
         .par_iter()
         .map(|m| {
             let c = m.curve_cancellable(rows, cancel)?;
@@ -219,7 +223,7 @@ pub fn annotate_classes(
     let mut curves = Vec::with_capacity(matchers.len());
     for ((m, &tau), (c, h)) in matchers.iter().zip(taus).zip(per_class) {
         for h in h {
-            let lh = LabelledHit {
+            let lh = AnnotationHit {
                 label: m.name().to_string(),
                 start_frame: h.start_frame,
                 end_frame: h.end_frame,
@@ -254,14 +258,14 @@ pub fn annotate_classes(
 /// dropped when it shares more than a quarter of the shorter interval's
 /// frames with an accepted one (DTW paths often reach a few frames into the
 /// neighbouring motion). The result is sorted by start frame.
-pub fn resolve_overlaps(hits: &[LabelledHit]) -> Vec<LabelledHit> {
-    let mut order: Vec<&LabelledHit> = hits.iter().collect();
+pub fn resolve_overlaps(hits: &[AnnotationHit]) -> Vec<AnnotationHit> {
+    let mut order: Vec<&AnnotationHit> = hits.iter().collect();
     order.sort_by(|a, b| {
         a.cost
             .total_cmp(&b.cost)
             .then(a.start_frame.cmp(&b.start_frame))
     });
-    let mut kept: Vec<LabelledHit> = Vec::new();
+    let mut kept: Vec<AnnotationHit> = Vec::new();
     for h in order {
         let clash = kept.iter().any(|k| {
             let lo = h.start_frame.max(k.start_frame);
@@ -362,7 +366,7 @@ pub fn retrieve_with_cancel(
         .par_iter()
         .enumerate()
         .map_init(
-            || (Scratch::default(), DistanceCurve::default()),
+            || (MatchScratch::default(), DistanceCurve::default()),
             |(scratch, curve), (doc, rows)| {
                 cancel.check()?;
                 matcher.curve_with_cancel(rows, scratch, curve, cancel)?;

@@ -46,7 +46,7 @@
 
 use rayon::prelude::*;
 
-use super::matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher, Scratch};
+use super::matching::{extract_hits, DistanceCurve, HitParams, MatchHit, MatchScratch, Matcher};
 use super::template::{MotionTemplate, QuantizedTemplate};
 use crate::cancel::{Cancel, Cancelled};
 use crate::index::{DocId, Searcher};
@@ -395,11 +395,11 @@ pub fn candidate_windows(
 /// A hit of [`retrieve_keyframes`]: an index document and the match (frames
 /// at 30 Hz).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct IndexedHit {
+pub struct KeyframeHit {
     /// The index document.
     pub doc: DocId,
     /// The match.
-    pub hit: Hit,
+    pub hit: MatchHit,
 }
 
 /// MT retrieval over an index with keyframe pre-selection (module docs):
@@ -413,7 +413,7 @@ pub fn retrieve_keyframes(
     searcher: &Searcher,
     params: &HitParams,
     kp: &KeyframeParams,
-) -> (Vec<IndexedHit>, CandidateStats) {
+) -> (Vec<KeyframeHit>, CandidateStats) {
     let windows = keyframe_windows(template, searcher, kp);
     match retrieve_in_windows(matcher, searcher, &windows, params, &Cancel::never()) {
         Ok(r) => r,
@@ -450,7 +450,7 @@ pub fn retrieve_in_windows(
     windows: &[KeyframeWindow],
     params: &HitParams,
     cancel: &Cancel,
-) -> Result<(Vec<IndexedHit>, CandidateStats), Cancelled> {
+) -> Result<(Vec<KeyframeHit>, CandidateStats), Cancelled> {
     let n = matcher.len();
     // windows grouped by document, in document order
     let mut groups: Vec<&[KeyframeWindow]> = Vec::new();
@@ -460,10 +460,10 @@ pub fn retrieve_in_windows(
         groups.push(&windows[i..j]);
         i = j;
     }
-    let per_doc: Vec<(Vec<IndexedHit>, u64)> = groups
+    let per_doc: Vec<(Vec<KeyframeHit>, u64)> = groups
         .par_iter()
         .map_init(
-            || (Scratch::default(), DistanceCurve::default()),
+            || (MatchScratch::default(), DistanceCurve::default()),
             |(scratch, part), ws| {
                 cancel.check()?;
                 let doc = ws[0].doc;
@@ -484,7 +484,7 @@ pub fn retrieve_in_windows(
                 }
                 let hits = extract_hits(&curve, params)
                     .into_iter()
-                    .map(|hit| IndexedHit { doc, hit })
+                    .map(|hit| KeyframeHit { doc, hit })
                     .collect();
                 Ok((hits, cells))
             },

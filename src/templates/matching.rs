@@ -61,7 +61,7 @@ impl DistanceCurve {
 /// A match of a template in one document: frames (0-based, inclusive, at
 /// the matrix's rate, 30 Hz) and its cost Δ_C(end_frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hit {
+pub struct MatchHit {
     /// First frame of the match.
     pub start_frame: usize,
     /// Last frame of the match.
@@ -115,7 +115,7 @@ impl HitParams {
 /// already claimed by an earlier hit, record nothing, else record the hit
 /// and claim [s − ⌈0.1 L⌉, s + ⌈0.5 L⌉] (L = its length); in both cases set
 /// Δ to +∞ on [j* − ⌈0.5 L⌉, j* + ⌈0.1 L⌉]. Hits come out sorted by cost.
-pub fn extract_hits(curve: &DistanceCurve, params: &HitParams) -> Vec<Hit> {
+pub fn extract_hits(curve: &DistanceCurve, params: &HitParams) -> Vec<MatchHit> {
     let m = curve.len();
     let mut hits = Vec::new();
     if m == 0 || params.max_hits == 0 {
@@ -143,7 +143,7 @@ pub fn extract_hits(curve: &DistanceCurve, params: &HitParams) -> Vec<Hit> {
         let len = if start_len[s] > 0 {
             start_len[s]
         } else {
-            hits.push(Hit {
+            hits.push(MatchHit {
                 start_frame: s,
                 end_frame: j,
                 cost,
@@ -219,7 +219,7 @@ fn exact_quotient(k: f64, n: f64, r: f64) -> f64 {
 /// and starts, padded, and the document frame the next block of frames
 /// starts at).
 #[derive(Debug, Clone, Default)]
-pub struct Scratch {
+pub struct MatchScratch {
     d: [Vec<f64>; 3],
     s: [Vec<u64>; 3],
     cost: Vec<f64>,
@@ -292,12 +292,12 @@ impl Matcher {
     /// Δ_C over one document's 30 Hz feature rows.
     pub fn curve(&self, rows: &[u64]) -> DistanceCurve {
         let mut out = DistanceCurve::default();
-        self.curve_with(rows, &mut Scratch::default(), &mut out);
+        self.curve_with(rows, &mut MatchScratch::default(), &mut out);
         out
     }
 
     /// [`Matcher::curve`] into reused buffers (no allocation once they are large enough).
-    pub fn curve_with(&self, rows: &[u64], scratch: &mut Scratch, out: &mut DistanceCurve) {
+    pub fn curve_with(&self, rows: &[u64], scratch: &mut MatchScratch, out: &mut DistanceCurve) {
         // Never cancelled: the DP runs in one block, as it always did.
         let done = self.curve_with_cancel(rows, scratch, out, &Cancel::never());
         debug_assert!(done.is_ok());
@@ -310,7 +310,7 @@ impl Matcher {
         cancel: &Cancel,
     ) -> Result<DistanceCurve, Cancelled> {
         let mut out = DistanceCurve::default();
-        self.curve_with_cancel(rows, &mut Scratch::default(), &mut out, cancel)?;
+        self.curve_with_cancel(rows, &mut MatchScratch::default(), &mut out, cancel)?;
         Ok(out)
     }
 
@@ -321,7 +321,7 @@ impl Matcher {
     pub fn curve_with_cancel(
         &self,
         rows: &[u64],
-        scratch: &mut Scratch,
+        scratch: &mut MatchScratch,
         out: &mut DistanceCurve,
         cancel: &Cancel,
     ) -> Result<(), Cancelled> {
@@ -336,7 +336,7 @@ impl Matcher {
     fn curve_in_blocks(
         &self,
         rows: &[u64],
-        scratch: &mut Scratch,
+        scratch: &mut MatchScratch,
         out: &mut DistanceCurve,
         cancel: &Cancel,
         block: usize,
@@ -369,7 +369,7 @@ impl Matcher {
     }
 
     /// Hits of the template in one document (§7.5).
-    pub fn hits(&self, rows: &[u64], params: &HitParams) -> Vec<Hit> {
+    pub fn hits(&self, rows: &[u64], params: &HitParams) -> Vec<MatchHit> {
         extract_hits(&self.curve(rows), params)
     }
 }
@@ -380,7 +380,7 @@ crate::simd::dispatch_kernels! {
     /// intrinsics of [`x86::dp_avx2`] with AVX2 (+FMA, POPCNT, BMI2) or
     /// AVX-512 (both only when every feature was detected). Bit-identical
     /// at every level (the tests compare them).
-    fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) -> () {
+    fn dp_dispatch(m: &Matcher, rows: &[u64], sc: &mut MatchScratch, vals: &mut [f64], starts: &mut [u32]) -> () {
         portable: dp_kernel,
         avx2: x86::dp_avx2,
         avx512: x86::dp_avx2,
@@ -389,7 +389,13 @@ crate::simd::dispatch_kernels! {
 
 /// The DP over columns j with three rolling columns (index `PAD + i` holds
 /// row i; the pads are +∞).
-fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], starts: &mut [u32]) {
+fn dp_kernel(
+    m: &Matcher,
+    rows: &[u64],
+    sc: &mut MatchScratch,
+    vals: &mut [f64],
+    starts: &mut [u32],
+) {
     let n = m.len();
     let len = PAD + n;
     let j0 = sc.j0;
@@ -425,7 +431,7 @@ fn dp_kernel(m: &Matcher, rows: &[u64], sc: &mut Scratch, vals: &mut [f64], star
 /// Leaves the two last columns at d[1], d[2] (previous, the one before) so
 /// that the next block of frames resumes the DP: each frame rotated
 /// (cur, p1, p2) = (d0, d1, d2) to (d2, d0, d1).
-fn finish_block(sc: &mut Scratch, frames: usize) {
+fn finish_block(sc: &mut MatchScratch, frames: usize) {
     let k = frames % 3;
     sc.d.rotate_right(k);
     sc.s.rotate_right(k);
@@ -494,7 +500,7 @@ fn column_step(
 /// multiply and add per cell as [`column_step`].
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{finish_block, Matcher, Scratch, LANES, PAD};
+    use super::{finish_block, MatchScratch, Matcher, LANES, PAD};
     use std::arch::x86_64::*;
 
     /// 2^52 as f64 bits: OR-ing an integer k < 2^52 into its mantissa gives
@@ -510,7 +516,7 @@ mod x86 {
     pub(super) unsafe fn dp_avx2(
         m: &Matcher,
         rows: &[u64],
-        sc: &mut Scratch,
+        sc: &mut MatchScratch,
         vals: &mut [f64],
         starts: &mut [u32],
     ) {
@@ -539,7 +545,7 @@ mod x86 {
             unsafe fn kernel(
                 m: &Matcher,
                 rows: &[u64],
-                sc: &mut Scratch,
+                sc: &mut MatchScratch,
                 vals: &mut [f64],
                 starts: &mut [u32],
             ) {
@@ -715,12 +721,12 @@ mod tests {
         assert_eq!(
             h,
             vec![
-                Hit {
+                MatchHit {
                     start_frame: 5,
                     end_frame: 8,
                     cost: 0.02
                 },
-                Hit {
+                MatchHit {
                     start_frame: 0,
                     end_frame: 3,
                     cost: 0.05
@@ -750,7 +756,7 @@ mod tests {
         let whole = m.curve(&rows);
         assert!(whole.values.iter().any(|v| v.is_finite()));
         let live = Cancel::new();
-        let mut scratch = Scratch::default();
+        let mut scratch = MatchScratch::default();
         for block in [1, 2, 3, 4, 5, 7, 64, 256, 257, 1000] {
             let mut out = DistanceCurve::default();
             m.curve_in_blocks(&rows, &mut scratch, &mut out, &live, block)

@@ -74,7 +74,7 @@ pub use learn::{
     dtw_distance, learn_from_templates, learn_from_templates_with_cancel, learn_template,
     learn_template_with_cancel, LearnOptions, LearnReport,
 };
-pub use matching::{extract_hits, DistanceCurve, Hit, HitParams, Matcher};
+pub use matching::{extract_hits, DistanceCurve, HitParams, MatchHit, Matcher};
 pub use template::{
     quantize_value, MotionTemplate, Quantized, QuantizedTemplate, TemplateJson, DEFAULT_DELTA,
     TEMPLATE_FPS,

@@ -1,7 +1,7 @@
 //! Adaptive fuzzy hits, algorithms.md §6.4: chains of maximal runs.
 
 use super::plan::order_by;
-use super::{Plan, SegmentHit, SubIndexSearcher};
+use super::{QueryPlan, SubIndexHit, SubIndexSearcher};
 use crate::index::bitmaps;
 use crate::index::query::{CodeSet, FuzzyQuery};
 use crate::index::rank::LengthScorer;
@@ -26,18 +26,18 @@ impl SubIndexSearcher {
     ///
     /// Algorithm: take the position p with the smallest fuzzy list; its
     /// maximal intervals of consecutive ids are the candidate blocks
-    /// (step 2 of §6.4) — [`Plan::Lists`]: the ids of L(V_p) whose
+    /// (step 2 of §6.4) — [`QueryPlan::Lists`]: the ids of L(V_p) whose
     /// predecessor is not in V_p, without sorting the union;
-    /// [`Plan::Bitmaps`]: the set bits of L(V_p) & ¬(L(V_p) shifted by one),
+    /// [`QueryPlan::Bitmaps`]: the set bits of L(V_p) & ¬(L(V_p) shifted by one),
     /// in order. Each is extended to the left for p − 1 … 0 and to the right
     /// for p + 1 … N, each block a maximal run found by lookup (the linear
     /// merge of step 4, done from the pivot in both directions).
-    pub fn adaptive(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
-        self.adaptive_with(q, Plan::Auto)
+    pub fn adaptive(&self, q: &FuzzyQuery) -> Vec<SubIndexHit> {
+        self.adaptive_with(q, QueryPlan::Auto)
     }
 
     /// [`Self::adaptive`] with a given plan.
-    pub fn adaptive_with(&self, q: &FuzzyQuery, plan: Plan) -> Vec<SegmentHit> {
+    pub fn adaptive_with(&self, q: &FuzzyQuery, plan: QueryPlan) -> Vec<SubIndexHit> {
         self.adaptive_within(q, plan, None)
     }
 
@@ -47,9 +47,9 @@ impl SubIndexSearcher {
     pub fn adaptive_within(
         &self,
         q: &FuzzyQuery,
-        plan: Plan,
+        plan: QueryPlan,
         allowed: Option<&[u64]>,
-    ) -> Vec<SegmentHit> {
+    ) -> Vec<SubIndexHit> {
         let mut out = Vec::new();
         let scorer = LengthScorer::new(q.durations());
         let sorted = self.adaptive_each(q.positions(), plan, allowed, |first, last, bounds| {
@@ -62,12 +62,12 @@ impl SubIndexSearcher {
     }
 
     /// The adaptive hit set as ascending (first, last) global segment ids.
-    pub fn adaptive_spans(&self, pos: &[CodeSet], plan: Plan) -> Vec<(u32, u32)> {
+    pub fn adaptive_spans(&self, pos: &[CodeSet], plan: QueryPlan) -> Vec<(u32, u32)> {
         if pos.is_empty() {
             return Vec::new();
         }
         let (_, plan) = self.sizes_and_plan(pos, plan, Mode::Adaptive);
-        if plan == Plan::Bitmaps {
+        if plan == QueryPlan::Bitmaps {
             return self.adaptive_spans_bitmaps(pos);
         }
         let mut out = Vec::new();
@@ -136,7 +136,7 @@ impl SubIndexSearcher {
     fn adaptive_each(
         &self,
         pos: &[CodeSet],
-        plan: Plan,
+        plan: QueryPlan,
         allowed: Option<&[u64]>,
         mut f: impl FnMut(u32, u32, &[u32]),
     ) -> bool {
@@ -146,7 +146,7 @@ impl SubIndexSearcher {
         }
         let (sizes, plan) = self.sizes_and_plan(pos, plan, Mode::Adaptive);
         let mut bounds = vec![0u32; pos.len() + 1]; // block starts, then one past the end
-        if plan == Plan::Bitmaps {
+        if plan == QueryPlan::Bitmaps {
             // the hits word-parallel, then each one's blocks by bit scans:
             // block n runs from its start to the next id outside L(Vₙ)
             let (spans, sets) = self.adaptive_spans_and_sets(pos);

@@ -2,7 +2,7 @@
 //! or the bitmap plan on singleton sets.
 
 use super::build::pair_key;
-use super::{Plan, SegmentHit, SubIndexSearcher};
+use super::{QueryPlan, SubIndexHit, SubIndexSearcher};
 use crate::index::bitmaps;
 use crate::index::query::CodeSet;
 
@@ -11,13 +11,18 @@ impl SubIndexSearcher {
     /// (algorithms.md §6.3). A hit k covers segments k … k + N of one
     /// document (the gap ids keep chains inside documents). `durations`
     /// (query frames per position) gives the score; pass `&[]` for none.
-    /// The plan is chosen by [`Plan::Auto`]; see [`Self::exact_ids`].
-    pub fn exact(&self, codes: &[u32], durations: &[u32]) -> Vec<SegmentHit> {
-        self.exact_with(codes, durations, Plan::Auto)
+    /// The plan is chosen by [`QueryPlan::Auto`]; see [`Self::exact_ids`].
+    pub fn exact(&self, codes: &[u32], durations: &[u32]) -> Vec<SubIndexHit> {
+        self.exact_with(codes, durations, QueryPlan::Auto)
     }
 
     /// [`Self::exact`] with a given plan.
-    pub fn exact_with(&self, codes: &[u32], durations: &[u32], plan: Plan) -> Vec<SegmentHit> {
+    pub fn exact_with(
+        &self,
+        codes: &[u32],
+        durations: &[u32],
+        plan: QueryPlan,
+    ) -> Vec<SubIndexHit> {
         let n = codes.len();
         // durations of another length than the query give no score
         let d = if durations.len() == n { durations } else { &[] };
@@ -25,25 +30,25 @@ impl SubIndexSearcher {
     }
 
     /// The exact hit set H(v) as the ascending global ids of the first
-    /// segments. [`Plan::Lists`]: shifted intersection of the sorted lists,
-    /// smallest first, with galloping search; [`Plan::Pairs`] (and `Auto`
+    /// segments. [`QueryPlan::Lists`]: shifted intersection of the sorted lists,
+    /// smallest first, with galloping search; [`QueryPlan::Pairs`] (and `Auto`
     /// for N ≥ 1): candidates from the smallest pair list L(vₙ, vₙ₊₁) − n,
-    /// the other positions tested by lookup; [`Plan::Bitmaps`]: the fuzzy
+    /// the other positions tested by lookup; [`QueryPlan::Bitmaps`]: the fuzzy
     /// bitmap plan on singleton sets.
     ///
     /// `allowed` (a bitmap over the ids, see [`Self::window_filter`])
     /// restricts the first segments; hits outside it are not reported.
-    pub fn exact_ids(&self, codes: &[u32], plan: Plan, allowed: Option<&[u64]>) -> Vec<u32> {
+    pub fn exact_ids(&self, codes: &[u32], plan: QueryPlan, allowed: Option<&[u64]>) -> Vec<u32> {
         if codes.is_empty() {
             return Vec::new();
         }
         let mut ids = match plan {
-            Plan::Bitmaps => {
+            QueryPlan::Bitmaps => {
                 let sets: Vec<CodeSet> = codes.iter().map(|&c| CodeSet::single(c)).collect();
                 let sizes: Vec<usize> = codes.iter().map(|&c| self.list(c).len()).collect();
                 return self.fuzzy_ids_bitmaps(&sets, &sizes, allowed);
             }
-            Plan::Pairs | Plan::Auto if codes.len() >= 2 => self.exact_ids_pairs(codes),
+            QueryPlan::Pairs | QueryPlan::Auto if codes.len() >= 2 => self.exact_ids_pairs(codes),
             _ => self.exact_ids_lists(codes),
         };
         if let Some(a) = allowed {

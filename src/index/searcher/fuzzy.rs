@@ -1,7 +1,7 @@
 //! Fuzzy hits, algorithms.md §6.3: admissible sets per position.
 
 use super::plan::order_by;
-use super::{Plan, SegmentHit, SubIndexSearcher};
+use super::{QueryPlan, SubIndexHit, SubIndexSearcher};
 use crate::index::bitmaps;
 use crate::index::query::{CodeSet, FuzzyQuery};
 use crate::index::Mode;
@@ -10,29 +10,29 @@ impl SubIndexSearcher {
     /// Fuzzy hits, algorithms.md §6.3: H(V) = ⋂ₙ (L(Vₙ) − n) with
     /// L(Vₙ) = ⋃_{v∈Vₙ} L(v); database segment k + n has a code in Vₙ for
     /// every n. See [`Self::fuzzy_ids`] for the plans.
-    pub fn fuzzy(&self, q: &FuzzyQuery) -> Vec<SegmentHit> {
-        self.fuzzy_with(q, Plan::Auto)
+    pub fn fuzzy(&self, q: &FuzzyQuery) -> Vec<SubIndexHit> {
+        self.fuzzy_with(q, QueryPlan::Auto)
     }
 
     /// [`Self::fuzzy`] with a given plan.
-    pub fn fuzzy_with(&self, q: &FuzzyQuery, plan: Plan) -> Vec<SegmentHit> {
+    pub fn fuzzy_with(&self, q: &FuzzyQuery, plan: QueryPlan) -> Vec<SubIndexHit> {
         self.window_hits(q, &self.fuzzy_ids(q.positions(), plan, None))
     }
 
     /// The fuzzy hit set H(V) as ascending global ids of first segments.
-    /// [`Plan::Lists`] (and `Pairs`): from the smallest fuzzy list, one list
+    /// [`QueryPlan::Lists`] (and `Pairs`): from the smallest fuzzy list, one list
     /// L(v) at a time (no k-way merge), the other positions tested by
     /// lookup, most selective first, the surviving ids sorted at the end;
-    /// [`Plan::Bitmaps`]: L(Vₙ) as bitmaps from the bit columns, ANDed
+    /// [`QueryPlan::Bitmaps`]: L(Vₙ) as bitmaps from the bit columns, ANDed
     /// shifted by n, most selective first, block by block with a block left
     /// as soon as nothing in it is left (the bit columns' `and_terms`).
     /// `allowed` restricts the first segments as in [`Self::exact_ids`].
-    pub fn fuzzy_ids(&self, pos: &[CodeSet], plan: Plan, allowed: Option<&[u64]>) -> Vec<u32> {
+    pub fn fuzzy_ids(&self, pos: &[CodeSet], plan: QueryPlan, allowed: Option<&[u64]>) -> Vec<u32> {
         if pos.is_empty() {
             return Vec::new();
         }
         let (sizes, plan) = self.sizes_and_plan(pos, plan, Mode::Fuzzy);
-        if plan == Plan::Bitmaps {
+        if plan == QueryPlan::Bitmaps {
             return self.fuzzy_ids_bitmaps(pos, &sizes, allowed);
         }
         let order = order_by(&sizes);

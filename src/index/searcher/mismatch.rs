@@ -1,7 +1,7 @@
 //! k-mismatch fuzzy hits, algorithms.md §6.5.
 
 use super::plan::order_by;
-use super::{Plan, SegmentHit, SubIndexSearcher, GAP};
+use super::{QueryPlan, SubIndexHit, SubIndexSearcher, GAP};
 use crate::index::bitmaps;
 use crate::index::query::{CodeSet, FuzzyQuery};
 use crate::index::Mode;
@@ -12,19 +12,19 @@ impl SubIndexSearcher {
     /// have a code outside Vₙ. (Exact queries are the case of singleton
     /// sets.) Returns nothing when `k ≥ N + 1` (every window would match;
     /// [`crate::index::Query::validate`] rejects that). See [`Self::mismatch_ids`].
-    pub fn mismatch(&self, q: &FuzzyQuery, k: usize) -> Vec<SegmentHit> {
-        self.mismatch_with(q, k, Plan::Auto)
+    pub fn mismatch(&self, q: &FuzzyQuery, k: usize) -> Vec<SubIndexHit> {
+        self.mismatch_with(q, k, QueryPlan::Auto)
     }
 
     /// [`Self::mismatch`] with a given plan.
-    pub fn mismatch_with(&self, q: &FuzzyQuery, k: usize, plan: Plan) -> Vec<SegmentHit> {
+    pub fn mismatch_with(&self, q: &FuzzyQuery, k: usize, plan: QueryPlan) -> Vec<SubIndexHit> {
         self.window_hits(q, &self.mismatch_ids(q.positions(), k, plan, None))
     }
 
     /// The k-mismatch hit set as ascending ids of first segments.
-    /// [`Plan::Lists`] (and `Pairs`): candidates from the k + 1 smallest
+    /// [`QueryPlan::Lists`] (and `Pairs`): candidates from the k + 1 smallest
     /// fuzzy lists — by the pigeonhole principle every hit matches at least
-    /// one of any k + 1 positions — verified by lookup; [`Plan::Bitmaps`]:
+    /// one of any k + 1 positions — verified by lookup; [`QueryPlan::Bitmaps`]:
     /// per id, the misses over all positions counted in k + 1 bit-sliced
     /// saturating counters, windows touching a gap id excluded.
     /// `allowed` restricts the first segments as in [`Self::exact_ids`].
@@ -32,7 +32,7 @@ impl SubIndexSearcher {
         &self,
         pos: &[CodeSet],
         k: usize,
-        plan: Plan,
+        plan: QueryPlan,
         allowed: Option<&[u64]>,
     ) -> Vec<u32> {
         let n_pos = pos.len();
@@ -40,7 +40,7 @@ impl SubIndexSearcher {
             return Vec::new();
         }
         let (sizes, plan) = self.sizes_and_plan(pos, plan, Mode::Mismatch { k });
-        if plan == Plan::Bitmaps {
+        if plan == QueryPlan::Bitmaps {
             return self.mismatch_ids_bitmaps(pos, k, allowed);
         }
         let order = order_by(&sizes);

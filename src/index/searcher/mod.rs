@@ -1,6 +1,6 @@
 //! The query side: [`Searcher`], the immutable snapshot of a whole
 //! [`MotionIndex`](crate::index::MotionIndex) that answers a [`Query`] with
-//! ranked [`Hit`]s (§6.3–6.7), and [`SubIndexSearcher`], the snapshot of one
+//! ranked [`IndexHit`]s (§6.3–6.7), and [`SubIndexSearcher`], the snapshot of one
 //! sub-index with the hit algorithms of algorithms.md §6.3–6.5 on it.
 //!
 //! The sub-index snapshot holds the inverted lists decoded into one flat
@@ -14,7 +14,7 @@
 //! them with the linear scans of [`crate::index::scan`].
 //!
 //! Two more views of the same lists make every query type cheap whatever its
-//! selectivity; a [`Plan`] picks one per query (all give identical hits):
+//! selectivity; a [`QueryPlan`] picks one per query (all give identical hits):
 //!
 //! * **pair lists** for exact queries: for every pair of codes (a, b) that
 //!   occur at consecutive ids, the sorted ids k with w_k = a, w_{k+1} = b —
@@ -31,7 +31,7 @@
 //! * `sub_index.rs`: [`SubIndexSearcher`], its segment table and the
 //!   lookups every query type shares; `build.rs`: the snapshot built from
 //!   an [`InvertedIndex`](crate::index::InvertedIndex) or updated by a change.
-//! * `plan.rs`: [`Plan`] and the cost model behind [`Plan::Auto`].
+//! * `plan.rs`: [`QueryPlan`] and the cost model behind [`QueryPlan::Auto`].
 //! * `exact.rs`, `fuzzy.rs`, `mismatch.rs`, `adaptive.rs`: one query type
 //!   each, every plan of it.
 //! * `window.rs`: fixed-length windows — the window filter of the
@@ -57,8 +57,8 @@ use super::rank::dtw_score;
 use super::writer::{DocInfo, IndexDelta, MAX_SUB_INDICES};
 use super::{DocId, DocSegments};
 
-pub use plan::Plan;
-pub use sub_index::{DocSpan, SegmentHit, SubIndexSearcher, GAP};
+pub use plan::QueryPlan;
+pub use sub_index::{DocSpan, SubIndexHit, SubIndexSearcher, GAP};
 
 /// A document's matched segments in one sub-index.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,7 +72,7 @@ pub struct SegmentRange {
 /// A ranked hit: document, frame range at 30 Hz and at the native rate, the
 /// matched segments per sub-index, and the score (higher is better).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hit {
+pub struct IndexHit {
     /// The document.
     pub doc: DocId,
     /// First frame, 30 Hz.
@@ -96,7 +96,7 @@ enum PartHits {
     /// The first segments of the windows (exact, fuzzy, k-mismatch).
     Windows(Vec<u32>),
     /// Adaptive hits.
-    Adaptive(Vec<SegmentHit>),
+    Adaptive(Vec<SubIndexHit>),
 }
 
 /// A query snapshot of a [`MotionIndex`].
@@ -167,8 +167,12 @@ impl Searcher {
 
     /// The hits of one part on its sub-index (unranked, by document and
     /// first segment for exact/fuzzy/mismatch).
-    pub fn search_part(&self, part: &QueryPart, mode: Mode) -> Result<Vec<SegmentHit>, QueryError> {
-        self.search_part_within(part, mode, Plan::Auto, None)
+    pub fn search_part(
+        &self,
+        part: &QueryPart,
+        mode: Mode,
+    ) -> Result<Vec<SubIndexHit>, QueryError> {
+        self.search_part_within(part, mode, QueryPlan::Auto, None)
     }
 
     /// [`Self::search_part`] under a plan, restricted to `allowed`
@@ -179,9 +183,9 @@ impl Searcher {
         &self,
         part: &QueryPart,
         mode: Mode,
-        plan: Plan,
+        plan: QueryPlan,
         allowed: Option<&[u64]>,
-    ) -> Result<Vec<SegmentHit>, QueryError> {
+    ) -> Result<Vec<SubIndexHit>, QueryError> {
         Ok(match self.part_hits(part, mode, plan, allowed)? {
             (s, PartHits::Windows(ids)) => s.window_hits(&part.query, &ids),
             (_, PartHits::Adaptive(hits)) => hits,
@@ -194,7 +198,7 @@ impl Searcher {
         &self,
         part: &QueryPart,
         mode: Mode,
-        plan: Plan,
+        plan: QueryPlan,
         allowed: Option<&[u64]>,
     ) -> Result<(&SubIndexSearcher, PartHits), QueryError> {
         let s = self
@@ -240,7 +244,7 @@ impl Searcher {
     /// AND-combined with them on frame intervals ([`combine_and`]). The
     /// same hits as combining every part answered in full; sorted by
     /// (document, start, end), scores without re-ranking, no native frames.
-    pub fn matches(&self, q: &Query, plan: Plan) -> Result<Vec<Hit>, QueryError> {
+    pub fn matches(&self, q: &Query, plan: QueryPlan) -> Result<Vec<IndexHit>, QueryError> {
         q.validate(&self.layout)?;
         let mut order: Vec<(usize, usize)> = q
             .parts
@@ -258,7 +262,7 @@ impl Searcher {
             })
             .collect();
         order.sort_unstable();
-        let mut hits: Option<Vec<Hit>> = None;
+        let mut hits: Option<Vec<IndexHit>> = None;
         for (_, i) in order {
             let part = &q.parts[i];
             let allowed = hits.as_ref().map(|h| {
@@ -274,7 +278,7 @@ impl Searcher {
                 self.parts[part.sub_index].window_filter(&ranges, width)
             });
             let seg = self.search_part_within(part, q.mode, plan, allowed.as_deref())?;
-            let mine: Vec<Hit> = seg.iter().map(|h| self.to_hit(h, part.sub_index)).collect();
+            let mine: Vec<IndexHit> = seg.iter().map(|h| self.to_hit(h, part.sub_index)).collect();
             hits = Some(match hits {
                 None => mine,
                 Some(prev) => combine_and(&prev, &mine),
@@ -289,7 +293,7 @@ impl Searcher {
     /// Answers a query: every part on its sub-index, AND-combined on frame
     /// intervals ([`combine_and`]), optionally DTW re-ranked, sorted by score
     /// (descending), then document and start frame.
-    pub fn search(&self, q: &Query) -> Result<Vec<Hit>, QueryError> {
+    pub fn search(&self, q: &Query) -> Result<Vec<IndexHit>, QueryError> {
         Ok(self.search_top(q, usize::MAX)?.0)
     }
 
@@ -297,22 +301,26 @@ impl Searcher {
     /// order as its first `limit`) and the number of all hits. Selecting
     /// the best is linear in the number of hits; only they are sorted and
     /// given native frame ranges. A query of one part without re-ranking
-    /// ranks that part's segment hits as they come (a third of a [`Hit`]'s
+    /// ranks that part's segment hits as they come (a third of a [`IndexHit`]'s
     /// bytes) and makes hits of the best only: for a broad mask that is
     /// tens of thousands of hits never built. Its fixed-length windows are
     /// not even made into segment hits: they are scored into (key, id)
     /// pairs and only the best become hits
     /// ([`SubIndexSearcher::best_window_hits`]).
-    pub fn search_top(&self, q: &Query, limit: usize) -> Result<(Vec<Hit>, usize), QueryError> {
+    pub fn search_top(
+        &self,
+        q: &Query,
+        limit: usize,
+    ) -> Result<(Vec<IndexHit>, usize), QueryError> {
         if let ([part], None) = (&q.parts[..], &q.rerank) {
             q.validate(&self.layout)?;
-            let by_rank = |mut seg: Vec<SegmentHit>| {
+            let by_rank = |mut seg: Vec<SubIndexHit>| {
                 keep_best(&mut seg, limit, |h| {
                     rank_key(h.score, h.doc, h.start_frame, h.end_frame)
                 });
                 seg
             };
-            let (seg, total) = match self.part_hits(part, q.mode, Plan::Auto, None)? {
+            let (seg, total) = match self.part_hits(part, q.mode, QueryPlan::Auto, None)? {
                 // only the best windows are made into hits
                 (s, PartHits::Windows(ids)) if s.docs_in_id_order() => {
                     (s.best_window_hits(&part.query, &ids, limit), ids.len())
@@ -331,10 +339,10 @@ impl Searcher {
                 .collect();
             return Ok((hits, total));
         }
-        let mut hits = self.matches(q, Plan::Auto)?;
+        let mut hits = self.matches(q, QueryPlan::Auto)?;
         if let Some(r) = &q.rerank {
             use rayon::prelude::*;
-            let score = |h: &mut Hit| {
+            let score = |h: &mut IndexHit| {
                 let rows = self.frame_rows(h.doc, h.start_frame, h.end_frame);
                 h.score = dtw_score(&r.rows, &rows, r.mask);
             };
@@ -356,20 +364,20 @@ impl Searcher {
     }
 
     /// `h` with its frame range at the document's native rate.
-    fn with_native_range(&self, mut h: Hit) -> Hit {
+    fn with_native_range(&self, mut h: IndexHit) -> IndexHit {
         let (s, e) = self.docs[&h.doc].native_range(h.start_frame, h.end_frame);
         h.native_start_frame = s;
         h.native_end_frame = e;
         h
     }
 
-    fn to_hit(&self, h: &SegmentHit, sub: usize) -> Hit {
+    fn to_hit(&self, h: &SubIndexHit, sub: usize) -> IndexHit {
         let mut segments = [None; MAX_SUB_INDICES];
         segments[sub] = Some(SegmentRange {
             first: h.first_segment,
             last: h.last_segment,
         });
-        Hit {
+        IndexHit {
             doc: h.doc,
             start_frame: h.start_frame,
             end_frame: h.end_frame,

@@ -1,4 +1,4 @@
-//! [`Plan`]: how a query is evaluated, and the cost model that picks one.
+//! [`QueryPlan`]: how a query is evaluated, and the cost model that picks one.
 
 use super::SubIndexSearcher;
 use crate::index::query::{low_bits, CodeSet};
@@ -7,7 +7,7 @@ use crate::index::Mode;
 /// How a query is evaluated (module docs). Every plan gives the same hits;
 /// they differ in cost only, and the tests run each one against the scans.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Plan {
+pub enum QueryPlan {
     /// The cheapest plan by the cost model of [`SubIndexSearcher::plan`].
     #[default]
     Auto,
@@ -15,7 +15,7 @@ pub enum Plan {
     /// the other positions tested by lookup (exact: shifted intersection).
     Lists,
     /// Exact queries: candidates from the rarest consecutive code pair
-    /// (other query types: as [`Plan::Lists`]).
+    /// (other query types: as [`QueryPlan::Lists`]).
     Pairs,
     /// Bit columns: word-parallel shifted intersection (exact, fuzzy,
     /// k-mismatch); adaptive queries take the run starts of their pivot
@@ -40,29 +40,29 @@ fn word_cost() -> f64 {
 
 impl SubIndexSearcher {
     /// The fuzzy list sizes |L(Vₙ)| of the positions, and `plan` with
-    /// [`Plan::Auto`] resolved by [`Self::plan`].
+    /// [`QueryPlan::Auto`] resolved by [`Self::plan`].
     pub(super) fn sizes_and_plan(
         &self,
         pos: &[CodeSet],
-        plan: Plan,
+        plan: QueryPlan,
         mode: Mode,
-    ) -> (Vec<usize>, Plan) {
+    ) -> (Vec<usize>, QueryPlan) {
         let sizes: Vec<usize> = pos.iter().map(|s| self.fuzzy_list_len(s)).collect();
         let plan = match plan {
-            Plan::Auto => self.plan(pos, &sizes, mode),
+            QueryPlan::Auto => self.plan(pos, &sizes, mode),
             p => p,
         };
         (sizes, plan)
     }
 
-    /// The plan [`Plan::Auto`] picks, by a cost model in list elements: the
+    /// The plan [`QueryPlan::Auto`] picks, by a cost model in list elements: the
     /// list plans touch the candidates of their pivot list(s) (the k + 1
     /// smallest for k mismatches, the smallest otherwise); the bitmap plans
     /// do one pass over the id space's words per position and pattern bit
     /// (a set given by its codes is scattered from its lists instead).
     /// `sizes` are the fuzzy list lengths |L(Vₙ)|. Exact queries use
-    /// [`Plan::Pairs`].
-    pub fn plan(&self, pos: &[CodeSet], sizes: &[usize], mode: Mode) -> Plan {
+    /// [`QueryPlan::Pairs`].
+    pub fn plan(&self, pos: &[CodeSet], sizes: &[usize], mode: Mode) -> QueryPlan {
         let words = self.columns.n_words() as f64;
         let full = low_bits(self.n_bits);
         // passes over the words: four pattern bits per pass, plus the AND
@@ -75,7 +75,7 @@ impl SubIndexSearcher {
         let mut sorted: Vec<usize> = sizes.to_vec();
         sorted.sort_unstable();
         let (lists, bits) = match mode {
-            Mode::Exact => return Plan::Pairs,
+            Mode::Exact => return QueryPlan::Pairs,
             Mode::Fuzzy => {
                 // the bitmap plan usually stops after the few most selective positions
                 let mut order = order_by(sizes);
@@ -97,9 +97,9 @@ impl SubIndexSearcher {
             }
         };
         if bits * word_cost() < lists {
-            Plan::Bitmaps
+            QueryPlan::Bitmaps
         } else {
-            Plan::Lists
+            QueryPlan::Lists
         }
     }
 }

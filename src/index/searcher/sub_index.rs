@@ -12,7 +12,7 @@ pub const GAP: u32 = u32::MAX;
 /// A hit on one sub-index: a document, the range of its segments that the
 /// query positions matched, their frames at 30 Hz, and the score.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SegmentHit {
+pub struct SubIndexHit {
     /// The document.
     pub doc: DocId,
     /// First matched segment (index within the document).

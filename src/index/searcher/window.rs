@@ -2,7 +2,7 @@
 //! of the semi-join over sub-indices, and windows made into scored hits.
 
 use super::exact::gallop;
-use super::{DocSpan, SegmentHit, SubIndexSearcher};
+use super::{DocSpan, SubIndexHit, SubIndexSearcher};
 use crate::index::bitmaps;
 use crate::index::query::FuzzyQuery;
 use crate::index::rank::{length_score, LengthScorer};
@@ -79,13 +79,13 @@ impl SubIndexSearcher {
         out
     }
 
-    pub(super) fn hit(&self, first: u32, last: u32, score: f64) -> SegmentHit {
+    pub(super) fn hit(&self, first: u32, last: u32, score: f64) -> SubIndexHit {
         self.hit_in(self.doc_of(first), first, last, score)
     }
 
-    fn hit_in(&self, span: &DocSpan, first: u32, last: u32, score: f64) -> SegmentHit {
+    fn hit_in(&self, span: &DocSpan, first: u32, last: u32, score: f64) -> SubIndexHit {
         debug_assert!(first >= span.base && last < span.base + span.n_segments);
-        SegmentHit {
+        SubIndexHit {
             doc: span.doc,
             first_segment: first - span.base,
             last_segment: last - span.base,
@@ -97,7 +97,7 @@ impl SubIndexSearcher {
 
     /// The hit of a fixed-length window of `q` (exact, fuzzy, k-mismatch):
     /// global segments `first ..= last`, scored by segment-length agreement.
-    pub fn window_hit(&self, q: &FuzzyQuery, first: u32, last: u32) -> SegmentHit {
+    pub fn window_hit(&self, q: &FuzzyQuery, first: u32, last: u32) -> SubIndexHit {
         self.hit(first, last, self.sync_score(q, first))
     }
 
@@ -105,14 +105,14 @@ impl SubIndexSearcher {
     /// segments), in order: the documents found by one walk over the spans
     /// when the ids ascend (as every hit set does), the query's log
     /// durations taken once.
-    pub fn window_hits(&self, q: &FuzzyQuery, firsts: &[u32]) -> Vec<SegmentHit> {
+    pub fn window_hits(&self, q: &FuzzyQuery, firsts: &[u32]) -> Vec<SubIndexHit> {
         self.scored_windows(firsts, q.len(), q.durations())
     }
 
     /// The hits of the windows of `n` segments starting at `firsts`, in
     /// order, scored against `d` (the query frames per position, or none:
     /// score 1); the body of [`Self::window_hits`] and of exact hits.
-    pub(super) fn scored_windows(&self, firsts: &[u32], n: usize, d: &[u32]) -> Vec<SegmentHit> {
+    pub(super) fn scored_windows(&self, firsts: &[u32], n: usize, d: &[u32]) -> Vec<SubIndexHit> {
         let scorer = LengthScorer::new(d);
         let last = n.saturating_sub(1) as u32;
         let mut i = 0;
@@ -144,7 +144,7 @@ impl SubIndexSearcher {
         q: &FuzzyQuery,
         firsts: &[u32],
         limit: usize,
-    ) -> Vec<SegmentHit> {
+    ) -> Vec<SubIndexHit> {
         let (d, last) = (q.durations(), q.len().saturating_sub(1) as u32);
         // the rank key of a score in (0, 1]: smaller is better
         let key = |score: f64| u64::MAX - score.max(0.0).to_bits();
