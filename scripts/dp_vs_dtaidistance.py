@@ -5,10 +5,10 @@
 
 Needs `dtaidistance` (PyPI, with its C extension) and numpy, e.g. in a venv:
 `python3 -m venv /tmp/dtai && /tmp/dtai/bin/pip install dtaidistance numpy`,
-then run the script with that interpreter. RELMO_BIN names the relmo binary
-(default target/release/relmo).
+then run the script with that interpreter. RELMO_BENCH_BIN names the relmo-bench binary
+(default target/release/relmo-bench: cargo build --release -p relmo-bench).
 
-relmo: `relmo bench templates` (one core): the Δ_C curves of the 11 class
+relmo: `relmo-bench templates` (one core): the Δ_C curves of the 11 class
 motion templates learnt from the shared HDM05 clips over the 1,320-document
 database, its "cells/s per core" line.
 
@@ -35,14 +35,14 @@ from dtaidistance.subsequence.subsequencealignment import SubsequenceAlignment
 
 def relmo_run(binary, data):
     out = subprocess.run(
-        [binary, "bench", "templates", "--data", data],
+        [binary, "templates", "--data", data],
         check=True,
         capture_output=True,
         text=True,
     ).stdout
     m = re.search(r"subsequence DTW \(Δ_C only\): (\d+) cells in [0-9.]+ s: ([0-9.e+]+) cells/s", out)
     if not m:
-        sys.exit("no cells/s line in the output of relmo bench templates:\n" + out)
+        sys.exit("no cells/s line in the output of relmo-bench templates:\n" + out)
     ks = [int(k) for k in re.findall(r"K = +(\d+): +\d+ hits", out)]
     n = int(re.search(r"database: \d+ documents, (\d+) frames", out).group(1))
     return float(m.group(2)), ks, n
@@ -65,7 +65,7 @@ def main():
     p.add_argument("--data", default=os.environ.get("RELMO_DATA_DIR", "../shared/data"))
     p.add_argument("--repeat", type=int, default=3)
     a = p.parse_args()
-    binary = os.environ.get("RELMO_BIN", "target/release/relmo")
+    binary = os.environ.get("RELMO_BENCH_BIN", "target/release/relmo-bench")
     rng = np.random.default_rng(1)
     relmo, dtai = [], []
     ks, n = None, None

@@ -1,18 +1,18 @@
 #!/usr/bin/env bash
 # The lab-scale measurement (issue 16, item 6) of one corpus folder, e.g. one
-# written by `relmo bench corpus build --out DIR --scale 4` (or --hours 60):
+# written by `relmo-bench corpus build --out DIR --scale 4` (or --hours 60):
 #
 #   scripts/lab_scale.sh CORPUS_DIR [--repeat N] [--out FILE.md] [--port P]
 #                        [--seconds S] [--work DIR] [--keep] [--no-labels]
 #
-# Per run: the in-process pipeline (`relmo bench features`, per core, and 2×
+# Per run: the in-process pipeline (`relmo-bench features`, per core, and 2×
 # for the 2 cores), a fresh `relmo serve` on its own data dir, `relmo ingest`
 # of the corpus at its default settings (batch 32, 8 jobs; the corpus'
 # labels.csv for labels and skeletons; --no-labels: none, skeletons found
 # beside the files, so batches are full), ingest wall time and frames/s, the
 # rate of the first vs the last 10 % of the batches (completion times of the
 # client's log lines, taken on the client side), store size vs the corpus'
-# raw bytes, server peak RSS (VmHWM) and RSS after ingest, `relmo bench corpus
+# raw bytes, server peak RSS (VmHWM) and RSS after ingest, `relmo-bench corpus
 # measure` (query p50/p99 at 1, 8, 64 clients; templates; annotation of a
 # 10-minute motion; retrieval full DP vs keyframes), then SIGTERM, a restart
 # and the time until /healthz answers 200 and a query answers, and whatever
@@ -22,12 +22,13 @@
 # WORK/lab_scale.md), the raw figures as TSV beside it. With --repeat N the
 # table has a column per run, the median and the spread (max − min) / median.
 #
-# Environment: RELMO_BIN (default target/release/relmo), RELMO_DATA_DIR (the
-# shared corpus, default ../shared/data).
+# Environment: RELMO_BIN (default target/release/relmo), RELMO_BENCH_BIN (the
+# benchmarks, default relmo-bench beside RELMO_BIN: cargo build --release
+# --workspace), RELMO_DATA_DIR (the shared corpus, default ../shared/data).
 set -euo pipefail
 
 usage() {
-    sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'
     exit 2
 }
 
@@ -35,6 +36,7 @@ usage() {
 CORPUS=$1
 shift
 BIN=${RELMO_BIN:-target/release/relmo}
+BENCH_BIN=${RELMO_BENCH_BIN:-$(dirname "$BIN")/relmo-bench}
 DATA=${RELMO_DATA_DIR:-../shared/data}
 REPEAT=1
 OUT=""
@@ -58,9 +60,11 @@ while [[ $# -gt 0 ]]; do
 done
 [[ -f $CORPUS/labels.csv ]] || { echo "lab_scale: $CORPUS has no labels.csv" >&2; exit 2; }
 [[ -x $BIN ]] || { echo "lab_scale: $BIN is not built (cargo build --release)" >&2; exit 2; }
+[[ -x $BENCH_BIN ]] || { echo "lab_scale: $BENCH_BIN is not built (cargo build --release -p relmo-bench)" >&2; exit 2; }
 CORPUS=$(cd "$CORPUS" && pwd)
 DATA=$(cd "$DATA" && pwd)
 BIN=$(cd "$(dirname "$BIN")" && pwd)/$(basename "$BIN")
+BENCH_BIN=$(cd "$(dirname "$BENCH_BIN")" && pwd)/$(basename "$BENCH_BIN")
 WORK=${WORK:-$(mktemp -d /tmp/relmo-lab.XXXXXX)}
 mkdir -p "$WORK"
 OUT=${OUT:-$WORK/lab_scale.md}
@@ -115,10 +119,10 @@ run_once() { # run number → $WORK/runN/figures.tsv
 
     put "load average at start" "$(cut -d' ' -f1 /proc/loadavg)" "" "1-minute load on $(nproc) cores (other engineers' builds count too)"
 
-    log "run $1: in-process pipeline (relmo bench features)"
+    log "run $1: in-process pipeline (relmo-bench features)"
     local pipe
-    pipe=$("$BIN" bench features --data "$DATA" --repeat 3 | sed -n 's/^pipeline:.*: \([0-9.]*\) frames\/s per core.*/\1/p')
-    put "in-process pipeline per core" "$pipe" "frames/s" "relmo bench features on the shared corpus: parse → FK → features"
+    pipe=$("$BENCH_BIN" features --data "$DATA" --repeat 3 | sed -n 's/^pipeline:.*: \([0-9.]*\) frames\/s per core.*/\1/p')
+    put "in-process pipeline per core" "$pipe" "frames/s" "relmo-bench features on the shared corpus: parse → FK → features"
     put "in-process pipeline 2 cores (2×)" "$(awk -v p="$pipe" 'BEGIN { printf "%.0f", 2 * p }')" "frames/s" "the reference for end-to-end"
 
     log "run $1: serve on a fresh data dir, ingest $CORPUS"
@@ -170,8 +174,8 @@ run_once() { # run number → $WORK/runN/figures.tsv
     put "corpus raw bytes" "$(awk -v s="$raw" 'BEGIN { printf "%.1f", s / 1048576 }')" "MiB" "AMC + ASF + BVH files"
     put "store / raw" "$(awk -v s="$store" -v r="$raw" 'BEGIN { printf "%.3f", s / r }')" "" ""
 
-    log "run $1: relmo bench corpus measure"
-    "$BIN" bench corpus measure --server "$URL" --data "$DATA" --seconds "$QSECONDS" >>"$tsv"
+    log "run $1: relmo-bench corpus measure"
+    "$BENCH_BIN" corpus measure --server "$URL" --data "$DATA" --seconds "$QSECONDS" >>"$tsv"
     put "server peak RSS (whole run)" "$(($(proc_kb "$SERVER_PID" VmHWM) / 1024))" "MiB" "VmHWM after the queries, templates, annotation, retrieval"
 
     log "run $1: SIGTERM and restart"

@@ -704,6 +704,25 @@ fn real_data_queries_equal_the_scan() {
                     .collect();
                 let want = oracle(&docs, &layout, &q);
                 assert_eq!(got, want, "doc {doc}, mask {name}, mode {mode:?}");
+                // the parts as a semi-join under every plan, and the best 50
+                // as the head of the ranking (the checks `relmo bench index`
+                // made on every query, issue 20)
+                for plan in PLANS {
+                    let m: BTreeSet<_> = searcher
+                        .matches(&q, plan)
+                        .unwrap()
+                        .iter()
+                        .map(|h| (h.doc, h.start_frame, h.end_frame))
+                        .collect();
+                    assert_eq!(m, want, "doc {doc}, mask {name}, mode {mode:?}, {plan:?}");
+                }
+                let (top, total) = searcher.search_top(&q, 50).unwrap();
+                assert_eq!(total, hits.len(), "doc {doc}, mask {name}, mode {mode:?}");
+                assert_eq!(
+                    top[..],
+                    hits[..hits.len().min(50)],
+                    "doc {doc}, mask {name}, mode {mode:?}: top 50"
+                );
                 // every evaluation plan finds the same segments on every part
                 for part in &q.parts {
                     let s = searcher.part(part.sub_index).unwrap();

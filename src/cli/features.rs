@@ -1,6 +1,6 @@
 //! `relmo features`: the relational features of a motion as CSV
-//! (issue 3, item 7), `relmo learn-threshold` (item 6, algorithms.md
-//! §8) and the features benchmark (item 9).
+//! (issue 3, item 7) and `relmo learn-threshold` (item 6, algorithms.md
+//! §8). The features benchmark is `relmo-bench features` (`bench/`).
 //!
 //! ```text
 //! relmo features [--skeleton S.asf] MOTION [--rate native|30] [--raw] [--feature-set FILE]
@@ -9,7 +9,6 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{bail, Context};
 
@@ -299,27 +298,6 @@ fn describe(on: Test, stay: Test) -> String {
         Test::Within(a, b) => format!("in [{a}, {b}]"),
     };
     format!("on {}, stay {}", one(on), one(stay))
-}
-
-/// Throughput of the standard 39 features on trajectories, single thread
-/// (so per core): computes [`FeatureSet::compute`] on every motion, `repeat`
-/// times, and returns the best pass as (total frames, frames per second).
-/// For `relmo bench features`.
-pub fn bench(motions: &[StandardTrajectories], repeat: usize) -> (usize, f64) {
-    let set = FeatureSet::standard();
-    let frames: usize = motions.iter().map(|m| m.n_frames()).sum();
-    let mut best = f64::INFINITY;
-    let mut checksum = 0u64;
-    for _ in 0..repeat.max(1) {
-        let start = Instant::now();
-        for m in motions {
-            let f = set.compute(m);
-            checksum = checksum.wrapping_add(f.iter().fold(0u64, |a, r| a ^ r));
-        }
-        best = best.min(start.elapsed().as_secs_f64());
-    }
-    std::hint::black_box(checksum);
-    (frames, frames as f64 / best)
 }
 
 #[cfg(test)]

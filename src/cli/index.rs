@@ -1,6 +1,6 @@
-//! `relmo index build`, `relmo query` and `relmo bench index` (issue 4,
-//! items 6–7): build an inverted-list index from motion files, query it by
-//! example, and measure it on an augmented corpus.
+//! `relmo index build` and `relmo query` (issue 4, items 6–7): build an
+//! inverted-list index from motion files and query it by example (its
+//! benchmark is `relmo-bench index`, in `bench/`).
 //!
 //! ```text
 //! relmo index build --out INDEX_DIR [--skeleton S.asf] [--marker-map M] [--max-gap S] FILES…

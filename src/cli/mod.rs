@@ -1,4 +1,5 @@
-//! The `relmo` command line: one module per subcommand.
+//! The `relmo` command line: one module per subcommand. The benchmarks are
+//! not here: they are the workspace crate `bench/` (`relmo-bench`).
 //!
 //! `anyhow` lives here and in `main.rs` only; the library layers return typed errors.
 
@@ -11,11 +12,6 @@ macro_rules! outln {
     }};
 }
 
-mod bench;
-mod bench_corpus;
-mod bench_http;
-mod bench_index;
-mod bench_keyframes;
 mod client;
 pub mod features;
 mod index;
@@ -27,6 +23,10 @@ mod store;
 mod templates;
 
 use clap::{Parser, Subcommand};
+
+// For the benchmarks (`bench/`, relmo-bench templates): the labelled HDM05
+// clips of a `labels.csv`, read as `relmo eval` reads them.
+pub use templates::load_labelled_hdm05;
 
 /// relmo: relational motion retrieval for 3D motion capture.
 #[derive(Debug, Parser)]
@@ -54,9 +54,6 @@ enum Command {
     Features(features::FeaturesArgs),
     /// Propose an on/stay threshold pair for one feature from positive and negative examples.
     LearnThreshold(features::LearnThresholdArgs),
-    /// Measure throughput on a corpus.
-    #[command(subcommand)]
-    Bench(bench::BenchCommand),
     /// Build an inverted-list index of motion files.
     #[command(subcommand)]
     Index(index::IndexCommand),
@@ -93,7 +90,6 @@ pub fn main() -> std::process::ExitCode {
         Command::Positions(a) => positions::run(a),
         Command::Features(a) => features::run(a),
         Command::LearnThreshold(a) => features::run_learn_threshold(a),
-        Command::Bench(b) => bench::run(b),
         Command::Index(c) => index::run(c),
         Command::Query(a) => index::run_query(a),
         Command::Template(c) => templates::run_template(c),

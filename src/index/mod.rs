@@ -28,6 +28,8 @@
 //! * [`rank`]: segment-length score and DTW re-ranking (§6.7).
 //! * [`scan`]: the same hit sets by linear scans (tests' oracle, benchmark
 //!   baseline).
+//! * [`combine_and`] (`combine`): several parts' hits AND-combined on frame
+//!   intervals; the rank key and the selection of the best.
 //!
 //! ```
 //! use relmo::features::{FeatureMatrix, MirrorPermutation};

@@ -76,7 +76,7 @@ impl CodeSet {
 
     /// The one code this set admits among the codes of `n_bits` bits, when it
     /// admits exactly one; `None` otherwise.
-    pub fn as_single(&self, n_bits: u32) -> Option<u32> {
+    pub(crate) fn as_single(&self, n_bits: u32) -> Option<u32> {
         let full = low_bits(n_bits);
         match self {
             CodeSet::Pattern { care, value } => {

@@ -34,20 +34,20 @@ pub fn length_score(query: &[u32], hit: impl IntoIterator<Item = u32>) -> f64 {
 /// query's durations taken once (the same arithmetic in the same order, so
 /// the same scores to the bit).
 #[derive(Debug, Clone)]
-pub struct LengthScorer {
+pub(crate) struct LengthScorer {
     ln_query: Vec<f64>,
 }
 
 impl LengthScorer {
     /// The scorer of the query durations ℓ_0 … ℓ_N.
-    pub fn new(query: &[u32]) -> LengthScorer {
+    pub(crate) fn new(query: &[u32]) -> LengthScorer {
         LengthScorer {
             ln_query: query.iter().map(|&l| ln(l.max(1))).collect(),
         }
     }
 
     /// [`length_score`] of the hit durations ℓ′_0 … ℓ′_N.
-    pub fn score(&self, hit: impl IntoIterator<Item = u32>) -> f64 {
+    pub(crate) fn score(&self, hit: impl IntoIterator<Item = u32>) -> f64 {
         mean_log_ratio_score(self.ln_query.iter().copied(), self.ln_query.len(), hit)
     }
 }

@@ -1,7 +1,7 @@
 //! Linear scans of feature sequences: the definitions of the hit sets
 //! written as plain loops, Eq. (1.5)–(1.6) and algorithms.md §6.3–6.5. They
 //! are the reference the index is tested against (identical hit sets) and
-//! the baseline of `relmo bench index`.
+//! the baseline of `relmo-bench index`.
 //!
 //! Every function takes the documents' feature sequences w (one code per
 //! segment, [`crate::segment::feature_sequence`]) and returns hits as

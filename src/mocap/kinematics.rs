@@ -252,7 +252,7 @@ pub fn pose_rotations(skel: &Skeleton, values: &[f64], to_rad: f64) -> Vec<DQuat
 
 /// Points of one pose (channel values `values`, angles × `to_rad` = radians)
 /// in file units.
-pub(crate) fn pose_points(skel: &Skeleton, values: &[f64], to_rad: f64, out: &mut [DVec3]) {
+pub fn pose_points(skel: &Skeleton, values: &[f64], to_rad: f64, out: &mut [DVec3]) {
     let plan = FkPlan::new(skel);
     let mut scratch = FkScratch::new(&plan);
     plan.pose(values, to_rad, &mut scratch, out);

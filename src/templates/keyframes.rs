@@ -38,7 +38,7 @@
 //!    toolbox uses τ = 0.15 in this mode).
 //!
 //! This is a heuristic: it may miss hits whose performance lacks a
-//! keyframe. `relmo bench templates` reports the fraction of DP cells it
+//! keyframe. `relmo-bench templates` reports the fraction of DP cells it
 //! computes and the recall it keeps.
 //!
 //! Principal items: [`choose_keyframes`], [`candidate_windows`],

@@ -34,24 +34,12 @@
 //! assert_eq!(q.get(1, 1), Some(Quantized::One));
 //! ```
 //!
-//! # Measured figures (shared HDM05 corpus: 66 clips, 11 classes, actors bd, bk, dg)
+//! # Measured figures
 //!
-//! * Learning reproduces the 11 golden templates of `shared/golden/templates`
-//!   to print precision (largest relative difference 4.9e-10, the CSV
-//!   rounding) with all 28,197 quantised cells equal.
-//! * Leave-one-actor-out (MTs learnt on 4 clips of two actors, tested on the
-//!   third; `relmo eval classify`): MT 64/66 correct (0.970), 1-NN classic
-//!   DTW 63/66 (0.955). Retrieval (`relmo eval retrieve`): τ = 0.1 macro
-//!   precision 0.744, recall 0.955; τ = 0.05 precision 0.909, recall 0.636.
-//!   With each template's calibrated τ_c ([`calibrate`](mod@calibrate)):
-//!   precision 0.731, recall 0.985; open-set classification 65/66 with no
-//!   clip given a wrong class; of 34 CMU/BVH clips of no HDM05 class, 27 are
-//!   given a class by each fold's templates.
-//! * `relmo bench templates`: about 1.0–1.2 × 10⁹ DP cells/s on one core
-//!   (AVX-512 kernel). Keyframe pre-selection ([`keyframes`]) on the 66
-//!   clips × 20: 23 % of the DP cells, 80 % of the full DP's hits kept;
-//!   leave one actor out it finds 50 of the 66 relevant clips (full DP 63)
-//!   with 11 % of the cells.
+//! Accuracy, precision and recall on the shared HDM05 clips, and the DP's
+//! throughput, are in README.md ("Measured"), each with the command that
+//! gives it (`relmo eval …`, `relmo-bench templates`): figures go stale in
+//! API docs.
 //!
 //! **Architecture invariant**: the module does no IO; templates are
 //! read and written as JSON text by the caller.

@@ -44,7 +44,7 @@ impl SubIndexSearcher {
     /// [`Self::adaptive_with`] keeping only the hits that hold at least one
     /// segment of `allowed` (a bitmap over the ids, e.g.
     /// [`Self::window_filter`] with windows of one segment).
-    pub fn adaptive_within(
+    pub(crate) fn adaptive_within(
         &self,
         q: &FuzzyQuery,
         plan: QueryPlan,

@@ -109,7 +109,7 @@ impl SubIndexSearcher {
 
     /// The pair list of (a, b): the sorted ids k with w_k = a and
     /// w_{k+1} = b (empty when the pair does not occur).
-    pub fn pair_list(&self, a: u32, b: u32) -> &[u32] {
+    pub(crate) fn pair_list(&self, a: u32, b: u32) -> &[u32] {
         match self.pair_keys.binary_search(&pair_key(a, b)) {
             Ok(i) => {
                 &self.pair_postings

@@ -166,16 +166,7 @@ impl Searcher {
     }
 
     /// The hits of one part on its sub-index (unranked, by document and
-    /// first segment for exact/fuzzy/mismatch).
-    pub fn search_part(
-        &self,
-        part: &QueryPart,
-        mode: Mode,
-    ) -> Result<Vec<SubIndexHit>, QueryError> {
-        self.search_part_within(part, mode, QueryPlan::Auto, None)
-    }
-
-    /// [`Self::search_part`] under a plan, restricted to `allowed`
+    /// first segment for exact/fuzzy/mismatch) under a plan, restricted to `allowed`
     /// ([`SubIndexSearcher::window_filter`]): the first segments of
     /// fixed-length hits; for adaptive hits, whose length is not known in
     /// advance, some segment of the hit.
@@ -306,7 +297,7 @@ impl Searcher {
     /// tens of thousands of hits never built. Its fixed-length windows are
     /// not even made into segment hits: they are scored into (key, id)
     /// pairs and only the best become hits
-    /// ([`SubIndexSearcher::best_window_hits`]).
+    /// (`SubIndexSearcher::best_window_hits`).
     pub fn search_top(
         &self,
         q: &Query,

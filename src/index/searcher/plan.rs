@@ -25,10 +25,9 @@ pub enum QueryPlan {
 
 /// Relative cost of one pass of the bitmap plans over one word (64 ids),
 /// in units of one list element handled by the list plans (a candidate
-/// tested by lookup): ≈ 0.4 ns against ≈ 6 ns, from `relmo bench index
-/// --plans` on a 2-core machine with AVX-512; twice that without AVX2 (the
-/// kernels' SSE2 build). It only chooses between plans that give identical
-/// hits. The kernels' build is the crate-wide [`crate::simd::level`], so a
+/// tested by lookup), measured with `relmo-bench index --plans` (README.md,
+/// "Measured"); twice as much without AVX2 (the kernels' SSE2 build). It
+/// only chooses between plans that give identical hits. The kernels' build is the crate-wide [`crate::simd::level`], so a
 /// level forced or capped there is the one costed here.
 fn word_cost() -> f64 {
     if crate::simd::level() >= crate::simd::Level::Avx2 {

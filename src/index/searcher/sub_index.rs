@@ -2,7 +2,7 @@
 //! lists and bit columns, and the lookups every query type shares.
 
 use crate::index::bitmaps::{self, BitColumns};
-use crate::index::query::{low_bits, CodeSet};
+use crate::index::query::CodeSet;
 use crate::index::DocId;
 
 /// The code stored at ids that belong to no segment (the gaps between
@@ -185,21 +185,6 @@ impl SubIndexSearcher {
         n
     }
 
-    /// The fuzzy list L(V) = ⋃_{v∈V} L(v), sorted (§6.3). The lists are
-    /// disjoint, so this is a gather and a sort.
-    pub fn fuzzy_list(&self, set: &CodeSet) -> Vec<u32> {
-        let mut out = Vec::with_capacity(self.fuzzy_list_len(set));
-        let mut parts = 0;
-        self.for_each_list(set, |i| {
-            out.extend_from_slice(self.list_at(i));
-            parts += 1;
-        });
-        if parts > 1 {
-            out.sort_unstable();
-        }
-        out
-    }
-
     pub(super) fn doc_of(&self, id: u32) -> &DocSpan {
         let i = self.spans.partition_point(|s| s.base <= id) - 1;
         &self.spans[i]
@@ -208,13 +193,13 @@ impl SubIndexSearcher {
     /// Whether the documents' segment ids ascend with their document ids
     /// (true of every index built by adding documents, whose ids and bases
     /// both grow, and of a compacted one).
-    pub fn docs_in_id_order(&self) -> bool {
+    pub(crate) fn docs_in_id_order(&self) -> bool {
         self.docs_in_id_order
     }
 
     /// The 30 Hz codes of a document's frames `from..=to` (clamped),
     /// expanded from its segments, appended to `out`.
-    pub fn frame_codes(&self, doc: DocId, from: u32, to: u32, out: &mut Vec<u32>) {
+    pub(crate) fn frame_codes(&self, doc: DocId, from: u32, to: u32, out: &mut Vec<u32>) {
         let Some(span) = self.span(doc) else { return };
         let (b, n) = (span.base as usize, span.n_segments as usize);
         let starts = &self.starts[b..b + n];
@@ -228,10 +213,5 @@ impl SubIndexSearcher {
             }
             i += 1;
         }
-    }
-
-    /// The mask of the low f bits.
-    pub fn full_care(&self) -> u32 {
-        low_bits(self.n_bits)
     }
 }

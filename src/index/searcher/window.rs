@@ -139,7 +139,7 @@ impl SubIndexSearcher {
     /// windows are made into hits: the others are scored into 12-byte keys
     /// and selected in linear time, so a broad query's answer costs little
     /// more than its hit set.
-    pub fn best_window_hits(
+    pub(crate) fn best_window_hits(
         &self,
         q: &FuzzyQuery,
         firsts: &[u32],

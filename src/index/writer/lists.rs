@@ -64,13 +64,13 @@ impl InvertedIndex {
     }
 
     /// The feature bits this sub-index segments on.
-    pub fn projection(&self) -> &BitProjection {
+    pub(crate) fn projection(&self) -> &BitProjection {
         &self.projection
     }
 
     /// Segments one document's 30 Hz feature rows and adds it
     /// ([`InvertedIndex::add_segments`]).
-    pub fn add_rows(&mut self, doc: DocId, rows_30hz: &[u64]) -> Result<(), IndexError> {
+    pub(crate) fn add_rows(&mut self, doc: DocId, rows_30hz: &[u64]) -> Result<(), IndexError> {
         self.add_segments(doc, segment_rows(rows_30hz, &self.projection))
     }
 
@@ -144,7 +144,7 @@ impl InvertedIndex {
     }
 
     /// Number of documents.
-    pub fn n_documents(&self) -> usize {
+    pub(crate) fn n_documents(&self) -> usize {
         self.docs.len()
     }
 
@@ -159,7 +159,7 @@ impl InvertedIndex {
     }
 
     /// One past the largest global segment id handed out (including gaps).
-    pub fn id_space(&self) -> u32 {
+    pub(crate) fn id_space(&self) -> u32 {
         self.next_base
     }
 
@@ -169,12 +169,12 @@ impl InvertedIndex {
     }
 
     /// All lists, by increasing code.
-    pub fn lists(&self) -> impl Iterator<Item = (u32, &RoaringBitmap)> + '_ {
+    pub(crate) fn lists(&self) -> impl Iterator<Item = (u32, &RoaringBitmap)> + '_ {
         self.lists.iter().map(|(&c, l)| (c, l))
     }
 
     /// A document's entry.
-    pub fn document(&self, doc: DocId) -> Option<&DocSegments> {
+    pub(crate) fn document(&self, doc: DocId) -> Option<&DocSegments> {
         self.docs.get(&doc)
     }
 

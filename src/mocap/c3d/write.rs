@@ -3,7 +3,7 @@
 //!
 //! It writes what [`super::parse_c3d`] reads (layout as in the reader's
 //! module doc); the tests use it for round trips, mutations and synthetic
-//! markers, `relmo bench parse` for its C3D figures.
+//! markers, `relmo-bench parse` for its C3D figures.
 
 use super::{MarkerMotion, Processor};
 

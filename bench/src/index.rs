@@ -1,4 +1,4 @@
-//! `relmo bench index` (issue 4, item 7): the inverted-list index on an
+//! `relmo-bench index` (issue 4, item 7): the inverted-list index on an
 //! augmented corpus (the shared files mirrored, rotated about Y and
 //! time-scaled to ≥ 180 minutes at 120 Hz): build time, index bytes next to
 //! the raw bytes, and query latency next to a linear scan of the same
@@ -8,9 +8,10 @@
 //!
 //! * **hit set** — what the scan computes too: the set of hits as
 //!   (document, first segment, last segment), or frame intervals AND-combined
-//!   for a mask over several sub-indices. The index and the scan must give
-//!   identical sets (checked on every query); the speed-up is the ratio of
-//!   their medians.
+//!   for a mask over several sub-indices; the speed-up is the ratio of
+//!   their medians. That the two are the same sets is a test
+//!   (`tests/index_queries.rs`, `real_data_queries_equal_the_scan`), not
+//!   checked here.
 //! * **ranked** — the whole answer of [`Searcher::search`]: the hit set plus
 //!   scores (§6.7), native frame ranges and the sort by score; and the best
 //!   50 of it by [`Searcher::search_top`], what the server returns by
@@ -19,19 +20,19 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use rayon::prelude::*;
 
-use crate::features::{FeatureMatrix, FeatureSet};
-use crate::index::{
+use relmo::features::{FeatureMatrix, FeatureSet};
+use relmo::index::{
     combine_and, scan, DocId, FeatureMask, IndexHit, Mode, MotionIndex, Query, QueryPlan, Searcher,
     SubIndexSearcher,
 };
-use crate::mocap::io::load_standard;
-use crate::mocap::{StandardJoint, StandardTrajectories};
-use crate::segment::feature_sequence;
+use relmo::mocap::io::load_standard;
+use relmo::mocap::{StandardJoint, StandardTrajectories};
+use relmo::segment::feature_sequence;
 
-/// Arguments of `relmo bench index`.
+/// Arguments of `relmo-bench index`.
 #[derive(Debug, clap::Args)]
 pub struct BenchIndexArgs {
     /// Corpus folder with a `labels.csv`, e.g. ../shared/data.
@@ -91,9 +92,9 @@ fn pct(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Runs `relmo bench index`.
+/// Runs `relmo-bench index`.
 pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
-    let files = super::bench::corpus_files(&a.data)?;
+    let files = crate::parse::corpus_files(&a.data)?;
     let set = FeatureSet::standard();
     let t0 = Instant::now();
     let clips: Vec<(StandardTrajectories, u64)> = files
@@ -278,32 +279,20 @@ pub fn bench_index(a: &BenchIndexArgs) -> anyhow::Result<()> {
                 continue;
             };
             let r = a.repeat;
-            let (got, ti) = best(r, || index_hit_set(&searcher, &q, QueryPlan::Auto));
+            // the hit sets are the tests' business (tests/index_queries.rs,
+            // real_data_queries_equal_the_scan: every plan, the semi-join, the
+            // top N); here they are timed
+            let (_, ti) = best(r, || index_hit_set(&searcher, &q, QueryPlan::Auto));
             let (want, ts) = best(r, || scan_hit_set(&searcher, &seqs, &q));
-            let (ranked, tr) = best(r, || searcher.search(&q));
-            let ranked = ranked?;
-            let (top, tt) = best(r, || searcher.search_top(&q, 50));
-            if top?.0[..] != ranked[..ranked.len().min(50)] {
-                bail!("{name}: the top 50 differ from the head of the ranking");
-            }
-            if sorted(&got) != sorted(&want) || ranked.len() != want.len() {
-                bail!(
-                    "{name}: the index found {} hits ({} ranked), the scan {}",
-                    got.len(),
-                    ranked.len(),
-                    want.len()
-                );
-            }
+            let (_, tr) = best(r, || searcher.search(&q));
+            let (_, tt) = best(r, || searcher.search_top(&q, 50));
             if a.plans {
                 for (i, plan) in [QueryPlan::Lists, QueryPlan::Pairs, QueryPlan::Bitmaps]
                     .into_iter()
                     .enumerate()
                 {
-                    let (h, t) = best(r, || index_hit_set(&searcher, &q, plan));
+                    let (_, t) = best(r, || index_hit_set(&searcher, &q, plan));
                     plan_t[i].push(t);
-                    if sorted(&h) != sorted(&want) {
-                        bail!("{name}: plan {plan:?} differs from the scan");
-                    }
                 }
             }
             t.push([ti, ts, tr, tt], want.len() <= 100);
@@ -397,12 +386,6 @@ impl Timings {
 /// A hit set: (document, first, last) — segments for one sub-index, 30 Hz
 /// frames when several are AND-combined.
 type HitSet = Vec<(DocId, u32, u32)>;
-
-fn sorted(h: &HitSet) -> HitSet {
-    let mut h = h.clone();
-    h.sort_unstable();
-    h
-}
 
 /// The index's hit set of a query under `plan`: for one sub-index the hit
 /// ids of [`SubIndexSearcher`], mapped to documents by one pass over the

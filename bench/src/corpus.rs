@@ -1,11 +1,11 @@
-//! `relmo bench corpus build|measure` (issue 16, item 6): a lab-scale corpus
+//! `relmo-bench corpus build|measure` (issue 16, item 6): a lab-scale corpus
 //! made from the shared files, and the figures of a running server holding it.
 //!
 //! **build** writes `--hours H` (or `--scale K` times the shared corpus'
 //! duration) of motion as AMC files (each group's ASF copied beside them) and
 //! BVH files (the source's hierarchy, new MOTION values), every file at
 //! 120 Hz, plus a `labels.csv` in the shared corpus' format, so that `relmo
-//! ingest DIR --labels DIR/labels.csv` and `relmo bench … --data DIR` take it
+//! ingest DIR --labels DIR/labels.csv` and `relmo-bench … --data DIR` take it
 //! as a corpus. Every output file is one or several source clips of one
 //! skeleton, each clip
 //!
@@ -34,7 +34,7 @@
 //! **measure** runs against a server that holds such a corpus and prints TSV
 //! lines `name, value, unit, note`: the query latency of exact, fuzzy,
 //! adaptive and 1-mismatch queries at 1, 8 and 64 clients (with `/healthz`
-//! as reference; the load generator of `relmo bench http`), templates learnt
+//! as reference; the load generator of `relmo-bench http`), templates learnt
 //! through the API from the shared HDM05 clips (uploaded for that), the
 //! annotation of a 10-minute motion against them, and the retrieval of one
 //! class over the whole store, full DP next to keyframe pre-selection.
@@ -52,7 +52,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 
-use crate::mocap::{AngleUnit, Axis, Channel, LoadOptions, Motion, Skeleton, SkeletonFormat};
+use relmo::mocap::{AngleUnit, Axis, Channel, LoadOptions, Motion, Skeleton, SkeletonFormat};
 
 /// Frame rate of every output file.
 const OUT_FPS: f64 = 120.0;
@@ -63,7 +63,7 @@ const SCALE_RANGE: (f64, f64) = (0.8, 1.25);
 /// Largest random move of a file, metres along x and z.
 const SHIFT_M: f64 = 2.0;
 
-/// `relmo bench corpus …`.
+/// `relmo-bench corpus …`.
 #[derive(Debug, clap::Subcommand)]
 pub enum CorpusCommand {
     /// Build an augmented corpus (AMC + ASF and BVH at 120 Hz, with a labels.csv) from the shared files.
@@ -72,7 +72,7 @@ pub enum CorpusCommand {
     Measure(MeasureArgs),
 }
 
-/// Options of `relmo bench corpus build`.
+/// Options of `relmo-bench corpus build`.
 #[derive(Debug, clap::Args)]
 pub struct BuildArgs {
     /// Source corpus folder with a `labels.csv` (path,format,skeleton,fps,frames,label,subject,source).
@@ -105,7 +105,7 @@ pub struct BuildArgs {
     pub dry_run: bool,
 }
 
-/// Options of `relmo bench corpus measure`.
+/// Options of `relmo-bench corpus measure`.
 #[derive(Debug, clap::Args)]
 pub struct MeasureArgs {
     /// The relmo server holding the corpus (http://HOST:PORT).
@@ -134,7 +134,7 @@ pub struct MeasureArgs {
     pub no_queries: bool,
 }
 
-/// Runs `relmo bench corpus …`.
+/// Runs `relmo-bench corpus …`.
 pub fn run(cmd: &CorpusCommand) -> anyhow::Result<()> {
     match cmd {
         CorpusCommand::Build(a) => build(a),
@@ -623,7 +623,7 @@ fn dir_name(rel: &str) -> String {
 
 /// Reads and parses every motion of the source corpus, grouped by skeleton.
 fn load_sources(data: &Path) -> anyhow::Result<Sources> {
-    let files = super::bench::corpus_files(data)?;
+    let files = crate::parse::corpus_files(data)?;
     let cols = label_columns(data)?;
     let loaded: Vec<(String, Option<PathBuf>, Motion, Vec<u8>)> = files
         .par_iter()
@@ -641,7 +641,7 @@ fn load_sources(data: &Path) -> anyhow::Result<Sources> {
                 fps,
                 ..LoadOptions::default()
             };
-            let motion = crate::mocap::io::load_files(m, s.as_deref(), &opts)
+            let motion = relmo::mocap::io::load_files(m, s.as_deref(), &opts)
                 .with_context(|| format!("loading {}", m.display()))?
                 .value;
             let bytes = std::fs::read(m)?;
@@ -1211,6 +1211,8 @@ fn build(a: &BuildArgs) -> anyhow::Result<()> {
     let bytes = bytes_done.load(Ordering::Relaxed);
     let secs = t0.elapsed().as_secs_f64();
     let summary = json!({
+        // the marker and the comments of the generated files keep the name the
+        // command had when it lived in `relmo` (the same bytes, --force knows them)
         "built_by": "relmo bench corpus build",
         "data": a.data.display().to_string(),
         "seed": a.seed,
@@ -1256,8 +1258,8 @@ fn dp_work(
     asf: &[u8],
     repeat: usize,
 ) -> anyhow::Result<(f64, u64, f64)> {
-    use crate::templates::matching::MatchScratch;
-    use crate::templates::{Matcher, MotionTemplate};
+    use relmo::templates::matching::MatchScratch;
+    use relmo::templates::{Matcher, MotionTemplate};
     let mut matchers = Vec::new();
     for id in ids {
         let v: Value = http
@@ -1270,7 +1272,7 @@ fn dp_work(
         let delta = v["delta"].as_f64().context("the template's delta")?;
         matchers.push(Matcher::new(&t.quantize(delta)));
     }
-    use crate::mocap::load::{load_motion, standard_trajectories, Source};
+    use relmo::mocap::load::{load_motion, standard_trajectories, Source};
     let src = |name, bytes| Source { name, bytes };
     let motion = load_motion(
         src("long.amc", amc),
@@ -1278,7 +1280,7 @@ fn dp_work(
         &LoadOptions::default(),
     )?;
     let st = standard_trajectories(&motion.value, None)?;
-    let rows = crate::features::FeatureSet::standard()
+    let rows = relmo::features::FeatureSet::standard()
         .compute(&st)
         .decimate_to(30.0);
     let rows = rows.rows();
@@ -1334,13 +1336,13 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Uploads the shared HDM05 clips (by actor and label) and returns motion ids by label.
 fn upload_hdm05(
-    client: &crate::client::Client,
+    client: &relmo::client::Client,
     data: &Path,
 ) -> anyhow::Result<BTreeMap<String, Vec<String>>> {
-    use crate::client::{UploadFile, UploadRequest};
+    use relmo::client::{UploadFile, UploadRequest};
     let cols = label_columns(data)?;
     let mut groups: BTreeMap<(PathBuf, String), Vec<PathBuf>> = BTreeMap::new();
-    for (m, s, _) in super::bench::corpus_files(data)? {
+    for (m, s, _) in crate::parse::corpus_files(data)? {
         let rel = m
             .strip_prefix(data)
             .unwrap_or(&m)
@@ -1430,7 +1432,7 @@ fn long_motion(data: &Path, minutes: f64, seed: u64) -> anyhow::Result<(Vec<u8>,
 }
 
 fn measure(a: &MeasureArgs) -> anyhow::Result<()> {
-    let client = crate::client::Client::new(&a.server, None)?;
+    let client = relmo::client::Client::new(&a.server, None)?;
     let base = client.base_url().to_string();
     let http = reqwest::blocking::Client::builder()
         .no_proxy()
@@ -1533,12 +1535,7 @@ fn measure(a: &MeasureArgs) -> anyhow::Result<()> {
             .build()?;
         for clients in [1usize, 8, 64] {
             for (name, req) in &requests {
-                let r = rt.block_on(super::bench_http::measure(
-                    addr,
-                    req.clone(),
-                    clients,
-                    a.seconds,
-                ))?;
+                let r = rt.block_on(crate::http::measure(addr, req.clone(), clients, a.seconds))?;
                 let note = format!(
                     "{clients} clients, {} requests, {:.0} req/s",
                     r.requests, r.per_s
@@ -1608,12 +1605,12 @@ fn measure(a: &MeasureArgs) -> anyhow::Result<()> {
     // annotation of a long motion
     let (amc, asf, asf_name) = long_motion(&a.data, a.annotate_minutes, a.seed)?;
     let t = Instant::now();
-    let task = client.upload(&crate::client::UploadRequest {
-        motions: vec![crate::client::UploadFile {
+    let task = client.upload(&relmo::client::UploadRequest {
+        motions: vec![relmo::client::UploadFile {
             name: format!("long_{}min_seed{}.amc", a.annotate_minutes, a.seed),
             bytes: amc.clone(),
         }],
-        skeleton: Some(crate::client::UploadFile {
+        skeleton: Some(relmo::client::UploadFile {
             name: asf_name,
             bytes: asf.clone(),
         }),
@@ -1815,12 +1812,12 @@ fn measure(a: &MeasureArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mocap::load::{load_amc, load_skeleton};
-    use crate::mocap::{Limits, Source as Src};
+    use relmo::mocap::load::{load_amc, load_skeleton};
+    use relmo::mocap::{Limits, Source as Src};
 
     fn stick() -> Motion {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
-        crate::mocap::io::load_files(
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures");
+        relmo::mocap::io::load_files(
             &dir.join("stick.amc"),
             Some(&dir.join("stick.asf")),
             &LoadOptions::default(),
@@ -1834,7 +1831,7 @@ mod tests {
         let to_rad = m.angle_unit().to_radians();
         for t in 0..m.n_frames() {
             let mut pts = vec![DVec3::ZERO; m.skeleton().n_joints()];
-            crate::mocap::kinematics::pose_points(m.skeleton(), m.frame(t), to_rad, &mut pts);
+            relmo::mocap::kinematics::pose_points(m.skeleton(), m.frame(t), to_rad, &mut pts);
             out.push(pts);
         }
         out
@@ -1955,9 +1952,10 @@ mod tests {
     fn a_written_amc_reads_back() {
         let m = stick();
         let rig = Rig::new(m.skeleton());
-        let asf =
-            std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/stick.asf"))
-                .unwrap();
+        let asf = std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/stick.asf"),
+        )
+        .unwrap();
         let g = Group {
             dir: "x".into(),
             kind: GroupKind::Amc {

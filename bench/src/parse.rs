@@ -1,30 +1,13 @@
-//! `relmo bench …`: throughput measurements on a corpus (single thread, so
-//! the figures are per core).
+//! `relmo-bench parse|features`: throughput of the readers, forward
+//! kinematics and the features on a corpus (single thread, so the figures
+//! are per core).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::mocap::load::{load_amc, load_skeleton, Source};
-use crate::mocap::{bvh, io, Motion};
-
-/// Benchmarks.
-#[derive(Debug, clap::Subcommand)]
-pub enum BenchCommand {
-    /// Parse + forward kinematics throughput, AMC and BVH separately; C3D parse and parse +
-    /// marker map (the corpus's C3D files, and a synthetic Plug-in Gait file) (frames/s per core).
-    Parse(CorpusArgs),
-    /// The 39 features on trajectories, and the whole parse → FK → features path (frames/s per core).
-    Features(CorpusArgs),
-    /// Motion templates: subsequence-DTW cells/s per core, full-DP retrieval time, keyframe fraction and recall.
-    Templates(super::templates::BenchTemplatesArgs),
-    /// The inverted-list index on an augmented corpus: build time, size, query latency vs a linear scan.
-    Index(super::bench_index::BenchIndexArgs),
-    /// The server over HTTP on loopback: queries/s and latency with 1, 8, 64 clients vs /healthz.
-    Http(super::bench_http::BenchHttpArgs),
-    /// A lab-scale corpus (`build`: the shared files augmented to --hours or --scale) and a running server's figures on it (`measure`).
-    #[command(subcommand)]
-    Corpus(super::bench_corpus::CorpusCommand),
-}
+use relmo::features::FeatureSet;
+use relmo::mocap::load::{load_amc, load_skeleton, Source};
+use relmo::mocap::{bvh, io, Motion, StandardTrajectories};
 
 /// Where the corpus is.
 #[derive(Debug, clap::Args)]
@@ -35,18 +18,6 @@ pub struct CorpusArgs {
     /// Repetitions over the whole corpus (the best pass is reported).
     #[arg(long, default_value_t = 5)]
     pub repeat: usize,
-}
-
-/// Runs a benchmark.
-pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
-    match cmd {
-        BenchCommand::Parse(a) => bench_parse(a),
-        BenchCommand::Features(a) => bench_features(a),
-        BenchCommand::Templates(a) => super::templates::run_bench(a),
-        BenchCommand::Index(a) => super::bench_index::bench_index(a),
-        BenchCommand::Http(a) => super::bench_http::run(a),
-        BenchCommand::Corpus(c) => super::bench_corpus::run(c),
-    }
 }
 
 /// One corpus file: (motion path, skeleton path, format).
@@ -107,7 +78,7 @@ impl Loaded {
         };
         Ok(match &self.skel {
             Some((sb, sn)) => {
-                let limits = crate::mocap::Limits::default();
+                let limits = relmo::mocap::Limits::default();
                 let skel = load_skeleton(
                     Source {
                         name: sn,
@@ -122,7 +93,8 @@ impl Loaded {
     }
 }
 
-fn bench_parse(a: &CorpusArgs) -> anyhow::Result<()> {
+/// Runs `relmo-bench parse`.
+pub(crate) fn parse(a: &CorpusArgs) -> anyhow::Result<()> {
     let files = corpus_files(&a.data)?;
     for fmt in ["amc", "bvh"] {
         let inputs = Loaded::read_all(&files, Some(fmt))?;
@@ -177,10 +149,10 @@ fn best_of(repeat: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::
 /// Plug-in Gait map (gaps filled) on a synthetic 120 Hz file of the 39
 /// full-body markers, 100 000 frames, float and integer.
 fn bench_c3d(a: &CorpusArgs) -> anyhow::Result<()> {
-    use crate::mocap::c3d::write::{write_c3d, WriteOptions};
-    use crate::mocap::c3d::{parse_c3d, MarkerMotion};
-    use crate::mocap::load::{load_c3d, C3dOptions, LoadOptions};
-    use crate::mocap::MarkerMap;
+    use relmo::mocap::c3d::write::{write_c3d, WriteOptions};
+    use relmo::mocap::c3d::{parse_c3d, MarkerMotion};
+    use relmo::mocap::load::{load_c3d, C3dOptions, LoadOptions};
+    use relmo::mocap::MarkerMap;
     let mut paths: Vec<PathBuf> = match std::fs::read_dir(a.data.join("c3d")) {
         Ok(d) => d.filter_map(|e| Some(e.ok()?.path())).collect(),
         Err(_) => Vec::new(),
@@ -243,7 +215,7 @@ fn bench_c3d(a: &CorpusArgs) -> anyhow::Result<()> {
         ),
     ] {
         let bytes = write_c3d(&m, &o);
-        let src = crate::mocap::Source {
+        let src = relmo::mocap::Source {
             name: "synthetic.c3d",
             bytes: &bytes,
         };
@@ -267,18 +239,18 @@ fn bench_c3d(a: &CorpusArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bench_features(a: &CorpusArgs) -> anyhow::Result<()> {
-    use crate::features::FeatureSet;
-    use crate::mocap::load::standard_trajectories;
+/// Runs `relmo-bench features`.
+pub(crate) fn features(a: &CorpusArgs) -> anyhow::Result<()> {
+    use relmo::mocap::load::standard_trajectories;
     let inputs = Loaded::read_all(&corpus_files(&a.data)?, None)?;
-    let load_all = || -> anyhow::Result<Vec<crate::mocap::StandardTrajectories>> {
+    let load_all = || -> anyhow::Result<Vec<StandardTrajectories>> {
         inputs
             .iter()
             .map(|l| Ok(standard_trajectories(&l.motion()?, None)?))
             .collect()
     };
     let motions = load_all()?;
-    let (frames, fps) = super::features::bench(&motions, a.repeat);
+    let (frames, fps) = bench(&motions, a.repeat);
     outln!(
         "features: {} motions, {frames} frames | 39 features on trajectories: {fps:.0} frames/s per core",
         motions.len()
@@ -299,4 +271,25 @@ fn bench_features(a: &CorpusArgs) -> anyhow::Result<()> {
         frames as f64 / best
     );
     Ok(())
+}
+
+/// Throughput of the standard 39 features on trajectories, single thread
+/// (so per core): computes [`FeatureSet::compute`] on every motion, `repeat`
+/// times, and returns the best pass as (total frames, frames per second).
+/// For `relmo-bench features`.
+fn bench(motions: &[StandardTrajectories], repeat: usize) -> (usize, f64) {
+    let set = FeatureSet::standard();
+    let frames: usize = motions.iter().map(|m| m.n_frames()).sum();
+    let mut best = f64::INFINITY;
+    let mut checksum = 0u64;
+    for _ in 0..repeat.max(1) {
+        let start = Instant::now();
+        for m in motions {
+            let f = set.compute(m);
+            checksum = checksum.wrapping_add(f.iter().fold(0u64, |a, r| a ^ r));
+        }
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(checksum);
+    (frames, frames as f64 / best)
 }

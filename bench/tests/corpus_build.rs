@@ -1,4 +1,4 @@
-//! `relmo bench corpus build` on the repo's own stick fixture (AMC + ASF, and
+//! `relmo-bench corpus build` on the repo's own stick fixture (AMC + ASF, and
 //! the same motion written as BVH): the manifest lists files that the
 //! readers parse with the frames it says, every file has its own SHA-256,
 //! the corpus is as long as asked, and the same seed gives the same bytes.
@@ -11,7 +11,7 @@ use relmo::mocap::{io, LoadOptions};
 use sha2::{Digest, Sha256};
 
 fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures")
 }
 
 /// A source corpus: the stick as AMC (label walk) and as BVH (label kickLFront1Reps).
@@ -48,8 +48,8 @@ fn source(dir: &Path) -> f64 {
 }
 
 fn build(data: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_relmo"))
-        .args(["bench", "corpus", "build", "--data"])
+    Command::new(env!("CARGO_BIN_EXE_relmo-bench"))
+        .args(["corpus", "build", "--data"])
         .arg(data)
         .arg("--out")
         .arg(out)

@@ -1,6 +1,6 @@
-//! The keyframe part of `relmo bench templates`: MT retrieval with keyframe
+//! The keyframe part of `relmo-bench templates`: MT retrieval with keyframe
 //! pre-selection through the index (algorithms.md §7.6,
-//! [`crate::templates::keyframes`]) next to the full subsequence DTW, on the
+//! [`relmo::templates::keyframes`]) next to the full subsequence DTW, on the
 //! same database in the same run: the fraction of DP cells computed, the
 //! time, the full DP's hits kept, and — leave one actor out — the relevant
 //! clips found by each.
@@ -10,10 +10,10 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::index::MotionIndex;
-use crate::templates::eval::Clip;
-use crate::templates::keyframes::{retrieve_keyframes, KeyframeHit, KeyframeParams};
-use crate::templates::{
+use relmo::index::MotionIndex;
+use relmo::templates::eval::Clip;
+use relmo::templates::keyframes::{retrieve_keyframes, KeyframeHit, KeyframeParams};
+use relmo::templates::{
     learn_template, retrieve, HitParams, LearnOptions, Matcher, MotionTemplate, RetrievalHit,
     DEFAULT_DELTA,
 };
@@ -79,7 +79,7 @@ impl Comparison {
 fn compare(
     templates: &[(MotionTemplate, Matcher)],
     docs: &[&[u64]],
-    searcher: &crate::index::Searcher,
+    searcher: &relmo::index::Searcher,
     params: &HitParams,
     kp: &KeyframeParams,
 ) -> Comparison {

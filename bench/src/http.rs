@@ -1,4 +1,4 @@
-//! `relmo bench http`: queries/s and latency over HTTP on loopback with 1, 8
+//! `relmo-bench http`: queries/s and latency over HTTP on loopback with 1, 8
 //! and 64 concurrent keep-alive clients, next to `/healthz` in the same run.
 //!
 //! The server runs in this process on 127.0.0.1:0 with a temporary store
@@ -12,10 +12,10 @@ use anyhow::Context;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-use crate::config::Config;
-use crate::engine::{Engine, NamedFile, Upload};
+use relmo::config::Config;
+use relmo::engine::{Engine, NamedFile, Upload};
 
-/// Options of `relmo bench http`.
+/// Options of `relmo-bench http`.
 #[derive(Debug, clap::Args)]
 pub struct BenchHttpArgs {
     /// Corpus folder with a `labels.csv`, e.g. ../shared/data.
@@ -59,14 +59,14 @@ async fn request(s: &mut TcpStream, req: &[u8], buf: &mut Vec<u8>) -> anyhow::Re
     Ok(status)
 }
 
-pub(super) struct Run {
-    pub(super) requests: usize,
-    pub(super) per_s: f64,
-    pub(super) p50_ms: f64,
-    pub(super) p99_ms: f64,
+pub(crate) struct Run {
+    pub(crate) requests: usize,
+    pub(crate) per_s: f64,
+    pub(crate) p50_ms: f64,
+    pub(crate) p99_ms: f64,
 }
 
-pub(super) async fn measure(
+pub(crate) async fn measure(
     addr: std::net::SocketAddr,
     req: Vec<u8>,
     clients: usize,
@@ -121,7 +121,7 @@ pub fn run(a: &BenchHttpArgs) -> anyhow::Result<()> {
     let result = rt.block_on(async {
         let engine = Engine::open(cfg)?;
         // The corpus: HDM05 clips per actor (with their ASF), and every BVH.
-        let rows = super::bench::corpus_files(&a.data)?;
+        let rows = crate::parse::corpus_files(&a.data)?;
         let mut by_skel: std::collections::BTreeMap<Option<PathBuf>, Vec<PathBuf>> = Default::default();
         for (m, s, _) in rows {
             by_skel.entry(s).or_default().push(m);
@@ -138,7 +138,7 @@ pub fn run(a: &BenchHttpArgs) -> anyhow::Result<()> {
             let task = engine.ingest(up).await?;
             loop {
                 let t = engine.tasks().get(&task.id)?;
-                if matches!(t.state, crate::engine::TaskState::Succeeded | crate::engine::TaskState::Failed) {
+                if matches!(t.state, relmo::engine::TaskState::Succeeded | relmo::engine::TaskState::Failed) {
                     break;
                 }
                 tokio::time::sleep(Duration::from_millis(10)).await;
@@ -148,7 +148,7 @@ pub fn run(a: &BenchHttpArgs) -> anyhow::Result<()> {
         let example = motions.iter().find(|m| m.name.contains("kickLFront")).or(motions.first()).context("no motions")?.clone();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
-        let app = crate::http::app(engine.clone());
+        let app = relmo::http::app(engine.clone());
         tokio::spawn(async move { axum::serve(listener, app).await });
         let health = format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\n\r\n").into_bytes();
         let body = serde_json::json!({
