@@ -99,7 +99,7 @@ enum PartHits {
     Adaptive(Vec<SubIndexHit>),
 }
 
-/// A query snapshot of a [`MotionIndex`].
+/// A query snapshot of a [`MotionIndex`](crate::index::MotionIndex).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Searcher {
     pub(in crate::index) layout: Vec<BitProjection>,
@@ -108,7 +108,7 @@ pub struct Searcher {
 }
 
 impl Searcher {
-    /// This snapshot with `delta` applied: equal to [`MotionIndex::searcher`]
+    /// This snapshot with `delta` applied: equal to [`MotionIndex::searcher`](crate::index::MotionIndex::searcher)
     /// of the changed index, built from this one by
     /// [`SubIndexSearcher::updated`] (the sub-indices in parallel). `None`
     /// when the delta does not apply to it (another layout; the index was
