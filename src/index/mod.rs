@@ -16,7 +16,7 @@
 //! * [`Searcher`] / [`SubIndexSearcher`] (`searcher`): immutable query
 //!   snapshots with the hit algorithms: [`SubIndexSearcher::exact`]
 //!   (Eq. (1.7)), [`SubIndexSearcher::fuzzy`], [`SubIndexSearcher::adaptive`]
-//!   (§6.4), [`SubIndexSearcher::mismatch`] (§6.5), each under a [`Plan`]:
+//!   (§6.4), [`SubIndexSearcher::mismatch`] (§6.5), each under a [`QueryPlan`]:
 //!   the lists, pair lists for exact queries, or bit columns (`bitmaps`)
 //!   for broad ones — chosen by a cost model, identical hits.
 //!   [`Searcher::matches`] answers a query over several sub-indices as a
@@ -28,6 +28,8 @@
 //! * [`rank`]: segment-length score and DTW re-ranking (§6.7).
 //! * [`scan`]: the same hit sets by linear scans (tests' oracle, benchmark
 //!   baseline).
+//! * [`combine_and`] (`combine`): several parts' hits AND-combined on frame
+//!   intervals; the rank key and the selection of the best.
 //!
 //! ```
 //! use relmo::features::{FeatureMatrix, MirrorPermutation};
@@ -53,24 +55,25 @@
 
 mod bitmaps;
 mod codec;
+mod combine;
 mod error;
-mod lists;
-mod motion_index;
 mod query;
 pub mod rank;
 pub mod scan;
 mod searcher;
+mod writer;
 
 pub use codec::{FORMAT_VERSION, OLDEST_SUPPORTED_VERSION};
+pub use combine::combine_and;
 pub use error::{IndexError, QueryError};
-pub use lists::{DocSegments, InvertedIndex};
-pub use motion_index::{
-    combine_and, DocInfo, Hit, IndexDelta, MotionIndex, Searcher, SegmentRange, MAX_SUB_INDICES,
-};
 pub use query::{
     BodyPart, CodeSet, DtwRerank, FeatureMask, FuzzyQuery, Mode, PartialVector, Query, QueryPart,
 };
-pub use searcher::{DocSpan, Plan, SegmentHit, SubIndexSearcher, GAP};
+pub use searcher::{
+    DocSpan, IndexHit, QueryPlan, Searcher, SegmentRange, SubIndexHit, SubIndexSearcher, GAP,
+};
+pub use writer::lists::{DocSegments, InvertedIndex};
+pub use writer::{DocInfo, IndexDelta, MotionIndex, MAX_SUB_INDICES};
 
 /// A document id (assigned by [`MotionIndex`], stable across removals).
 pub type DocId = u32;

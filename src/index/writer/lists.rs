@@ -16,8 +16,8 @@ use std::collections::BTreeMap;
 
 use roaring::RoaringBitmap;
 
-use super::error::IndexError;
-use super::DocId;
+use crate::index::error::IndexError;
+use crate::index::DocId;
 use crate::segment::{segment_rows, BitProjection, Segment};
 
 /// One document's entry in a sub-index: its first global segment id and its
@@ -40,7 +40,7 @@ impl DocSegments {
 /// The inverted lists of one sub-index, documents added incrementally and
 /// removable. Only vectors that occur have a list (a `BTreeMap`, never 2^f
 /// allocated lists); each list is a [`RoaringBitmap`] of global segment ids.
-/// Queries run on an immutable [`SubIndexSearcher`](super::SubIndexSearcher)
+/// Queries run on an immutable [`SubIndexSearcher`](crate::index::SubIndexSearcher)
 /// built by [`InvertedIndex::searcher`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct InvertedIndex {
@@ -64,13 +64,13 @@ impl InvertedIndex {
     }
 
     /// The feature bits this sub-index segments on.
-    pub fn projection(&self) -> &BitProjection {
+    pub(crate) fn projection(&self) -> &BitProjection {
         &self.projection
     }
 
     /// Segments one document's 30 Hz feature rows and adds it
     /// ([`InvertedIndex::add_segments`]).
-    pub fn add_rows(&mut self, doc: DocId, rows_30hz: &[u64]) -> Result<(), IndexError> {
+    pub(crate) fn add_rows(&mut self, doc: DocId, rows_30hz: &[u64]) -> Result<(), IndexError> {
         self.add_segments(doc, segment_rows(rows_30hz, &self.projection))
     }
 
@@ -144,7 +144,7 @@ impl InvertedIndex {
     }
 
     /// Number of documents.
-    pub fn n_documents(&self) -> usize {
+    pub(crate) fn n_documents(&self) -> usize {
         self.docs.len()
     }
 
@@ -159,7 +159,7 @@ impl InvertedIndex {
     }
 
     /// One past the largest global segment id handed out (including gaps).
-    pub fn id_space(&self) -> u32 {
+    pub(crate) fn id_space(&self) -> u32 {
         self.next_base
     }
 
@@ -169,12 +169,12 @@ impl InvertedIndex {
     }
 
     /// All lists, by increasing code.
-    pub fn lists(&self) -> impl Iterator<Item = (u32, &RoaringBitmap)> + '_ {
+    pub(crate) fn lists(&self) -> impl Iterator<Item = (u32, &RoaringBitmap)> + '_ {
         self.lists.iter().map(|(&c, l)| (c, l))
     }
 
     /// A document's entry.
-    pub fn document(&self, doc: DocId) -> Option<&DocSegments> {
+    pub(crate) fn document(&self, doc: DocId) -> Option<&DocSegments> {
         self.docs.get(&doc)
     }
 
@@ -184,8 +184,8 @@ impl InvertedIndex {
     }
 
     /// An immutable query snapshot of the current state.
-    pub fn searcher(&self) -> super::SubIndexSearcher {
-        super::SubIndexSearcher::new(self)
+    pub fn searcher(&self) -> crate::index::SubIndexSearcher {
+        crate::index::SubIndexSearcher::new(self)
     }
 
     /// The document and segment index of a global segment id.
