@@ -5,6 +5,7 @@ pub mod cancel;
 pub mod cli;
 pub mod client;
 pub mod config;
+pub mod corpus;
 pub mod engine;
 pub mod features;
 pub mod http;

@@ -18,21 +18,18 @@ type Transform = Box<dyn Fn([f32; 3]) -> [f32; 3]>;
 /// The AMC and BVH motions of `labels.csv` whose path starts with `prefix`,
 /// loaded (AMC at the labelled rate), sorted by path.
 fn motions(data: &Path, prefix: &str) -> Vec<(String, StandardTrajectories)> {
-    let text = std::fs::read_to_string(data.join("labels.csv")).unwrap();
     let mut out = Vec::new();
-    for line in text.lines().skip(1) {
-        let c: Vec<&str> = line.split(',').collect();
-        if c.len() < 4 || !c[0].starts_with(prefix) || !(c[1] == "amc" || c[1] == "bvh") {
+    for row in relmo::corpus::read(&data.join("labels.csv")).unwrap() {
+        if !row.rel.starts_with(prefix) || !row.is_skeletal_motion() {
             continue;
         }
-        let mut opts = relmo::mocap::LoadOptions::default();
-        let skeleton = (c[1] == "amc").then(|| {
-            opts.fps = c[3].parse().ok();
-            data.join(c[2])
-        });
-        let m = relmo::mocap::io::load_standard_with(&data.join(c[0]), skeleton.as_deref(), &opts)
-            .unwrap_or_else(|e| panic!("{}: {e}", c[0]));
-        out.push((c[0].to_string(), m));
+        let m = relmo::mocap::io::load_standard_with(
+            &row.path,
+            row.skeleton.as_deref(),
+            &row.load_options(),
+        )
+        .unwrap_or_else(|e| panic!("{}: {e}", row.rel));
+        out.push((row.rel, m));
     }
     out.sort_by(|a, b| a.0.cmp(&b.0));
     assert!(!out.is_empty(), "no motion under {prefix}");

@@ -240,25 +240,6 @@ fn raw_values_match_the_golden_raw_csv() {
     );
 }
 
-/// One labelled motion of `labels.csv`: (path, format, skeleton, fps).
-fn labels(data: &Path) -> Vec<(String, String, String, Option<f64>)> {
-    let text = std::fs::read_to_string(data.join("labels.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .filter_map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            (c.len() >= 4).then(|| {
-                (
-                    c[0].to_string(),
-                    c[1].to_string(),
-                    c[2].to_string(),
-                    c[3].parse().ok(),
-                )
-            })
-        })
-        .collect()
-}
-
 fn golden_feature_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {
         let p = entry.unwrap().path();
@@ -273,18 +254,12 @@ fn golden_feature_files(dir: &Path, out: &mut Vec<PathBuf>) {
 /// Loads a corpus motion the way `relmo features` does; AMC at the rate of
 /// `labels.csv` (120 Hz, the backflip 60 Hz), BVH at its own `Frame Time`.
 fn load_corpus_motion(data: &Path, rel: &str) -> StandardTrajectories {
-    let entry = labels(data)
+    let row = relmo::corpus::read(&data.join("labels.csv"))
+        .unwrap()
         .into_iter()
-        .find(|l| l.0 == rel)
+        .find(|r| r.rel == rel)
         .unwrap_or_else(|| panic!("{rel} not in labels.csv"));
-    let mut opts = relmo::mocap::LoadOptions::default();
-    let skeleton = if entry.1 == "amc" {
-        opts.fps = entry.3;
-        Some(data.join(&entry.2))
-    } else {
-        None
-    };
-    relmo::mocap::io::load_standard_with(&data.join(rel), skeleton.as_deref(), &opts)
+    relmo::mocap::io::load_standard_with(&row.path, row.skeleton.as_deref(), &row.load_options())
         .unwrap_or_else(|e| panic!("{rel}: {e}"))
 }
 

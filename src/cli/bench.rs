@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::mocap::load::{load_amc, load_skeleton, Source};
-use crate::mocap::{bvh, io, Motion};
+use crate::mocap::load::Source;
+use crate::mocap::{io, Motion};
 
 /// Benchmarks.
 #[derive(Debug, clap::Subcommand)]
@@ -105,20 +105,12 @@ impl Loaded {
             name: &self.name,
             bytes: &self.bytes,
         };
-        Ok(match &self.skel {
-            Some((sb, sn)) => {
-                let limits = crate::mocap::Limits::default();
-                let skel = load_skeleton(
-                    Source {
-                        name: sn,
-                        bytes: sb,
-                    },
-                    &limits,
-                )?;
-                load_amc(src, skel.value, Vec::new(), &limits)?.value
-            }
-            None => bvh::parse_bvh(&self.bytes, &self.name, None)?.value,
-        })
+        let skel = self.skel.as_ref().map(|(sb, sn)| Source {
+            name: sn,
+            bytes: sb,
+        });
+        let loaded = crate::mocap::load(src, skel.into(), &Default::default())?;
+        Ok(loaded.into_motion().expect("AMC or BVH"))
     }
 }
 

@@ -24,6 +24,7 @@ use rayon::prelude::*;
 use crate::features::{FeatureMatrix, FeatureSet};
 use crate::index::{FeatureMask, Mode, MotionIndex, Query};
 use crate::mocap::io::load_standard;
+use crate::mocap::Format;
 
 /// `relmo index …`.
 #[derive(Debug, clap::Subcommand)]
@@ -48,9 +49,10 @@ pub struct BuildArgs {
     /// C3D files: longest marker gap filled by linear interpolation, seconds.
     #[arg(long, default_value_t = 0.1)]
     pub max_gap: f64,
-    /// Motion files (.amc, .bvh, .c3d) and/or manifest CSVs with columns
-    /// path,skeleton (paths relative to the manifest; an empty skeleton for
-    /// BVH; C3D rows are skipped).
+    /// Motion files (.amc, .bvh, .c3d) and/or manifest CSVs: rows
+    /// path,skeleton, or a header naming path and any of skeleton, fps,
+    /// format (paths relative to the manifest; an empty skeleton for BVH;
+    /// AMC rows at their fps; C3D rows are skipped).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
 }
@@ -133,8 +135,17 @@ struct DocumentRow {
     frames: u32,
 }
 
-/// The motion files to index: (motion, skeleton).
-fn expand_inputs(a: &BuildArgs) -> anyhow::Result<Vec<(PathBuf, Option<PathBuf>)>> {
+/// A motion file to index.
+struct Input {
+    path: PathBuf,
+    /// Its ASF (AMC).
+    skeleton: Option<PathBuf>,
+    /// The frame rate to read it at (a manifest's `fps` of an AMC row).
+    fps: Option<f64>,
+}
+
+/// The motion files to index.
+fn expand_inputs(a: &BuildArgs) -> anyhow::Result<Vec<Input>> {
     let mut out = Vec::new();
     for f in &a.files {
         let ext = f
@@ -150,9 +161,17 @@ fn expand_inputs(a: &BuildArgs) -> anyhow::Result<Vec<(PathBuf, Option<PathBuf>)
                         f.display()
                     );
                 };
-                out.push((f.clone(), Some(s.clone())));
+                out.push(Input {
+                    path: f.clone(),
+                    skeleton: Some(s.clone()),
+                    fps: None,
+                });
             }
-            _ => out.push((f.clone(), None)),
+            _ => out.push(Input {
+                path: f.clone(),
+                skeleton: None,
+                fps: None,
+            }),
         }
     }
     if out.is_empty() {
@@ -161,79 +180,51 @@ fn expand_inputs(a: &BuildArgs) -> anyhow::Result<Vec<(PathBuf, Option<PathBuf>)
     Ok(out)
 }
 
-/// A manifest: a header naming `path` and `skeleton` columns (any order, more
-/// columns allowed, so `labels.csv` of the shared corpus works), or no header
-/// and the columns path,skeleton. Rows of .asf/.c3d files are skipped.
-fn read_manifest(path: &Path) -> anyhow::Result<Vec<(PathBuf, Option<PathBuf>)>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading manifest {}", path.display()))?;
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty()).peekable();
-    let (mut pi, mut si) = (0, 1);
-    if let Some(h) = lines.peek() {
-        let cols: Vec<String> = h
-            .split(',')
-            .map(|c| c.trim().to_ascii_lowercase())
-            .collect();
-        if let Some(p) = cols.iter().position(|c| c == "path") {
-            pi = p;
-            si = cols
-                .iter()
-                .position(|c| c == "skeleton")
-                .unwrap_or(usize::MAX);
-            lines.next();
-        }
-    }
-    let mut out = Vec::new();
-    for (n, line) in lines.enumerate() {
-        let cols: Vec<&str> = line.split(',').map(str::trim).collect();
-        let Some(p) = cols.get(pi).filter(|p| !p.is_empty()) else {
-            bail!(
-                "{}: row {}: no path in column {}",
-                path.display(),
-                n + 2,
-                pi + 1
-            );
-        };
-        let lower = p.to_ascii_lowercase();
-        if lower.ends_with(".asf") || lower.ends_with(".c3d") {
-            continue;
-        }
-        let skel = cols
-            .get(si)
-            .filter(|s| !s.is_empty() && *s != p)
-            .map(|s| dir.join(s));
-        out.push((dir.join(p), skel));
-    }
-    Ok(out)
+/// The motion rows of a manifest ([`crate::corpus`]: `path,skeleton`
+/// rows, or a header naming `path` and any of `skeleton`, `fps`, `format`,
+/// so `labels.csv` of the shared corpus works), AMC rows at their `fps`.
+/// Rows of .asf and .c3d files are skipped.
+fn read_manifest(path: &Path) -> anyhow::Result<Vec<Input>> {
+    Ok(crate::corpus::read(path)?
+        .into_iter()
+        .filter(|r| !matches!(r.format, Some(Format::Asf | Format::C3d)))
+        .map(|r| Input {
+            fps: r.fps_override(),
+            path: r.path,
+            skeleton: r.skeleton,
+        })
+        .collect())
 }
 
 fn build(a: &BuildArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let inputs = expand_inputs(a)?;
     let set = FeatureSet::standard();
-    let c3d = crate::mocap::C3dOptions {
-        marker_map: a
-            .marker_map
-            .as_deref()
-            .map(crate::mocap::io::read_marker_map)
-            .transpose()?,
-        max_gap_s: a.max_gap,
+    let opts = crate::mocap::LoadOptions {
+        c3d: crate::mocap::C3dOptions {
+            marker_map: a
+                .marker_map
+                .as_deref()
+                .map(crate::mocap::io::read_marker_map)
+                .transpose()?,
+            max_gap_s: a.max_gap,
+        },
+        ..Default::default()
     };
     // Files parsed and frames computed, on stderr when it is a terminal.
     let pb = super::progress::bar(inputs.len() as u64, "index");
     let frames = std::sync::atomic::AtomicUsize::new(0);
     let computed: Vec<anyhow::Result<FeatureMatrix>> = inputs
         .par_iter()
-        .map(|(m, s)| {
-            let is_c3d = m.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"));
-            let f = if is_c3d {
-                crate::mocap::io::load_c3d_file(m, &Default::default(), &c3d)
-                    .map(|p| set.compute_marker_joints(&p.value))
-            } else {
-                load_standard(m, s.as_deref(), None).map(|st| set.compute(&st))
-            }
-            .with_context(|| format!("loading {}", m.display()))?;
+        .map(|input| {
+            let opts = crate::mocap::LoadOptions {
+                fps: input.fps,
+                ..opts.clone()
+            };
+            let m = &input.path;
+            let f = crate::mocap::io::load_path(m, input.skeleton.as_deref(), &opts)
+                .map(|l| set.compute_loaded(&l))
+                .with_context(|| format!("loading {}", m.display()))?;
             let n =
                 f.n_frames() + frames.fetch_add(f.n_frames(), std::sync::atomic::Ordering::Relaxed);
             pb.set_message(format!("files, {n} frames"));
@@ -244,14 +235,14 @@ fn build(a: &BuildArgs) -> anyhow::Result<()> {
     pb.finish_and_clear();
     let mut index = MotionIndex::standard();
     let mut rows = Vec::new();
-    for ((m, s), f) in inputs.iter().zip(computed) {
+    for (input, f) in inputs.iter().zip(computed) {
         let f = f?;
-        let name = m.display().to_string();
+        let name = input.path.display().to_string();
         let id = index.add_motion(&name, &f)?;
         rows.push(DocumentRow {
             id,
             path: name,
-            skeleton: s.as_ref().map(|s| s.display().to_string()),
+            skeleton: input.skeleton.as_ref().map(|s| s.display().to_string()),
             fps: f.fps(),
             frames: f.n_frames() as u32,
         });
@@ -353,4 +344,44 @@ pub fn run_query(a: &QueryArgs) -> anyhow::Result<()> {
         serde_json::json!({"hits": shown, "n_hits": n_hits, "took_us": took_us})
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A manifest's `fps` is the rate of its AMC rows (issue 20: this reader
+    /// used to ignore the column, so the stick motion was indexed at the
+    /// AMC default 120 Hz).
+    #[test]
+    fn a_manifest_fps_column_sets_the_rate_of_its_amc_rows() {
+        let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+        let dir = tempfile::tempdir().unwrap();
+        let manifest = dir.path().join("labels.csv");
+        std::fs::write(
+            &manifest,
+            format!(
+                "path,format,skeleton,fps\n{0}/stick.amc,amc,{0}/stick.asf,60\n",
+                fixtures.display()
+            ),
+        )
+        .unwrap();
+        let out = dir.path().join("index");
+        build(&BuildArgs {
+            out: out.clone(),
+            skeleton: None,
+            marker_map: None,
+            max_gap: 0.1,
+            files: vec![manifest],
+        })
+        .unwrap();
+        let docs: Vec<DocumentRow> =
+            serde_json::from_slice(&std::fs::read(out.join("documents.json")).unwrap()).unwrap();
+        assert_eq!(docs.len(), 1);
+        assert_eq!(docs[0].fps, 60.0);
+        assert_eq!(
+            docs[0].skeleton.as_deref(),
+            Some(fixtures.join("stick.asf").display().to_string().as_str())
+        );
+    }
 }

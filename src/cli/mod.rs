@@ -168,44 +168,6 @@ impl MotionInput {
                     })?,
             }),
         };
-        Ok(relmo_mocap::LoadOptions {
-            fps: self.fps,
-            metres_per_unit,
-            joint_map,
-            limits: Default::default(),
-        })
-    }
-
-    /// Whether the motion file is C3D (by its extension or first bytes).
-    pub fn is_c3d(&self) -> anyhow::Result<bool> {
-        use std::io::Read;
-        if self
-            .motion
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("c3d"))
-        {
-            return Ok(true);
-        }
-        let mut head = Vec::with_capacity(512);
-        std::fs::File::open(&self.motion)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", self.motion.display()))?
-            .take(512)
-            .read_to_end(&mut head)?;
-        Ok(head.len() == 512 && relmo_mocap::c3d::is_c3d(&head))
-    }
-
-    /// The standard joints of the motion (skeleton files through forward
-    /// kinematics and the joint map, C3D through the marker map, with a
-    /// summary of gaps on stderr), printing warnings to stderr.
-    pub fn load_standard(&self) -> anyhow::Result<relmo_mocap::StandardTrajectories> {
-        if !self.is_c3d()? {
-            let (motion, opts) = self.load()?;
-            return Ok(relmo_mocap::load::standard_trajectories(
-                &motion,
-                opts.joint_map.as_ref(),
-            )?);
-        }
-        let opts = self.options()?;
         let c3d = relmo_mocap::C3dOptions {
             marker_map: self
                 .marker_map
@@ -214,30 +176,41 @@ impl MotionInput {
                 .transpose()?,
             max_gap_s: self.max_gap,
         };
-        let parsed = relmo_mocap::io::load_c3d_file(&self.motion, &opts, &c3d)?;
-        for w in &parsed.warnings {
-            eprintln!("{w}");
-        }
-        let j = parsed.value;
-        eprintln!(
-            "{}: marker map {}, {} marker samples filled, {} of {} joint samples unknown",
-            self.motion.display(),
-            j.map,
-            j.filled,
-            j.n_unknown(),
-            j.known.len()
-        );
-        Ok(j.trajectories)
+        Ok(relmo_mocap::LoadOptions {
+            fps: self.fps,
+            metres_per_unit,
+            joint_map,
+            c3d,
+            ..Default::default()
+        })
     }
 
-    /// Reads the motion, printing the parser's warnings to stderr.
-    pub fn load(&self) -> anyhow::Result<(relmo_mocap::Motion, relmo_mocap::LoadOptions)> {
+    /// Reads the motion ([`relmo_mocap::load()`]: skeleton files through
+    /// forward kinematics and the joint map, C3D through the marker map),
+    /// printing the readers' warnings, and for C3D a summary of its gaps, to
+    /// stderr.
+    pub fn load(&self) -> anyhow::Result<relmo_mocap::Loaded> {
         let opts = self.options()?;
-        let parsed = relmo_mocap::io::load_files(&self.motion, self.skeleton.as_deref(), &opts)?;
-        for w in &parsed.warnings {
+        let loaded = relmo_mocap::io::load_path(&self.motion, self.skeleton.as_deref(), &opts)?;
+        for w in &loaded.warnings {
             eprintln!("{w}");
         }
-        Ok((parsed.value, opts))
+        if let Some(j) = loaded.markers() {
+            eprintln!(
+                "{}: marker map {}, {} marker samples filled, {} of {} joint samples unknown",
+                self.motion.display(),
+                j.map,
+                j.filled,
+                j.n_unknown(),
+                j.known.len()
+            );
+        }
+        Ok(loaded)
+    }
+
+    /// The standard joints of the motion ([`MotionInput::load`]).
+    pub fn load_standard(&self) -> anyhow::Result<relmo_mocap::StandardTrajectories> {
+        Ok(self.load()?.into_standard())
     }
 }
 

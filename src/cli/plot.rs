@@ -15,7 +15,6 @@ use serde_json::Value;
 
 use super::MotionInput;
 use crate::features::FeatureSet;
-use crate::mocap::load::standard_trajectories;
 use crate::render::{self, CurveChart, Format, TimelineHit, TimelineRow};
 use crate::templates::annotate::annotate;
 use crate::templates::{HitParams, Matcher, MotionTemplate, DEFAULT_DELTA, TEMPLATE_FPS};
@@ -170,10 +169,8 @@ fn plot_features(a: &FeaturesArgs) -> anyhow::Result<()> {
         "30" => true,
         other => bail!("--rate {other}: expected native or 30"),
     };
-    let (motion, opts) = a.input.load()?;
-    let traj = standard_trajectories(&motion, opts.joint_map.as_ref())?;
     let set = FeatureSet::standard();
-    let m = set.compute(&traj);
+    let m = set.compute_loaded(&a.input.load()?);
     let n = m.n_frames();
     if n == 0 {
         bail!("{}: the motion has no frames", a.input.motion.display());
@@ -235,10 +232,8 @@ fn plot_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
         .iter()
         .map(|t| Matcher::new(&t.quantize(a.delta)))
         .collect();
-    let (motion, opts) = a.input.load()?;
-    let traj = standard_trajectories(&motion, opts.joint_map.as_ref())?;
     let f = FeatureSet::standard()
-        .compute(&traj)
+        .compute_loaded(&a.input.load()?)
         .decimate_to(TEMPLATE_FPS);
     let ann = annotate(&ms, f.rows(), f.fps(), &HitParams::with_tau(a.tau));
     let chart = CurveChart::from_annotation(&ann, a.tau);

@@ -18,11 +18,16 @@ pub struct PositionsArgs {
 /// Prints `{"fps": f, "joints": [names], "positions": [[[x, y, z] per joint] per frame]}` (metres).
 pub fn run(args: &PositionsArgs) -> anyhow::Result<()> {
     let tr = if args.all {
-        if args.input.is_c3d()? {
+        let loaded = args.input.load()?;
+        let Some(motion) = loaded.motion() else {
             anyhow::bail!("--all lists a skeleton's joints; a C3D file has markers only");
-        }
-        let (motion, opts) = args.input.load()?;
-        all_trajectories(&motion, opts.joint_map.as_ref())?
+        };
+        let opts = args.input.options()?;
+        let map = match loaded.format {
+            crate::mocap::Format::Bvh => opts.joint_map.as_ref(),
+            _ => None,
+        };
+        all_trajectories(motion, map)?
     } else {
         args.input.load_standard()?.into_trajectories()
     };

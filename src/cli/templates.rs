@@ -28,9 +28,10 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::MotionInput;
+use crate::corpus::CorpusRow;
 use crate::features::{FeatureMatrix, FeatureSet};
-use crate::mocap::io::load_files;
-use crate::mocap::load::{standard_trajectories, LoadOptions};
+use crate::mocap::io::load_path;
+use crate::mocap::load::LoadOptions;
 use crate::templates::annotate::{
     annotate_classes, classify, open_set_label, retrieve, Competition, NativeFrames,
 };
@@ -211,11 +212,10 @@ pub struct BenchTemplatesArgs {
 }
 
 /// The 30 Hz feature matrix of a loaded motion.
-fn features_30(motion: &crate::mocap::Motion, opts: &LoadOptions) -> anyhow::Result<FeatureMatrix> {
-    let traj = standard_trajectories(motion, opts.joint_map.as_ref())?;
-    Ok(FeatureSet::standard()
-        .compute(&traj)
-        .decimate_to(TEMPLATE_FPS))
+fn features_30(loaded: &crate::mocap::Loaded) -> FeatureMatrix {
+    FeatureSet::standard()
+        .compute_loaded(loaded)
+        .decimate_to(TEMPLATE_FPS)
 }
 
 fn load_features(
@@ -227,26 +227,8 @@ fn load_features(
         fps,
         ..LoadOptions::default()
     };
-    let m = load_files(path, skeleton, &opts).with_context(|| path.display().to_string())?;
-    features_30(&m.value, &opts).with_context(|| path.display().to_string())
-}
-
-/// Rows of a `path,skeleton[,…]` manifest, paths resolved against its folder.
-fn read_manifest(path: &Path) -> anyhow::Result<Vec<Vec<String>>> {
-    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
-    Ok(text
-        .lines()
-        .filter(|l| !l.trim().is_empty() && !l.starts_with("path,") && !l.starts_with('#'))
-        .map(|l| l.split(',').map(|c| c.trim().to_string()).collect())
-        .collect())
-}
-
-fn resolve(base: &Path, p: &str) -> Option<PathBuf> {
-    (!p.is_empty()).then(|| base.join(p))
-}
-
-fn is_asf(p: &Path) -> bool {
-    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("asf"))
+    let m = load_path(path, skeleton, &opts).with_context(|| path.display().to_string())?;
+    Ok(features_30(&m))
 }
 
 /// Runs `relmo template …`.
@@ -266,44 +248,30 @@ struct ManifestClip {
     fps: Option<f64>,
 }
 
-/// The clips of a manifest: `path,skeleton` rows, or `labels.csv` rows
-/// (`path,format,skeleton,fps,frames,label,subject`; only AMC and BVH).
-/// The group of a clip is its `subject`, else its skeleton file, else the
-/// clip itself (a performer per file).
+/// The AMC and BVH clips of a manifest ([`crate::corpus`]: `path,skeleton`
+/// rows, or `labels.csv` rows). The group of a clip is its `subject`, else
+/// its skeleton file, else the clip itself (a performer per file).
 fn manifest_clips(m: &Path, skeleton: Option<&Path>) -> anyhow::Result<Vec<ManifestClip>> {
-    let base = m.parent().unwrap_or(Path::new("."));
     let mut out = Vec::new();
-    for row in read_manifest(m)? {
-        let labelled = row.len() >= 6;
-        if labelled && !(row[1] == "amc" || row[1] == "bvh") {
+    for r in crate::corpus::read(m)? {
+        if !r.is_skeletal_motion() {
             continue;
         }
-        let p = resolve(base, &row[0]).context("manifest row without a path")?;
-        // labels.csv rows have the skeleton in column 3; path,skeleton in column 2.
-        let skel = row
-            .iter()
-            .skip(1)
-            .map(|c| base.join(c))
-            .find(|c| is_asf(c))
+        let skel = r
+            .skeleton
+            .clone()
             .or_else(|| skeleton.map(Path::to_path_buf));
-        let label = labelled.then(|| row[5].clone()).filter(|l| !l.is_empty());
-        let group = row
-            .get(6)
-            .filter(|g| !g.is_empty())
-            .cloned()
+        let group = r
+            .subject
+            .clone()
             .or_else(|| skel.as_ref().map(|s| s.display().to_string()))
-            .unwrap_or_else(|| p.display().to_string());
-        let fps = if labelled && row[1] == "amc" {
-            row[3].parse().ok()
-        } else {
-            None
-        };
+            .unwrap_or_else(|| r.path.display().to_string());
         out.push(ManifestClip {
-            path: p,
+            fps: r.fps_override(),
+            path: r.path,
             skeleton: skel,
-            label,
+            label: r.label,
             group,
-            fps,
         });
     }
     Ok(out)
@@ -488,8 +456,7 @@ pub fn run_classify(a: &ClassifyArgs) -> anyhow::Result<()> {
         .as_deref()
         .context("--templates DIR is required")?;
     let (ms, taus) = matchers(dir, a.delta, a.tau)?;
-    let (motion, opts) = a.input.load()?;
-    let f = features_30(&motion, &opts)?;
+    let f = features_30(&a.input.load()?);
     let ranking = classify(&ms, f.rows());
     let tau_of = |l: &str| {
         ms.iter()
@@ -527,8 +494,8 @@ pub fn run_annotate(a: &AnnotateArgs) -> anyhow::Result<()> {
         .as_deref()
         .context("--templates DIR is required")?;
     let (ms, taus) = matchers(dir, a.delta, a.tau)?;
-    let (motion, opts) = a.input.load()?;
-    let f = features_30(&motion, &opts)?;
+    let motion = a.input.load()?;
+    let f = features_30(&motion);
     let comp = Competition::default();
     let ann = annotate_classes(
         &ms,
@@ -580,34 +547,28 @@ pub fn run_retrieve(a: &RetrieveArgs) -> anyhow::Result<()> {
     let (t, j) = read_template_json(&a.template)?;
     let tau = a.tau.unwrap_or_else(|| j.tau(a.delta));
     let m = Matcher::new(&t.quantize(a.delta));
-    let mut files: Vec<(PathBuf, Option<PathBuf>)> = Vec::new();
+    let mut files: Vec<(PathBuf, Option<PathBuf>, Option<f64>)> = Vec::new();
     if let Some(man) = &a.manifest {
-        let base = man.parent().unwrap_or(Path::new("."));
-        for row in read_manifest(man)? {
-            let fmt = row.get(1).map(String::as_str).unwrap_or("");
-            if fmt == "asf" || fmt == "c3d" {
-                continue;
-            }
-            let skel = row
-                .iter()
-                .skip(1)
-                .map(|c| base.join(c))
-                .find(|c| is_asf(c))
-                .or_else(|| a.skeleton.clone());
-            files.push((
-                resolve(base, &row[0]).context("manifest row without a path")?,
-                skel,
-            ));
-        }
+        files.extend(
+            manifest_clips(man, a.skeleton.as_deref())?
+                .into_iter()
+                .map(|c| (c.path, c.skeleton, c.fps)),
+        );
     }
-    files.extend(a.motions.iter().map(|p| (p.clone(), a.skeleton.clone())));
+    files.extend(
+        a.motions
+            .iter()
+            .map(|p| (p.clone(), a.skeleton.clone(), None)),
+    );
     let feats: Vec<(FeatureMatrix, NativeFrames)> = files
         .par_iter()
-        .map(|(p, s)| {
-            let opts = LoadOptions::default();
-            let mo = load_files(p, s.as_deref(), &opts).with_context(|| p.display().to_string())?;
-            let f = features_30(&mo.value, &opts).with_context(|| p.display().to_string())?;
-            Ok((f, NativeFrames::new(mo.value.fps(), mo.value.n_frames())))
+        .map(|(p, s, fps)| {
+            let opts = LoadOptions {
+                fps: *fps,
+                ..LoadOptions::default()
+            };
+            let mo = load_path(p, s.as_deref(), &opts).with_context(|| p.display().to_string())?;
+            Ok((features_30(&mo), NativeFrames::new(mo.fps(), mo.n_frames())))
         })
         .collect::<anyhow::Result<_>>()?;
     let docs: Vec<&[u64]> = feats.iter().map(|f| f.0.rows()).collect();
@@ -633,7 +594,7 @@ fn hdm05_actor(path: &str) -> Option<String> {
 /// The labelled HDM05 clips of a manifest (rows with a label whose file
 /// name starts with `HDM_<actor>_`), as 30 Hz features, grouped by actor.
 pub fn load_labelled_hdm05(manifest: &Path) -> anyhow::Result<Vec<Clip>> {
-    let clips = load_manifest_clips(manifest, &|r| hdm05_actor(&r[0]))?;
+    let clips = load_manifest_clips(manifest, &|r| hdm05_actor(&r.rel))?;
     if clips.is_empty() {
         bail!("{}: no labelled HDM_<actor>_ clips", manifest.display());
     }
@@ -645,8 +606,9 @@ pub fn load_labelled_hdm05(manifest: &Path) -> anyhow::Result<Vec<Clip>> {
 /// the manifest's `subject` column).
 pub fn load_none_of_these(manifest: &Path, classes: &[String]) -> anyhow::Result<Vec<Clip>> {
     load_manifest_clips(manifest, &|r| {
-        (hdm05_actor(&r[0]).is_none() && !classes.contains(&r[5]))
-            .then(|| r.get(6).cloned().unwrap_or_default())
+        let label = r.label.as_deref().unwrap_or_default();
+        (hdm05_actor(&r.rel).is_none() && !classes.iter().any(|c| c == label))
+            .then(|| r.subject.clone().unwrap_or_default())
     })
 }
 
@@ -654,19 +616,24 @@ pub fn load_none_of_these(manifest: &Path, classes: &[String]) -> anyhow::Result
 /// gives a group, as 30 Hz features.
 fn load_manifest_clips(
     manifest: &Path,
-    group: &dyn Fn(&[String]) -> Option<String>,
+    group: &dyn Fn(&CorpusRow) -> Option<String>,
 ) -> anyhow::Result<Vec<Clip>> {
-    let base = manifest.parent().unwrap_or(Path::new("."));
     type Row = (PathBuf, Option<PathBuf>, String, String, Option<f64>);
-    let rows: Vec<Row> = read_manifest(manifest)?
+    let rows: Vec<Row> = crate::corpus::read(manifest)?
         .into_iter()
         .filter_map(|r| {
-            if r.len() < 6 || r[5].is_empty() || !(r[1] == "amc" || r[1] == "bvh") {
+            if !r.is_skeletal_motion() {
                 return None;
             }
+            let label = r.label.clone()?;
             let g = group(&r)?;
-            let skel = (r[1] == "amc").then(|| base.join(&r[2]));
-            Some((base.join(&r[0]), skel, r[5].clone(), g, r[3].parse().ok()))
+            Some((
+                r.path.clone(),
+                r.skeleton.clone(),
+                label,
+                g,
+                r.fps_override(),
+            ))
         })
         .collect();
     if rows.is_empty() {

@@ -29,11 +29,8 @@ use super::tasks::{IngestSpec, ItemSpec};
 use super::{Engine, Error, TaskState, TaskView};
 use crate::features::FeatureMatrix;
 use crate::features::FeatureSet;
-use crate::mocap::load::{
-    load_amc, load_c3d, load_motion, load_skeleton, standard_trajectories, C3dOptions, Format,
-    LoadOptions, Source,
-};
-use crate::mocap::{resolve_standard, JointMap, MarkerJoints, MarkerMap, Motion, Skeleton};
+use crate::mocap::load::{load_skeleton, C3dOptions, Format, LoadOptions, Source};
+use crate::mocap::{JointMap, Loaded, MarkerMap, Skeleton, SkeletonSource};
 use crate::store::{
     now_s, sha256_hex, MotionRecord, NewMotion, Sidecar, SkeletonRecord, StoredFeatures,
 };
@@ -75,39 +72,22 @@ pub struct Upload {
     pub max_gap_s: Option<f64>,
 }
 
-/// What a parsed motion file gives: a skeleton's motion, or C3D markers
-/// already turned into the standard joints.
-enum Body {
-    Skeletal {
-        motion: Motion,
-        joint_map: Option<JointMap>,
-    },
-    Markers(MarkerJoints),
-}
-
 /// A motion file parsed and checked, ready to store.
 struct Item {
     rec: MotionRecord,
-    body: Body,
+    loaded: Loaded,
     key: String,
 }
 
 impl Item {
     /// Kinematics (or the marker map's joints) and the 39 features.
-    fn compute(self) -> Result<Computed, crate::mocap::Error> {
-        let features = match self.body {
-            Body::Skeletal { motion, joint_map } => {
-                let st = standard_trajectories(&motion, joint_map.as_ref())?;
-                drop(motion);
-                FeatureSet::standard().compute(&st)
-            }
-            Body::Markers(j) => FeatureSet::standard().compute_marker_joints(&j),
-        };
-        Ok(Computed {
+    fn compute(self) -> Computed {
+        let features = FeatureSet::standard().compute_loaded(&self.loaded);
+        Computed {
             rec: self.rec,
             key: self.key,
             features,
-        })
+        }
     }
 }
 
@@ -184,20 +164,6 @@ fn bad(code: &'static str, message: String) -> Error {
 }
 
 impl Engine {
-    fn load_options(
-        &self,
-        fps: Option<f64>,
-        unit: Option<f64>,
-        joint_map: Option<JointMap>,
-    ) -> LoadOptions {
-        LoadOptions {
-            fps,
-            metres_per_unit: unit,
-            joint_map,
-            limits: (&self.config.limits).into(),
-        }
-    }
-
     /// Checks the fields every file of an upload shares and parses the
     /// skeleton: uploaded (`skeleton` = its name and bytes) or stored.
     fn shared<'a>(
@@ -293,8 +259,9 @@ impl Engine {
         })
     }
 
-    /// Parses one motion file of an upload and checks that the features can
-    /// be computed from it (its skeleton has the standard joints).
+    /// Parses one motion file of an upload ([`crate::mocap::load()`], which
+    /// also checks that the features can be computed from it: its skeleton
+    /// has the standard joints, or a marker map fits its labels).
     fn parse_item(
         &self,
         sh: &Shared<'_>,
@@ -303,37 +270,41 @@ impl Engine {
         blob: &str,
     ) -> Result<Item, FileError> {
         let fname = base_name(file_name);
-        let src = Source {
-            name: &fname,
-            bytes,
+        let opts = LoadOptions {
+            format: None,
+            fps: sh.fps,
+            metres_per_unit: sh.unit,
+            joint_map: sh.joint_map.clone(),
+            limits: (&self.config.limits).into(),
+            c3d: C3dOptions {
+                marker_map: sh.marker_map.clone(),
+                max_gap_s: sh.max_gap_s,
+            },
         };
-        let err = |e: &crate::mocap::Error| FileError::from_mocap(&fname, e);
-        if Format::detect(&fname, bytes) == Some(Format::C3d) {
-            return self
-                .parse_c3d_item(sh, &fname, bytes, blob)
-                .map_err(|e| err(&e));
-        }
-        let opts = self.load_options(sh.fps, sh.unit, sh.joint_map.clone());
-        let parsed = match (Format::detect(&fname, bytes), &sh.skeleton) {
-            (Some(Format::Amc), Some((skel, _))) => {
-                load_amc(src, skel.clone(), Vec::new(), &opts.limits).map(|mut p| {
-                    if let Some(fps) = sh.fps {
-                        p.value.set_fps(fps);
-                    }
-                    p
-                })
-            }
-            (Some(Format::Amc), None) => Err(crate::mocap::Error::MissingSkeleton {
-                file: fname.clone(),
-            }),
-            _ => load_motion(src, None, &opts),
-        }
-        .map_err(|e| err(&e))?;
-        let is_amc = parsed.value.skeleton().format == crate::mocap::SkeletonFormat::Asf;
+        let skeleton = sh
+            .skeleton
+            .as_ref()
+            .map_or(SkeletonSource::None, |(s, _)| SkeletonSource::Parsed(s));
+        let loaded = crate::mocap::load(
+            Source {
+                name: &fname,
+                bytes,
+            },
+            skeleton,
+            &opts,
+        )
+        .map_err(|e| FileError::from_mocap(&fname, &e))?;
+        Ok(match loaded.markers() {
+            Some(_) => Self::c3d_item(sh, fname, blob, loaded),
+            None => Self::skeletal_item(sh, fname, blob, loaded),
+        })
+    }
+
+    /// [`Engine::parse_item`] of an AMC or BVH file.
+    fn skeletal_item(sh: &Shared<'_>, fname: String, blob: &str, loaded: Loaded) -> Item {
+        let m = loaded.motion().expect("a skeleton's motion");
+        let is_amc = loaded.format == Format::Amc;
         // A joint map names BVH joints; ASF skeletons use the built-in bone map.
-        let item_map = if is_amc { None } else { sh.joint_map.clone() };
-        resolve_standard(parsed.value.skeleton(), item_map.as_ref()).map_err(|e| err(&e))?;
-        let m = parsed.value;
         let skel_rec = if is_amc {
             sh.skeleton.as_ref().map(|s| &s.1)
         } else {
@@ -350,9 +321,9 @@ impl Engine {
         );
         let rec = MotionRecord {
             id: id_of('m', &key),
-            name: sh.name.map(str::to_string).unwrap_or_else(|| fname.clone()),
+            name: sh.name.map(str::to_string).unwrap_or(fname),
             label: sh.label.map(str::to_string),
-            format: if is_amc { "amc".into() } else { "bvh".into() },
+            format: loaded.format.name().into(),
             fps: m.fps(),
             n_frames: m.n_frames(),
             duration_s: m.duration_s(),
@@ -364,17 +335,10 @@ impl Engine {
             fps_override: sh.fps,
             marker_map: None,
             max_gap_s: None,
-            warnings: parsed.warnings.iter().map(|w| w.to_string()).collect(),
+            warnings: loaded.warnings.iter().map(|w| w.to_string()).collect(),
             created_at: now_s(),
         };
-        Ok(Item {
-            rec,
-            body: Body::Skeletal {
-                motion: m,
-                joint_map: item_map,
-            },
-            key,
-        })
+        Item { rec, loaded, key }
     }
 
     /// [`Engine::parse_item`] of a C3D file: read, gaps filled and the
@@ -382,20 +346,8 @@ impl Engine {
     /// fits fails the upload. The record keeps the map's name and the gap,
     /// and its content key has them too: the same file read with another
     /// map or gap is another motion.
-    fn parse_c3d_item(
-        &self,
-        sh: &Shared<'_>,
-        fname: &str,
-        bytes: &[u8],
-        blob: &str,
-    ) -> Result<Item, crate::mocap::Error> {
-        let opts = self.load_options(sh.fps, sh.unit, None);
-        let c3d = C3dOptions {
-            marker_map: sh.marker_map.clone(),
-            max_gap_s: sh.max_gap_s,
-        };
-        let parsed = load_c3d(Source { name: fname, bytes }, &opts, &c3d)?;
-        let j = parsed.value;
+    fn c3d_item(sh: &Shared<'_>, fname: String, blob: &str, loaded: Loaded) -> Item {
+        let j = loaded.markers().expect("C3D markers");
         let key = format!(
             "{}:c3d:{}:{}",
             content_key(blob, None, None, sh.fps, sh.unit),
@@ -405,12 +357,9 @@ impl Engine {
         let st = &j.trajectories;
         let rec = MotionRecord {
             id: id_of('m', &key),
-            name: sh
-                .name
-                .map(str::to_string)
-                .unwrap_or_else(|| fname.to_string()),
+            name: sh.name.map(str::to_string).unwrap_or(fname),
             label: sh.label.map(str::to_string),
-            format: "c3d".into(),
+            format: loaded.format.name().into(),
             fps: st.fps(),
             n_frames: st.n_frames(),
             duration_s: st.n_frames() as f64 / st.fps(),
@@ -422,14 +371,10 @@ impl Engine {
             fps_override: sh.fps,
             marker_map: Some(j.map.clone()),
             max_gap_s: Some(sh.max_gap_s),
-            warnings: parsed.warnings.iter().map(|w| w.to_string()).collect(),
+            warnings: loaded.warnings.iter().map(|w| w.to_string()).collect(),
             created_at: now_s(),
         };
-        Ok(Item {
-            rec,
-            body: Body::Markers(j),
-            key,
-        })
+        Item { rec, loaded, key }
     }
 
     /// Checks an upload: the request's fields, then every file, parsed
@@ -508,14 +453,7 @@ impl Engine {
         if !took {
             return None;
         }
-        match item.compute() {
-            Ok(c) => Some(c),
-            // the task reports it, from the blob, as it always would
-            Err(_) => {
-                self.computed_frames.fetch_sub(n, Ordering::SeqCst);
-                None
-            }
-        }
+        Some(item.compute())
     }
 
     /// Gives the frames of computed items back to the budget.
@@ -585,7 +523,7 @@ impl Engine {
         let stored = (|| -> Result<IngestSpec, Error> {
             let skeleton = match (skeleton, &up.skeleton) {
                 (Some(rec), Some(f)) => {
-                    self.store.put_blob(&f.bytes)?;
+                    self.store.put_blob_hashed(&rec.blob, &f.bytes, |_| {})?;
                     self.store.insert_skeleton(&rec)?;
                     Some((rec.blob, rec.file_name))
                 }
@@ -904,9 +842,7 @@ impl Engine {
         if let Some(p) = self.already_stored(task, &item.key, item.rec.n_frames)? {
             return Ok(p);
         }
-        let c = item
-            .compute()
-            .map_err(|e| ItemError::File(FileError::from_mocap(&it.file_name, &e)))?;
+        let c = item.compute();
         Ok(Prepared::New {
             rec: Box::new(c.rec),
             key: c.key,

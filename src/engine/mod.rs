@@ -733,10 +733,10 @@ impl Engine {
             Some(sid) => Some(self.stored_skeleton(sid)?.1),
             None => None,
         };
-        Ok(rebuild::load_stored(
+        Ok(rebuild::load_stored_motion(
             rec,
             &bytes,
-            skeleton,
+            skeleton.as_ref(),
             &(&self.config.limits).into(),
         )?)
     }
@@ -760,8 +760,12 @@ impl Engine {
             Some(sid) => Some(self.stored_skeleton(sid)?.1),
             None => None,
         };
-        let (f, _, n) =
-            rebuild::stored_features(rec, &bytes, skeleton, &(&self.config.limits).into())?;
+        let (f, _, n) = rebuild::stored_features(
+            rec,
+            &bytes,
+            skeleton.as_ref(),
+            &(&self.config.limits).into(),
+        )?;
         Ok((f, n))
     }
 

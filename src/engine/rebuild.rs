@@ -18,55 +18,70 @@ use super::Error;
 use crate::config::Config;
 use crate::features::{FeatureMatrix, FeatureSet};
 use crate::mocap::load::{
-    load_amc, load_c3d, load_c3d_markers, load_motion, load_skeleton, C3dOptions, C3dRead,
-    LoadOptions, Source,
+    load, load_c3d_markers, load_motion_with, load_skeleton, C3dOptions, C3dRead, Format,
+    LoadOptions, Loaded, SkeletonSource, Source,
 };
 use crate::mocap::{JointMap, Limits, MarkerMap, Motion, Skeleton};
 use crate::store::{MotionRecord, OpenOptions, RebuildReport, Sidecar, Store, StoredFeatures};
 
-/// Parses a stored motion's file as it was uploaded: its skeleton (AMC),
-/// joint map, unit and frame-rate override from its record.
-pub(super) fn load_stored(
+/// The options a stored motion was read with at upload, from its record:
+/// its format, frame-rate override and unit, its joint map (BVH), its
+/// marker map and gap (C3D).
+pub(super) fn stored_options(
     rec: &MotionRecord,
-    bytes: &[u8],
-    skeleton: Option<Arc<Skeleton>>,
     limits: &Limits,
-) -> Result<Motion, crate::mocap::Error> {
+) -> Result<LoadOptions, crate::mocap::Error> {
     let joint_map = rec
         .joint_map
         .as_deref()
         .map(|t| JointMap::parse(t, "joint_map"))
         .transpose()?;
+    Ok(LoadOptions {
+        format: Format::from_name(&rec.format),
+        fps: rec.fps_override,
+        metres_per_unit: rec.unit,
+        joint_map,
+        limits: limits.clone(),
+        c3d: c3d_options(rec)?,
+    })
+}
+
+/// Reads a stored motion's file as it was uploaded ([`stored_options`];
+/// `skeleton`: its ASF, for AMC).
+pub(super) fn load_stored(
+    rec: &MotionRecord,
+    bytes: &[u8],
+    skeleton: Option<&Arc<Skeleton>>,
+    limits: &Limits,
+) -> Result<Loaded, crate::mocap::Error> {
     let src = Source {
         name: &rec.name,
         bytes,
     };
-    let parsed = match skeleton {
-        Some(skel) => {
-            let mut p = load_amc(src, skel, Vec::new(), limits)?;
-            if let Some(fps) = rec.fps_override {
-                p.value.set_fps(fps);
-            }
-            p
-        }
-        None => load_motion(
-            src,
-            None,
-            &LoadOptions {
-                fps: rec.fps_override,
-                metres_per_unit: rec.unit,
-                joint_map,
-                limits: limits.clone(),
-            },
-        )?,
+    let skeleton = skeleton.map_or(SkeletonSource::None, SkeletonSource::Parsed);
+    load(src, skeleton, &stored_options(rec, limits)?)
+}
+
+/// Parses a stored AMC or BVH motion's file as it was uploaded, without its
+/// standard joints (a page of its trajectories reads a few frames).
+pub(super) fn load_stored_motion(
+    rec: &MotionRecord,
+    bytes: &[u8],
+    skeleton: Option<&Arc<Skeleton>>,
+    limits: &Limits,
+) -> Result<Motion, crate::mocap::Error> {
+    let src = Source {
+        name: &rec.name,
+        bytes,
     };
-    Ok(parsed.value)
+    let skeleton = skeleton.map_or(SkeletonSource::None, SkeletonSource::Parsed);
+    Ok(load_motion_with(src, skeleton, &stored_options(rec, limits)?)?.value)
 }
 
 /// How a stored C3D motion's markers become joints: its recorded marker
 /// map and gap ([`MotionRecord::marker_map`], [`MotionRecord::max_gap_s`]),
 /// so that it is read as it was at upload.
-pub(super) fn c3d_options(rec: &MotionRecord) -> Result<C3dOptions, crate::mocap::Error> {
+fn c3d_options(rec: &MotionRecord) -> Result<C3dOptions, crate::mocap::Error> {
     let marker_map = match &rec.marker_map {
         Some(n) => Some(
             MarkerMap::by_name(n).ok_or_else(|| crate::mocap::Error::Format {
@@ -93,17 +108,8 @@ pub(super) fn load_stored_c3d(
         name: &rec.name,
         bytes,
     };
-    Ok(load_c3d_markers(src, &c3d_load_options(rec, limits), &c3d_options(rec)?)?.value)
-}
-
-/// The unit and frame-rate override of a stored C3D motion.
-fn c3d_load_options(rec: &MotionRecord, limits: &Limits) -> LoadOptions {
-    LoadOptions {
-        fps: rec.fps_override,
-        metres_per_unit: rec.unit,
-        joint_map: None,
-        limits: limits.clone(),
-    }
+    let opts = stored_options(rec, limits)?;
+    Ok(load_c3d_markers(src, &opts, &opts.c3d)?.value)
 }
 
 /// A stored motion's features from its file (any format) and its rate and
@@ -111,26 +117,15 @@ fn c3d_load_options(rec: &MotionRecord, limits: &Limits) -> LoadOptions {
 pub(super) fn stored_features(
     rec: &MotionRecord,
     bytes: &[u8],
-    skeleton: Option<Arc<Skeleton>>,
+    skeleton: Option<&Arc<Skeleton>>,
     limits: &Limits,
 ) -> Result<(FeatureMatrix, f64, usize), crate::mocap::Error> {
-    if rec.format == "c3d" {
-        let src = Source {
-            name: &rec.name,
-            bytes,
-        };
-        let j = load_c3d(src, &c3d_load_options(rec, limits), &c3d_options(rec)?)?.value;
-        let (fps, n) = (j.trajectories.fps(), j.trajectories.n_frames());
-        return Ok((FeatureSet::standard().compute_marker_joints(&j), fps, n));
-    }
-    let m = load_stored(rec, bytes, skeleton, limits)?;
-    let jm = rec
-        .joint_map
-        .as_deref()
-        .map(|t| JointMap::parse(t, "joint_map"))
-        .transpose()?;
-    let st = crate::mocap::load::standard_trajectories(&m, jm.as_ref())?;
-    Ok((FeatureSet::standard().compute(&st), m.fps(), m.n_frames()))
+    let l = load_stored(rec, bytes, skeleton, limits)?;
+    Ok((
+        FeatureSet::standard().compute_loaded(&l),
+        l.fps(),
+        l.n_frames(),
+    ))
 }
 
 /// Recomputes a stored motion's record fields and features from its file.
@@ -140,7 +135,7 @@ fn recompute(
     skeleton: Option<Arc<Skeleton>>,
     limits: &Limits,
 ) -> Result<(MotionRecord, StoredFeatures), crate::mocap::Error> {
-    let (f, fps, n) = stored_features(rec, bytes, skeleton, limits)?;
+    let (f, fps, n) = stored_features(rec, bytes, skeleton.as_ref(), limits)?;
     let mut rec = rec.clone();
     rec.fps = fps;
     rec.n_frames = n;

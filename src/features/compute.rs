@@ -170,6 +170,16 @@ impl FeatureSet {
             .with_known(known)
     }
 
+    /// The features of a motion read by [`crate::mocap::load()`]: from its
+    /// standard joints' `f64` positions, or, for C3D, with the markers'
+    /// known bits ([`FeatureSet::compute_marker_joints`]).
+    pub fn compute_loaded(&self, loaded: &crate::mocap::Loaded) -> FeatureMatrix {
+        match loaded.markers() {
+            Some(j) => self.compute_marker_joints(j),
+            None => self.compute(loaded.standard()),
+        }
+    }
+
     /// The features of standard joints computed from C3D markers
     /// ([`FeatureSet::compute_with_known`] with their known bits).
     pub fn compute_marker_joints(&self, j: &crate::mocap::MarkerJoints) -> FeatureMatrix {

@@ -18,7 +18,8 @@
 //!   (Ymax − Ymin) and [`Quantity::XzDiameter`]: the whole-body quantities
 //!   of F17/F18, F33/F34, F37, F38.
 //!
-//! Everything is computed in `f64` from the `f32` positions, frame by frame in
+//! Everything is computed in `f64` (from the kinematics' `f64` positions, or
+//! widened `f32` ones, [`Positions::new`]), frame by frame in
 //! a fixed order (deterministic bits), into caller-provided buffers.
 
 use super::units::Dimension;
@@ -593,15 +594,22 @@ pub struct Positions {
 }
 
 impl Positions {
-    /// Converts the `f32` positions of `motion` to `f64`.
+    /// The `f64` positions of `motion`: those kinematics computed
+    /// ([`StandardTrajectories::exact`]), else its `f32` ones widened.
     pub fn new(motion: &StandardTrajectories) -> Positions {
         let n = motion.n_frames();
-        let mut data = Vec::with_capacity(StandardJoint::COUNT * 3 * n);
-        for j in StandardJoint::ALL {
-            for axis in motion.joint(j) {
-                data.extend(axis.iter().map(|&v| v as f64));
+        let data = match motion.exact() {
+            Some(x) => x.to_vec(),
+            None => {
+                let mut data = Vec::with_capacity(StandardJoint::COUNT * 3 * n);
+                for j in StandardJoint::ALL {
+                    for axis in motion.joint(j) {
+                        data.extend(axis.iter().map(|&v| v as f64));
+                    }
+                }
+                data
             }
-        }
+        };
         Positions {
             fps: motion.fps(),
             n_frames: n,

@@ -51,11 +51,11 @@ impl BodyUnits {
             };
         }
         let d = |a: StandardJoint, b: StandardJoint| {
-            let p = motion.get(0, a);
-            let q = motion.get(0, b);
-            let dx = p[0] as f64 - q[0] as f64;
-            let dy = p[1] as f64 - q[1] as f64;
-            let dz = p[2] as f64 - q[2] as f64;
+            let p = motion.get_f64(0, a);
+            let q = motion.get_f64(0, b);
+            let dx = p[0] - q[0];
+            let dy = p[1] - q[1];
+            let dz = p[2] - q[2];
             (dx * dx + dy * dy + dz * dz).sqrt()
         };
         use StandardJoint::*;

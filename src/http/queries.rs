@@ -250,43 +250,40 @@ async fn example_of(engine: &AppState, ex: ExampleBody) -> ApiResult<Example> {
             let e = engine.clone();
             let fm = engine
                 .cpu(move || -> Result<crate::features::FeatureMatrix, Error> {
-                    use crate::mocap::load::{
-                        load_amc, load_motion, standard_trajectories, LoadOptions, Source,
-                    };
-                    let jm = c
+                    use crate::mocap::{Format, LoadOptions, SkeletonSource, Source};
+                    let joint_map = c
                         .joint_map
                         .as_deref()
                         .map(|t| crate::mocap::JointMap::parse(t, "joint_map"))
                         .transpose()?;
+                    let skeleton = match &c.skeleton_id {
+                        Some(sid) => Some(e.stored_skeleton(sid)?.1),
+                        None => None,
+                    };
+                    let opts = LoadOptions {
+                        // A clip with a stored skeleton is its AMC motion.
+                        format: skeleton.as_ref().map(|_| Format::Amc),
+                        fps: c.fps,
+                        joint_map,
+                        limits: (&e.config().limits).into(),
+                        ..Default::default()
+                    };
                     let src = Source {
                         name: &c.file_name,
                         bytes: &bytes,
                     };
-                    let limits: crate::mocap::Limits = (&e.config().limits).into();
-                    let mut m = match &c.skeleton_id {
-                        Some(sid) => {
-                            let (_, skel) = e.stored_skeleton(sid)?;
-                            load_amc(src, skel, Vec::new(), &limits)?.value
+                    let skeleton = skeleton
+                        .as_ref()
+                        .map_or(SkeletonSource::None, SkeletonSource::Parsed);
+                    let loaded = crate::mocap::load(src, skeleton, &opts)?;
+                    if loaded.format == Format::C3d {
+                        return Err(crate::mocap::Error::Format {
+                            file: c.file_name.clone(),
+                            message: "a C3D file holds markers, not a skeleton's motion; it is read with a marker map".into(),
                         }
-                        None => {
-                            load_motion(
-                                src,
-                                None,
-                                &LoadOptions {
-                                    joint_map: jm.clone(),
-                                    limits: limits.clone(),
-                                    ..Default::default()
-                                },
-                            )?
-                            .value
-                        }
-                    };
-                    if let Some(f) = c.fps {
-                        crate::mocap::load::check_fps_override(&c.file_name, f, &limits)?;
-                        m.set_fps(f);
+                        .into());
                     }
-                    let st = standard_trajectories(&m, jm.as_ref())?;
-                    Ok(crate::features::FeatureSet::standard().compute(&st))
+                    Ok(crate::features::FeatureSet::standard().compute_loaded(&loaded))
                 })
                 .await??;
             Some(fm)

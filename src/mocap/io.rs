@@ -3,10 +3,8 @@
 
 use std::path::Path;
 
-use super::load::{
-    load_c3d, load_motion, standard_trajectories, C3dOptions, Format, LoadOptions, Source,
-};
-use super::{Error, JointMap, MarkerJoints, MarkerMap, Motion, Parsed, StandardTrajectories};
+use super::load::{load, load_motion, LoadOptions, Loaded, Source};
+use super::{Error, JointMap, MarkerMap, Motion, Parsed, StandardTrajectories};
 
 /// Largest file relmo reads (2 GiB): a guard against absurd inputs.
 pub const MAX_FILE_BYTES: u64 = 2 << 30;
@@ -50,24 +48,6 @@ pub fn read_marker_map(name_or_path: &Path) -> Result<MarkerMap, Error> {
     )
 }
 
-/// Reads a C3D file into the standard joints ([`load_c3d`]).
-pub fn load_c3d_file(
-    path: &Path,
-    opts: &LoadOptions,
-    c3d: &C3dOptions,
-) -> Result<Parsed<MarkerJoints>, Error> {
-    let bytes = read_file(path)?;
-    let name = path.display().to_string();
-    load_c3d(
-        Source {
-            name: &name,
-            bytes: &bytes,
-        },
-        opts,
-        c3d,
-    )
-}
-
 /// Reads a motion file (and its ASF skeleton for AMC).
 pub fn load_files(
     motion: &Path,
@@ -104,31 +84,33 @@ pub fn load_standard(
 }
 
 /// [`load_standard`] with full [`LoadOptions`] (e.g. a frame-rate override);
-/// a C3D file goes through [`load_c3d`] with the default [`C3dOptions`].
+/// a C3D file goes through the marker map of `opts.c3d`.
 pub fn load_standard_with(
     motion: &Path,
     skeleton: Option<&Path>,
     opts: &LoadOptions,
 ) -> Result<StandardTrajectories, Error> {
+    Ok(load_path(motion, skeleton, opts)?.into_standard())
+}
+
+/// Reads a motion file (and, for AMC, its ASF skeleton) with [`load`].
+pub fn load_path(
+    motion: &Path,
+    skeleton: Option<&Path>,
+    opts: &LoadOptions,
+) -> Result<Loaded, Error> {
     let bytes = read_file(motion)?;
     let name = motion.display().to_string();
-    let src = Source {
-        name: &name,
-        bytes: &bytes,
-    };
-    if Format::detect(&name, &bytes) == Some(Format::C3d) {
-        return Ok(load_c3d(src, opts, &C3dOptions::default())?
-            .value
-            .trajectories);
-    }
     let s = match skeleton {
         Some(p) => Some((read_file(p)?, p.display().to_string())),
         None => None,
     };
-    let m = load_motion(
-        src,
-        s.as_ref().map(|(b, n)| Source { name: n, bytes: b }),
+    load(
+        Source {
+            name: &name,
+            bytes: &bytes,
+        },
+        s.as_ref().map(|(b, n)| Source { name: n, bytes: b }).into(),
         opts,
-    )?;
-    standard_trajectories(&m.value, opts.joint_map.as_ref())
+    )
 }

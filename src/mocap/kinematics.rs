@@ -288,6 +288,31 @@ pub fn forward(motion: &Motion) -> Trajectories {
     tr
 }
 
+/// Forward kinematics of the joints `points` (indices into the skeleton) in
+/// metres, `f64`, structure of arrays: `out[(k * 3 + axis) * n_frames + t]`
+/// is coordinate `axis` of `points[k]` at frame `t`. [`forward`] stores the
+/// same values rounded to `f32`.
+pub fn forward_points(motion: &Motion, points: &[usize]) -> Vec<f64> {
+    let skel = motion.skeleton();
+    let n = motion.n_frames();
+    let mut out = vec![0.0; points.len() * 3 * n];
+    let plan = FkPlan::new(skel);
+    let mut scratch = FkScratch::new(&plan);
+    let mut pts = vec![DVec3::ZERO; skel.joints.len()];
+    let to_rad = motion.angle_unit().to_radians();
+    let scale = skel.metres_per_unit;
+    for t in 0..n {
+        plan.pose(motion.frame(t), to_rad, &mut scratch, &mut pts);
+        for (k, &j) in points.iter().enumerate() {
+            let p = pts[j];
+            out[(k * 3) * n + t] = p.x * scale;
+            out[(k * 3 + 1) * n + t] = p.y * scale;
+            out[(k * 3 + 2) * n + t] = p.z * scale;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use std::sync::Arc;

@@ -28,6 +28,28 @@ pub enum Format {
 }
 
 impl Format {
+    /// The format named by its lower-case name (`amc`, `bvh`, `c3d`, `asf`:
+    /// a stored motion's [`crate::store::MotionRecord::format`]).
+    pub fn from_name(name: &str) -> Option<Format> {
+        match name {
+            "asf" => Some(Format::Asf),
+            "amc" => Some(Format::Amc),
+            "bvh" => Some(Format::Bvh),
+            "c3d" => Some(Format::C3d),
+            _ => None,
+        }
+    }
+
+    /// The lower-case name ([`Format::from_name`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Asf => "asf",
+            Format::Amc => "amc",
+            Format::Bvh => "bvh",
+            Format::C3d => "c3d",
+        }
+    }
+
     /// Detects the format from the file extension (case-insensitive), or,
     /// without a known extension, from the first bytes.
     pub fn detect(name: &str, bytes: &[u8]) -> Option<Format> {
@@ -69,20 +91,26 @@ pub struct Source<'a> {
     pub bytes: &'a [u8],
 }
 
-/// Options for reading a motion.
+/// Options for reading a motion ([`load`]).
 #[derive(Debug, Clone, Default)]
 pub struct LoadOptions {
+    /// The file's format when the caller knows it (a stored motion's
+    /// record); `None` = [`Format::detect`] from the name and bytes.
+    pub format: Option<Format>,
     /// Frame rate to use instead of the file's (AMC files carry none; the
     /// default is 120 Hz unless `:SAMPLES-PER-SECOND` says otherwise).
     pub fps: Option<f64>,
     /// Metres per file length unit for BVH (overrides the joint map's `unit`
     /// and the guess).
     pub metres_per_unit: Option<f64>,
-    /// A user joint map (BVH); `None` = the built-in maps.
+    /// A user joint map for a BVH skeleton; `None` = the built-in maps.
+    /// ASF skeletons always use the built-in bone map (algorithms.md §1.1).
     pub joint_map: Option<JointMap>,
     /// Sizes and rates checked while reading (the frame rate of the file
     /// and of `fps`); the default is `config/default.toml`'s `[limits]`.
     pub limits: Limits,
+    /// How a C3D file's markers become the standard joints.
+    pub c3d: C3dOptions,
 }
 
 /// Parses an ASF skeleton, checking `limits` (joints, depth).
@@ -102,17 +130,222 @@ pub fn load_skeleton(src: Source<'_>, limits: &Limits) -> Result<Parsed<Arc<Skel
     }
 }
 
+/// Where an AMC motion's skeleton comes from ([`load`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub enum SkeletonSource<'a> {
+    /// None given: BVH carries its own and C3D needs none; an AMC motion
+    /// fails with [`Error::MissingSkeleton`].
+    #[default]
+    None,
+    /// An ASF file, parsed here (its warnings come first).
+    File(Source<'a>),
+    /// An ASF parsed already (an upload's shared or a stored skeleton).
+    Parsed(&'a Arc<Skeleton>),
+}
+
+impl<'a> From<Option<Source<'a>>> for SkeletonSource<'a> {
+    fn from(s: Option<Source<'a>>) -> SkeletonSource<'a> {
+        s.map_or(SkeletonSource::None, SkeletonSource::File)
+    }
+}
+
+/// What [`load`] read: a skeleton's motion, or C3D markers mapped to joints.
+#[derive(Debug, Clone)]
+enum Body {
+    /// AMC or BVH.
+    Skeletal {
+        /// The motion (frame rate overridden when asked).
+        motion: Motion,
+        /// Its standard joints' indices and the map that gave them
+        /// ([`resolve_standard`]).
+        joints: [usize; StandardJoint::COUNT],
+        joint_map: String,
+        /// Their trajectories, by forward kinematics on first use.
+        standard: std::sync::OnceLock<StandardTrajectories>,
+    },
+    /// C3D: the marker map's joints, with a known bit per frame and joint.
+    Markers(MarkerJoints),
+}
+
+/// A motion read by [`load`], ready for the features: a skeleton's motion
+/// with its standard joints resolved (their trajectories computed on first
+/// use, once), or C3D markers mapped to the standard joints.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// The file's format (given in [`LoadOptions::format`], else detected).
+    pub format: Format,
+    /// Problems the readers survived (the skeleton's first).
+    pub warnings: Vec<super::Warning>,
+    body: Body,
+}
+
+impl Loaded {
+    /// The standard joints' trajectories: for a skeleton's motion, forward
+    /// kinematics (on the first call) with the `f64` positions kept for the
+    /// features ([`StandardTrajectories::exact`]).
+    pub fn standard(&self) -> &StandardTrajectories {
+        match &self.body {
+            Body::Skeletal {
+                motion,
+                joints,
+                standard,
+                ..
+            } => standard.get_or_init(|| standard_of(motion, joints)),
+            Body::Markers(j) => &j.trajectories,
+        }
+    }
+
+    /// [`Loaded::standard`], by value.
+    pub fn into_standard(self) -> StandardTrajectories {
+        match self.body {
+            Body::Skeletal {
+                motion,
+                joints,
+                standard,
+                ..
+            } => standard
+                .into_inner()
+                .unwrap_or_else(|| standard_of(&motion, &joints)),
+            Body::Markers(j) => j.trajectories,
+        }
+    }
+
+    /// The skeleton's motion (AMC, BVH); `None` for C3D.
+    pub fn motion(&self) -> Option<&Motion> {
+        match &self.body {
+            Body::Skeletal { motion, .. } => Some(motion),
+            Body::Markers(_) => None,
+        }
+    }
+
+    /// [`Loaded::motion`], by value.
+    pub fn into_motion(self) -> Option<Motion> {
+        match self.body {
+            Body::Skeletal { motion, .. } => Some(motion),
+            Body::Markers(_) => None,
+        }
+    }
+
+    /// The name of the joint map that gave a skeleton's standard joints
+    /// ([`resolve_standard`]); `None` for C3D.
+    pub fn joint_map(&self) -> Option<&str> {
+        match &self.body {
+            Body::Skeletal { joint_map, .. } => Some(joint_map),
+            Body::Markers(_) => None,
+        }
+    }
+
+    /// The marker map's joints (C3D); `None` for a skeleton's motion.
+    pub fn markers(&self) -> Option<&MarkerJoints> {
+        match &self.body {
+            Body::Skeletal { .. } => None,
+            Body::Markers(j) => Some(j),
+        }
+    }
+
+    /// Frame rate (after the override).
+    pub fn fps(&self) -> f64 {
+        match &self.body {
+            Body::Skeletal { motion, .. } => motion.fps(),
+            Body::Markers(j) => j.trajectories.fps(),
+        }
+    }
+
+    /// Number of frames.
+    pub fn n_frames(&self) -> usize {
+        match &self.body {
+            Body::Skeletal { motion, .. } => motion.n_frames(),
+            Body::Markers(j) => j.trajectories.n_frames(),
+        }
+    }
+}
+
+/// Reads a motion: the one entry every caller uses (uploads, stored
+/// motions, query clips, the command line).
+///
+/// The format is `opts.format`, else detected once from the name and
+/// bytes. AMC takes its ASF from `skeleton`; BVH carries its skeleton,
+/// scaled by `opts.metres_per_unit`, else the joint map's unit, else a
+/// guess; C3D goes through the marker map ([`load_c3d`] with `opts.c3d`).
+/// The frame-rate override `opts.fps` is checked against `opts.limits`
+/// and applied before anything depends on the rate. The standard joints
+/// are resolved once, here (a skeleton without them fails): for BVH with
+/// `opts.joint_map`, else the built-in maps; for ASF with the built-in bone
+/// map. Their trajectories ([`Loaded::standard`]) come from forward
+/// kinematics with the `f64` positions kept, so the features never see
+/// positions rounded to `f32` and widened again.
+pub fn load(
+    motion: Source<'_>,
+    skeleton: SkeletonSource<'_>,
+    opts: &LoadOptions,
+) -> Result<Loaded, Error> {
+    let format = match opts.format {
+        Some(f) => f,
+        None => detect_motion(motion)?,
+    };
+    if format == Format::C3d {
+        let (joints, _, warnings) = read_c3d(motion, opts, &opts.c3d, false)?;
+        return Ok(Loaded {
+            format,
+            body: Body::Markers(joints),
+            warnings,
+        });
+    }
+    let parsed = parse_skeletal(motion, format, skeleton, opts)?;
+    let map = match format {
+        Format::Bvh => opts.joint_map.as_ref(),
+        _ => None,
+    };
+    let (joints, joint_map) = resolve_standard(parsed.value.skeleton(), map)?;
+    Ok(Loaded {
+        format,
+        body: Body::Skeletal {
+            motion: parsed.value,
+            joints,
+            joint_map,
+            standard: std::sync::OnceLock::new(),
+        },
+        warnings: parsed.warnings,
+    })
+}
+
+fn detect_motion(motion: Source<'_>) -> Result<Format, Error> {
+    Format::detect(motion.name, motion.bytes).ok_or_else(|| Error::Format {
+        file: motion.name.to_string(),
+        message: "not a motion file relmo can read (expected .amc with its .asf, or .bvh)".into(),
+    })
+}
+
 /// Parses a motion file. AMC needs `skeleton` (its ASF); BVH carries its own.
 /// Everything is checked against `opts.limits`, the `opts.fps` override too.
+/// The parse step of [`load`], without the standard joints.
 pub fn load_motion(
     motion: Source<'_>,
     skeleton: Option<Source<'_>>,
     opts: &LoadOptions,
 ) -> Result<Parsed<Motion>, Error> {
-    let format = Format::detect(motion.name, motion.bytes).ok_or_else(|| Error::Format {
-        file: motion.name.to_string(),
-        message: "not a motion file relmo can read (expected .amc with its .asf, or .bvh)".into(),
-    })?;
+    load_motion_with(motion, skeleton.into(), opts)
+}
+
+/// [`load_motion`] with any [`SkeletonSource`] (a parsed skeleton too).
+pub fn load_motion_with(
+    motion: Source<'_>,
+    skeleton: SkeletonSource<'_>,
+    opts: &LoadOptions,
+) -> Result<Parsed<Motion>, Error> {
+    let format = match opts.format {
+        Some(f) => f,
+        None => detect_motion(motion)?,
+    };
+    parse_skeletal(motion, format, skeleton, opts)
+}
+
+fn parse_skeletal(
+    motion: Source<'_>,
+    format: Format,
+    skeleton: SkeletonSource<'_>,
+    opts: &LoadOptions,
+) -> Result<Parsed<Motion>, Error> {
     let mut parsed = match format {
         Format::Asf => return Err(Error::Format {
             file: motion.name.to_string(),
@@ -121,11 +354,19 @@ pub fn load_motion(
                     .into(),
         }),
         Format::Amc => {
-            let skel = skeleton.ok_or_else(|| Error::MissingSkeleton {
-                file: motion.name.to_string(),
-            })?;
-            let s = load_skeleton(skel, &opts.limits)?;
-            load_amc(motion, s.value, s.warnings, &opts.limits)?
+            let (skel, warnings) = match skeleton {
+                SkeletonSource::None => {
+                    return Err(Error::MissingSkeleton {
+                        file: motion.name.to_string(),
+                    })
+                }
+                SkeletonSource::File(src) => {
+                    let s = load_skeleton(src, &opts.limits)?;
+                    (s.value, s.warnings)
+                }
+                SkeletonSource::Parsed(s) => (s.clone(), Vec::new()),
+            };
+            load_amc(motion, skel, warnings, &opts.limits)?
         }
         Format::C3d => return Err(Error::Format {
             file: motion.name.to_string(),
@@ -298,11 +539,14 @@ pub fn standard_trajectories(
     map: Option<&JointMap>,
 ) -> Result<StandardTrajectories, Error> {
     let (idx, _) = resolve_standard(motion.skeleton(), map)?;
-    let all = motion.trajectories();
-    Ok(
-        StandardTrajectories::new(all.select(&idx, standard_names()))
-            .expect("standard names in order"),
-    )
+    Ok(standard_of(motion, &idx))
+}
+
+/// The standard joints `idx` (from [`resolve_standard`]) of `motion`, with
+/// their `f64` positions kept for the features.
+fn standard_of(motion: &Motion, idx: &[usize]) -> StandardTrajectories {
+    let exact = super::kinematics::forward_points(motion, idx);
+    StandardTrajectories::from_exact(motion.fps(), motion.n_frames(), exact)
 }
 
 /// The standard joints followed by every point of the skeleton under its own

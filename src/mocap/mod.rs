@@ -36,7 +36,7 @@ mod trig;
 pub use error::{Error, ErrorKind, ParseError, Warning};
 pub use jointmap::{resolve_standard, unit_factor, JointMap};
 pub use limits::Limits;
-pub use load::{C3dOptions, Format, LoadOptions, Source};
+pub use load::{load, C3dOptions, Format, LoadOptions, Loaded, SkeletonSource, Source};
 pub use markermap::{MarkerJoints, MarkerMap};
 pub use motion::Motion;
 pub use skeleton::{AngleUnit, Axis, Channel, Joint, Skeleton, SkeletonFormat};

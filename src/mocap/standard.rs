@@ -7,6 +7,8 @@
 //! [`StandardTrajectories`] holds exactly these 22 points, in
 //! [`StandardJoint::ALL`] order.
 
+use std::sync::Arc;
+
 use super::Trajectories;
 
 /// One of the 22 standard joints (algorithms.md §1.1).
@@ -143,8 +145,21 @@ impl std::fmt::Display for StandardJoint {
 }
 
 /// Trajectories of exactly the 22 standard joints, in [`StandardJoint::ALL`] order.
+///
+/// The positions are stored as `f32` ([`Trajectories`]). Those computed by
+/// forward kinematics ([`crate::mocap::load::standard_trajectories`]) also
+/// keep the `f64` positions the `f32` ones were rounded from
+/// ([`StandardTrajectories::exact`]), and the features are computed from
+/// those, so a motion's positions go from kinematics to the features
+/// without an `f64` → `f32` → `f64` round trip (issue 20). Positions read
+/// from `f32` sources (C3D markers, a positions JSON, [`Self::from_frames`])
+/// have no `f64` copy; the features widen their `f32` values.
 #[derive(Debug, Clone, PartialEq)]
-pub struct StandardTrajectories(Trajectories);
+pub struct StandardTrajectories {
+    tr: Trajectories,
+    /// `exact[(j * 3 + axis) * n_frames + t]`, rounded to `f32` in `tr`.
+    exact: Option<Arc<[f64]>>,
+}
 
 impl StandardTrajectories {
     /// Wraps trajectories whose first 22 points are the standard joints in
@@ -157,7 +172,19 @@ impl StandardTrajectories {
             .iter()
             .zip(tr.names())
             .all(|(j, n)| j.name() == n);
-        ok.then_some(StandardTrajectories(tr))
+        ok.then_some(StandardTrajectories { tr, exact: None })
+    }
+
+    /// Standard trajectories from `f64` positions
+    /// (`exact[(j * 3 + axis) * n_frames + t]`), stored as `f32` and kept
+    /// as they are for the features.
+    pub(crate) fn from_exact(fps: f64, n_frames: usize, exact: Vec<f64>) -> StandardTrajectories {
+        assert_eq!(exact.len(), StandardJoint::COUNT * 3 * n_frames);
+        let data = exact.iter().map(|&v| v as f32).collect();
+        StandardTrajectories {
+            tr: Trajectories::from_soa(fps, standard_names(), n_frames, data),
+            exact: Some(exact.into()),
+        }
     }
 
     /// Builds standard trajectories from per-frame positions in
@@ -169,62 +196,112 @@ impl StandardTrajectories {
                 tr.set(t, j, *p);
             }
         }
-        StandardTrajectories(tr)
+        StandardTrajectories { tr, exact: None }
+    }
+
+    /// The `f64` positions the stored `f32` ones were rounded from, in the
+    /// same layout (`[(j * 3 + axis) * n_frames + t]`), when kinematics
+    /// computed them; `None` for positions read as `f32`.
+    pub fn exact(&self) -> Option<&[f64]> {
+        self.exact.as_deref()
     }
 
     /// The x, y and z tracks of one standard joint.
     #[inline]
     pub fn joint(&self, j: StandardJoint) -> [&[f32]; 3] {
-        self.0.point_tracks(j.index())
+        self.tr.point_tracks(j.index())
     }
 
     /// Position of joint `j` at frame `t`.
     #[inline]
     pub fn get(&self, t: usize, j: StandardJoint) -> [f32; 3] {
-        self.0.get(t, j.index())
+        self.tr.get(t, j.index())
+    }
+
+    /// Position of joint `j` at frame `t` in `f64`: the exact value when
+    /// there is one ([`Self::exact`]), else the `f32` one widened.
+    #[inline]
+    pub fn get_f64(&self, t: usize, j: StandardJoint) -> [f64; 3] {
+        match &self.exact {
+            Some(x) => {
+                let n = self.tr.n_frames();
+                let base = j.index() * 3 * n + t;
+                [x[base], x[base + n], x[base + 2 * n]]
+            }
+            None => self.get(t, j).map(f64::from),
+        }
     }
 
     /// Number of frames.
     pub fn n_frames(&self) -> usize {
-        self.0.n_frames()
+        self.tr.n_frames()
     }
 
     /// Sampling rate in frames per second.
     pub fn fps(&self) -> f64 {
-        self.0.fps()
+        self.tr.fps()
     }
 
     /// The underlying trajectories.
     pub fn as_trajectories(&self) -> &Trajectories {
-        &self.0
+        &self.tr
     }
 
     /// Unwraps into the underlying trajectories.
     pub fn into_trajectories(self) -> Trajectories {
-        self.0
+        self.tr
     }
 
-    /// Applies `f` to every position (rigid transforms, scaling, augmentation).
+    /// Applies `f` to every position (rigid transforms, scaling,
+    /// augmentation). The result has no `f64` copy ([`Self::exact`]): its
+    /// features come from the mapped `f32` positions.
     pub fn map_positions(&mut self, f: impl FnMut([f32; 3]) -> [f32; 3]) {
-        self.0.map_positions(f)
+        self.exact = None;
+        self.tr.map_positions(f)
     }
 
     /// The left/right mirror image: x negated (the sagittal plane is x = 0 in
     /// the CMU/HDM05 frame, left = +x) and every left joint swapped with its
-    /// right twin.
+    /// right twin (the `f64` copy too, when there is one).
     pub fn mirrored(&self) -> StandardTrajectories {
         let order: Vec<usize> = StandardJoint::ALL
             .iter()
             .map(|j| j.mirror().index())
             .collect();
-        let mut tr = self.0.select(&order, standard_names());
+        let mut tr = self.tr.select(&order, standard_names());
         tr.map_positions(|[x, y, z]| [-x, y, z]);
-        StandardTrajectories(tr)
+        let n = self.n_frames();
+        let exact = self.exact.as_ref().map(|x| {
+            let mut out = Vec::with_capacity(x.len());
+            for &j in &order {
+                for a in 0..3 {
+                    let track = &x[(j * 3 + a) * n..(j * 3 + a + 1) * n];
+                    if a == 0 {
+                        out.extend(track.iter().map(|v| -v));
+                    } else {
+                        out.extend_from_slice(track);
+                    }
+                }
+            }
+            out.into()
+        });
+        StandardTrajectories { tr, exact }
     }
 
     /// Keeps only frames `start..end` (clamped).
     pub fn slice_frames(&self, start: usize, end: usize) -> StandardTrajectories {
-        StandardTrajectories(self.0.slice_frames(start, end))
+        let tr = self.tr.slice_frames(start, end);
+        let n = self.n_frames();
+        let end = end.min(n);
+        let start = start.min(end);
+        let exact = self.exact.as_ref().map(|x| {
+            x.chunks_exact(n.max(1))
+                .flat_map(|track| &track[start..end])
+                .copied()
+                .collect::<Vec<f64>>()
+                .into()
+        });
+        StandardTrajectories { tr, exact }
     }
 }
 

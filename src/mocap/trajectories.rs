@@ -31,6 +31,18 @@ impl Trajectories {
         }
     }
 
+    /// Trajectories from their structure-of-arrays data
+    /// (`data[(j * 3 + axis) * n_frames + t]`).
+    pub(crate) fn from_soa(fps: f64, names: Vec<String>, n_frames: usize, data: Vec<f32>) -> Self {
+        assert_eq!(data.len(), names.len() * 3 * n_frames);
+        Trajectories {
+            fps,
+            names,
+            n_frames,
+            data,
+        }
+    }
+
     /// Builds trajectories from per-frame, per-point positions
     /// (`frames[t][j] = [x, y, z]`). Every frame must have `names.len()` points.
     ///

@@ -51,25 +51,20 @@ pub struct Row {
     pub rel: String,
 }
 
-/// The AMC and BVH rows of `labels.csv`.
+/// The AMC and BVH rows of `labels.csv` ([`relmo::corpus`]).
 pub fn motions(data: &Path) -> Vec<Row> {
-    let text = std::fs::read_to_string(data.join("labels.csv")).expect("labels.csv");
-    text.lines()
-        .skip(1)
-        .filter_map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            if c.len() < 6 || !(c[1] == "amc" || c[1] == "bvh") {
-                return None;
-            }
-            Some(Row {
-                path: data.join(c[0]),
-                format: c[1].to_string(),
-                skeleton: (c[1] == "amc").then(|| data.join(c[2])),
-                fps: c[3].parse().unwrap(),
-                frames: c[4].parse().unwrap(),
-                label: c[5].to_string(),
-                rel: c[0].to_string(),
-            })
+    relmo::corpus::read(&data.join("labels.csv"))
+        .expect("labels.csv")
+        .into_iter()
+        .filter(|r| r.is_skeletal_motion())
+        .map(|r| Row {
+            format: r.format.expect("a motion").name().to_string(),
+            fps: r.fps.expect("labels.csv has an fps column"),
+            frames: r.frames.expect("labels.csv has a frames column"),
+            label: r.label.unwrap_or_default(),
+            path: r.path,
+            skeleton: r.skeleton,
+            rel: r.rel,
         })
         .collect()
 }
