@@ -151,6 +151,8 @@ impl<'a> From<Option<Source<'a>>> for SkeletonSource<'a> {
 
 /// What [`load`] read: a skeleton's motion, or C3D markers mapped to joints.
 #[derive(Debug, Clone)]
+// One per file read, never in a collection: boxing a variant buys nothing.
+#[allow(clippy::large_enum_variant)]
 enum Body {
     /// AMC or BVH.
     Skeletal {
