@@ -1,7 +1,7 @@
 //! Motion capture data: skeletons, motions, file formats and forward kinematics.
 //!
 //! Pure and synchronous: the parsers take bytes and a display name for error
-//! messages ([`load`]); only [`io`] touches the file system.
+//! messages ([`mod@load`], [`load()`]); only [`io`] touches the file system.
 //!
 //! - [`Skeleton`] / [`Joint`]: named joints, parents, rest offsets, axes,
 //!   channels, rotation orders, units ([`asf`], [`bvh`]).
