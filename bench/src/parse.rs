@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use relmo::features::FeatureSet;
-use relmo::mocap::load::{load_amc, load_skeleton, Source};
-use relmo::mocap::{bvh, io, Motion, StandardTrajectories};
+use relmo::mocap::load::Source;
+use relmo::mocap::{io, Motion, StandardTrajectories};
 
 /// Where the corpus is.
 #[derive(Debug, clap::Args)]
@@ -76,20 +76,12 @@ impl Loaded {
             name: &self.name,
             bytes: &self.bytes,
         };
-        Ok(match &self.skel {
-            Some((sb, sn)) => {
-                let limits = relmo::mocap::Limits::default();
-                let skel = load_skeleton(
-                    Source {
-                        name: sn,
-                        bytes: sb,
-                    },
-                    &limits,
-                )?;
-                load_amc(src, skel.value, Vec::new(), &limits)?.value
-            }
-            None => bvh::parse_bvh(&self.bytes, &self.name, None)?.value,
-        })
+        let skel = self.skel.as_ref().map(|(sb, sn)| Source {
+            name: sn,
+            bytes: sb,
+        });
+        let loaded = relmo::mocap::load(src, skel.into(), &Default::default())?;
+        Ok(loaded.into_motion().expect("AMC or BVH"))
     }
 }
 

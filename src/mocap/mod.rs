@@ -1,7 +1,7 @@
 //! Motion capture data: skeletons, motions, file formats and forward kinematics.
 //!
 //! Pure and synchronous: the parsers take bytes and a display name for error
-//! messages ([`load`]); only [`io`] touches the file system.
+//! messages ([`mod@load`], [`load()`]); only [`io`] touches the file system.
 //!
 //! - [`Skeleton`] / [`Joint`]: named joints, parents, rest offsets, axes,
 //!   channels, rotation orders, units ([`asf`], [`bvh`]).
@@ -36,7 +36,7 @@ mod trig;
 pub use error::{Error, ErrorKind, ParseError, Warning};
 pub use jointmap::{resolve_standard, unit_factor, JointMap};
 pub use limits::Limits;
-pub use load::{C3dOptions, LoadOptions, MocapFormat, Source};
+pub use load::{load, C3dOptions, LoadOptions, Loaded, MocapFormat, SkeletonSource, Source};
 pub use markermap::{MarkerJoints, MarkerMap};
 pub use motion::Motion;
 pub use skeleton::{AngleUnit, Axis, Channel, Joint, Skeleton, SkeletonFormat};
