@@ -2081,6 +2081,16 @@ async fn error_bodies_match_their_snapshots() {
         ),
         ("JSON upload", json("/v1/motions", "{}")),
     ];
+    let mut cases = cases;
+    // a JSON array where an object is expected (serde alone would read a
+    // struct of optional fields from `[]`: an empty PATCH answering 200)
+    cases.push((
+        "array body",
+        Request::patch(format!("/v1/motions/{id}"))
+            .header("content-type", "application/json")
+            .body(Body::from("[]"))
+            .unwrap(),
+    ));
     let mut got = serde_json::Map::new();
     for (name, req) in cases {
         let (status, body, _) = app.send(req).await;
