@@ -150,10 +150,13 @@ function setupLibrary() {
     onDelete: (m) => removeMotion(m),
     onPage: onLibraryPage,
   });
-  const again = () => refreshLibrary({ keepScroll: false }).catch(fail);
   let timer = 0;
+  // Any new listing replaces a search still waiting for its debounce (it
+  // reads the search box too): a late one would list again from the top
+  // under the user's keyboard.
+  const again = () => { clearTimeout(timer); refreshLibrary({ keepScroll: false }).catch(fail); };
   $('#lib-search').addEventListener('input', () => { clearTimeout(timer); timer = setTimeout(again, 200); });
-  $('#lib-search').addEventListener('keydown', (e) => { if (e.key === 'Enter') { clearTimeout(timer); again(); } });
+  $('#lib-search').addEventListener('keydown', (e) => { if (e.key === 'Enter') again(); });
   $('#label-filter').addEventListener('change', again);
   $('#lib-sort').addEventListener('change', again);
   $('#lib-order').addEventListener('click', () => {

@@ -70,12 +70,16 @@ export class Library {
     this.total = page.total;
     this.blocks.set(first, page.results);
     this.cb.onPage(page);
+    // The rows are made anew; a keyboard user in the list stays on its
+    // active row (else the focus would fall to the page's body).
+    const hadFocus = this.list.contains(document.activeElement);
     for (const li of this.rows.values()) li.remove();
     this.rows.clear();
     this.active = Math.min(this.active, Math.max(0, this.total - 1));
     this.list.style.height = `${this.total * ROW_H}px`;
     this.list.setAttribute('aria-busy', 'false');
     this._render();
+    if (hadFocus) this.rows.get(this.active)?.querySelector('.open-btn').focus({ preventScroll: true });
     // After the next paint: the row's pixels are on screen.
     requestAnimationFrame(() => {
       const ch = new MessageChannel();

@@ -184,7 +184,7 @@ test('5,000 motions: counts, search, sort, scrolling, keyboard, layout, axe', { 
   assert.equal(await page.evaluate(() => document.activeElement.closest('li').dataset.index), '5');
   await page.keyboard.press('End');
   await page.waitForFunction((n) => document.activeElement.closest('li')?.dataset.index === String(n - 1), N);
-  await page.waitForFunction(() => !document.activeElement.closest('li').classList.contains('pending'));
+  await page.waitForFunction(() => document.activeElement.closest('li')?.classList.contains('pending') === false);
   assert.equal(await page.evaluate(() => document.activeElement.textContent), byName[N - 1].name);
   await page.keyboard.press('Home');
   await page.keyboard.press('ArrowDown');
