@@ -4,50 +4,43 @@
 //! upload to its task, a task to its motions, a motion to the queries,
 //! templates and pictures made from it.
 //!
-//! Each link names its target by `operationId` and fills its parameters
-//! (or request body) with runtime expressions on the response body. Links
-//! that delete are left out on purpose: a link is a suggested next step,
-//! and a stateful test that follows one would delete the fixture the
-//! other links need.
+//! Each link names its target by `operationId` and fills its `id` path
+//! parameter with a runtime expression on the response body. Two kinds of
+//! link are left out on purpose:
+//! * links that fill a JSON request body (a query by a motion, a template
+//!   learnt from it): OpenAPI 3.1 allows any value there, but
+//!   openapi-generator (7.26) refuses a spec whose link `requestBody` is not
+//!   a string, and a runtime expression string cannot build the object
+//!   these operations take;
+//! * links that delete: a link is a suggested next step, and a stateful
+//!   test that follows one would delete the fixture the other links need.
 
-use serde_json::{json, Value};
 use utoipa::openapi::link::LinkBuilder;
 use utoipa::openapi::path::Operation;
 use utoipa::openapi::{OpenApi, RefOr};
 
-/// Where a link takes its values from.
-enum Fill {
-    /// The target's `id` path parameter.
-    Id(&'static str),
-    /// The target's JSON request body.
-    Body(Value),
-}
+/// `(operation, status, link name, target operation, the runtime
+/// expression of the target's `id`, description)`.
+type LinkRow = (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+);
 
-/// `(operation, status, link name, target operation, fill, description)`.
-fn links() -> Vec<(
-    &'static str,
-    &'static str,
-    &'static str,
-    &'static str,
-    Fill,
-    &'static str,
-)> {
-    use Fill::{Body, Id};
+fn links() -> Vec<LinkRow> {
     // runtime expressions on the response body
     const ID: &str = "$response.body#/id";
     const FIRST: &str = "$response.body#/results/0/id";
-    let motion = |e: &str| format!("{{{e}}}");
-    let query = |e: &str| Body(json!({"example": {"motion_id": motion(e)}, "body_part": "legs"}));
-    let learn =
-        |e: &str| Body(json!({"name": "from link", "examples": [{"motion_id": motion(e)}]}));
-    let annotate = |e: &str| Body(json!({"motion_id": motion(e)}));
     vec![
         (
             "upload_motions",
             "202",
             "task",
             "get_task",
-            Id(ID),
+            ID,
             "The upload's task: poll it until `state` is `succeeded` or `failed`.",
         ),
         (
@@ -55,7 +48,7 @@ fn links() -> Vec<(
             "200",
             "first_motion",
             "get_motion",
-            Id("$response.body#/motion_ids/0"),
+            "$response.body#/motion_ids/0",
             "The first motion the task stored.",
         ),
         (
@@ -63,7 +56,7 @@ fn links() -> Vec<(
             "200",
             "first_task",
             "get_task",
-            Id(FIRST),
+            FIRST,
             "The first task of the page.",
         ),
         (
@@ -71,31 +64,15 @@ fn links() -> Vec<(
             "200",
             "first_motion",
             "get_motion",
-            Id(FIRST),
+            FIRST,
             "The first motion of the page.",
-        ),
-        (
-            "list_motions",
-            "200",
-            "query_by_first_motion",
-            "run_query",
-            query("$response.body#/results/0/id"),
-            "A query by the first motion of the page as the example.",
-        ),
-        (
-            "list_motions",
-            "200",
-            "learn_from_first_motion",
-            "learn_template",
-            learn("$response.body#/results/0/id"),
-            "A template learnt from the first motion of the page.",
         ),
         (
             "get_motion",
             "200",
             "features",
             "get_features",
-            Id(ID),
+            ID,
             "The motion's feature matrix.",
         ),
         (
@@ -103,7 +80,7 @@ fn links() -> Vec<(
             "200",
             "segments",
             "get_segments",
-            Id(ID),
+            ID,
             "The motion's segments per sub-index.",
         ),
         (
@@ -111,7 +88,7 @@ fn links() -> Vec<(
             "200",
             "trajectories",
             "get_trajectories",
-            Id(ID),
+            ID,
             "The motion's joint trajectories.",
         ),
         (
@@ -119,7 +96,7 @@ fn links() -> Vec<(
             "200",
             "features_png",
             "render_feature_matrix_png",
-            Id(ID),
+            ID,
             "A picture of the motion's features.",
         ),
         (
@@ -127,47 +104,15 @@ fn links() -> Vec<(
             "200",
             "update",
             "update_motion",
-            Id(ID),
+            ID,
             "Rename or relabel the motion.",
-        ),
-        (
-            "get_motion",
-            "200",
-            "query_by_example",
-            "run_query",
-            query(ID),
-            "A query with the motion as the example.",
-        ),
-        (
-            "get_motion",
-            "200",
-            "learn_template",
-            "learn_template",
-            learn(ID),
-            "A template learnt from the motion.",
-        ),
-        (
-            "get_motion",
-            "200",
-            "annotate",
-            "annotate_motion",
-            annotate(ID),
-            "The motion annotated by the stored templates.",
-        ),
-        (
-            "get_motion",
-            "200",
-            "classify",
-            "classify_motion",
-            annotate(ID),
-            "The motion classified by the stored templates.",
         ),
         (
             "update_motion",
             "200",
             "motion",
             "get_motion",
-            Id(ID),
+            ID,
             "The motion as it is now.",
         ),
         (
@@ -175,7 +120,7 @@ fn links() -> Vec<(
             "201",
             "template",
             "get_template",
-            Id(ID),
+            ID,
             "The template learnt.",
         ),
         (
@@ -183,7 +128,7 @@ fn links() -> Vec<(
             "201",
             "retrieve",
             "retrieve_template_hits",
-            Id(ID),
+            ID,
             "The stored motions' parts that match the template.",
         ),
         (
@@ -191,7 +136,7 @@ fn links() -> Vec<(
             "201",
             "edit",
             "edit_template",
-            Id(ID),
+            ID,
             "Edit the template.",
         ),
         (
@@ -199,23 +144,15 @@ fn links() -> Vec<(
             "201",
             "image_png",
             "render_template_png",
-            Id(ID),
+            ID,
             "A picture of the template.",
-        ),
-        (
-            "learn_template",
-            "201",
-            "annotate_example",
-            "annotate_motion",
-            annotate("$response.body#/examples/0/motion_id"),
-            "The template's first example annotated by the stored templates.",
         ),
         (
             "list_templates",
             "200",
             "first_template",
             "get_template",
-            Id(FIRST),
+            FIRST,
             "The first template of the page.",
         ),
         (
@@ -223,7 +160,7 @@ fn links() -> Vec<(
             "200",
             "retrieve",
             "retrieve_template_hits",
-            Id(ID),
+            ID,
             "The stored motions' parts that match the template.",
         ),
         (
@@ -231,7 +168,7 @@ fn links() -> Vec<(
             "200",
             "first_skeleton",
             "get_skeleton",
-            Id(FIRST),
+            FIRST,
             "The first skeleton of the page.",
         ),
     ]
@@ -258,13 +195,11 @@ fn operation_mut<'a>(api: &'a mut OpenApi, id: &str) -> Option<&'a mut Operation
 /// this).
 pub fn add(api: &mut OpenApi) {
     for (from, status, name, to, fill, description) in links() {
-        let link = match fill {
-            Fill::Id(e) => LinkBuilder::new().parameter("id", e),
-            Fill::Body(b) => LinkBuilder::new().request_body(Some(b)),
-        }
-        .operation_id(to)
-        .description(description)
-        .build();
+        let link = LinkBuilder::new()
+            .parameter("id", fill)
+            .operation_id(to)
+            .description(description)
+            .build();
         let op = operation_mut(api, from).unwrap_or_else(|| panic!("no operation {from}"));
         let Some(RefOr::T(response)) = op.responses.responses.get_mut(status) else {
             panic!("{from} has no {status} response to link from");
@@ -278,9 +213,8 @@ mod tests {
     use std::collections::HashSet;
 
     /// Every link targets an operation of the spec, fills only parameters
-    /// the target has, and gives a body only to an operation that takes
-    /// JSON; every expression points into a property of the response's
-    /// schema.
+    /// the target has and no body; every expression points into a property
+    /// of the response's schema.
     #[test]
     fn every_link_fits_its_operations() {
         let api = super::super::openapi();
@@ -312,12 +246,11 @@ mod tests {
                     );
                 }
             }
-            if !link["requestBody"].is_null() {
-                assert!(
-                    target["requestBody"]["content"]["application/json"].is_object(),
-                    "{from}.{name}: {to} takes no JSON body"
-                );
-            }
+            // openapi-generator refuses a link body that is not a string
+            assert!(
+                link["requestBody"].is_null(),
+                "{from}.{name}: a link with a body"
+            );
             // the first step of each `$response.body#/…` pointer is a
             // property of the response's schema
             let schema_ref = ops[from]["responses"][status]["content"]["application/json"]
