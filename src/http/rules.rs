@@ -30,9 +30,15 @@ fn one_unit_per_bound() -> Value {
     json!({"not": {"anyOf": [present(&["from_frame", "from_s"]), present(&["to_frame", "to_s"])]}})
 }
 
-/// Exactly one of two fields.
+/// Exactly one of two fields, said with `not` alone: neither both nor
+/// none (each absent or `null`). Not as a `oneOf` of `required` lists:
+/// openapi-generator merges the `required` of every branch into the model,
+/// so a generated client could not build the value at all.
 fn one_of(a: &str, b: &str) -> Value {
-    json!({"oneOf": [present(&[a]), present(&[b])]})
+    json!({"allOf": [
+        {"not": present(&[a, b])},
+        {"not": {"properties": {a: {"type": "null"}, b: {"type": "null"}}}}
+    ]})
 }
 
 /// Not both of two fields.

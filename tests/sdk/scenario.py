@@ -111,11 +111,14 @@ def main():
     run = motions.update_motion(run_id, rc.MotionPatch(label="jog", name="a jog"))
     assert run.label == "jog" and run.name == "a jog", run
     assert [m.id for m in motions.list_motions(label="jog").results] == [run_id]
+    # the spec says a name has a non-space character (minLength 1, pattern
+    # \S), so the generated model refuses an empty one before any request;
+    # the server's own 422 for it is tested in tests/api.rs
     try:
-        motions.update_motion(run_id, rc.MotionPatch(name=""))
-        raise AssertionError("an empty name was accepted")
-    except rc.ApiException as e:
-        assert e.status == 422 and '"code":"invalid_field"' in e.body.replace(" ", ""), e
+        rc.MotionPatch(name="")
+        raise AssertionError("the generated model took an empty name")
+    except ValueError as e:  # pydantic's ValidationError is a ValueError
+        assert "name" in str(e), e
     segs = motions.get_segments(hops[0])
     assert segs.fps == 120.0 and segs.fps_30 == 30.0, segs.fps
     lower = next(s for s in segs.sub_indices if s.sub_index == "lower")
