@@ -68,16 +68,5 @@ fn main() -> std::process::ExitCode {
         Command::Http(a) => http::run(a),
         Command::Corpus(c) => corpus::run(c),
     };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            if let Some(io) = e.downcast_ref::<std::io::Error>() {
-                if io.kind() == std::io::ErrorKind::BrokenPipe {
-                    return std::process::ExitCode::SUCCESS;
-                }
-            }
-            eprintln!("relmo-bench: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    relmo::cli::exit_code("relmo-bench", result)
 }

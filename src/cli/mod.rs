@@ -100,6 +100,14 @@ pub fn main() -> std::process::ExitCode {
         Command::Plot(c) => plot::run(c),
         Command::Ingest(a) => client::run_ingest(a),
     };
+    exit_code("relmo", result)
+}
+
+/// The exit status of a command's result: success, also when the reader of
+/// its output went away (a broken pipe, e.g. `| head`); otherwise the
+/// error's chain on stderr after `{program}: error:`, and failure. The
+/// `relmo` and `relmo-bench` binaries both end with it.
+pub fn exit_code(program: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -108,7 +116,7 @@ pub fn main() -> std::process::ExitCode {
                     return std::process::ExitCode::SUCCESS;
                 }
             }
-            eprintln!("relmo: error: {e:#}");
+            eprintln!("{program}: error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }

@@ -91,8 +91,9 @@ fn id_kind(path: &str) -> Option<&'static str> {
     .map(|(_, k)| k)
 }
 
-/// The operations of `api` with their paths and methods.
-fn operations(api: &mut OpenApi) -> Vec<(String, &'static str, &mut Operation)> {
+/// The operations of `api` with their paths and methods (also what
+/// `links.rs` finds its operations in).
+pub(super) fn operations(api: &mut OpenApi) -> Vec<(String, &'static str, &mut Operation)> {
     let mut out = Vec::new();
     for (path, item) in api.paths.paths.iter_mut() {
         for (method, op) in [

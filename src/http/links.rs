@@ -16,7 +16,6 @@
 //!   test that follows one would delete the fixture the other links need.
 
 use utoipa::openapi::link::LinkBuilder;
-use utoipa::openapi::path::Operation;
 use utoipa::openapi::{OpenApi, RefOr};
 
 /// `(operation, status, link name, target operation, the runtime
@@ -174,22 +173,6 @@ fn links() -> Vec<LinkRow> {
     ]
 }
 
-/// The operation with `id`, wherever its path and method.
-fn operation_mut<'a>(api: &'a mut OpenApi, id: &str) -> Option<&'a mut Operation> {
-    api.paths.paths.values_mut().find_map(|item| {
-        [
-            item.get.as_mut(),
-            item.put.as_mut(),
-            item.post.as_mut(),
-            item.delete.as_mut(),
-            item.patch.as_mut(),
-        ]
-        .into_iter()
-        .flatten()
-        .find(|op| op.operation_id.as_deref() == Some(id))
-    })
-}
-
 /// Adds [`links`] to the responses of `api` (a link whose operation or
 /// response is not in the spec is a bug: it panics, and a unit test runs
 /// this).
@@ -200,7 +183,10 @@ pub fn add(api: &mut OpenApi) {
             .operation_id(to)
             .description(description)
             .build();
-        let op = operation_mut(api, from).unwrap_or_else(|| panic!("no operation {from}"));
+        let op = super::examples::operations(api)
+            .into_iter()
+            .find_map(|(_, _, op)| (op.operation_id.as_deref() == Some(from)).then_some(op))
+            .unwrap_or_else(|| panic!("no operation {from}"));
         let Some(RefOr::T(response)) = op.responses.responses.get_mut(status) else {
             panic!("{from} has no {status} response to link from");
         };
